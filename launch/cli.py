@@ -1,0 +1,101 @@
+"""The ``birdie`` command: one entry point, one subcommand per tool or node.
+
+Each subcommand lives in its own module, which defines
+
+    def add_arguments(parser: argparse.ArgumentParser) -> None
+    def run(args: argparse.Namespace) -> int
+
+Only the chosen subcommand's module is imported, so ``birdie --help`` and light
+commands (``birdie status``) start fast and do not load MuJoCo or OpenCV.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import NamedTuple
+
+from birdie import BirdieError, __version__
+
+
+class Command(NamedTuple):
+    """A subcommand: its name, one line of help, and the module that implements it."""
+
+    name: str
+    help: str
+    module: str
+
+
+COMMANDS: tuple[Command, ...] = (
+    Command("launch", "run a launch file's graph of nodes (foreground or --detach)", "birdie.launch.commands"),
+    Command("status", "show the nodes of a detached launch", "birdie.launch.commands_status"),
+    Command("stop", "stop a detached launch in reverse start order", "birdie.launch.commands_stop"),
+    Command("record", "record bus traffic to MCAP", "birdie.bus.record"),
+    Command("replay", "republish an MCAP file on its original keys", "birdie.bus.replay"),
+    Command("info", "summarise an MCAP file: channels, counts, rates, gaps, provenance", "birdie.bus.info"),
+    Command("topic", "live keys: list, echo KEY, hz KEY", "birdie.bus.inspect"),
+    Command("nodes", "live nodes: liveliness and heartbeat", "birdie.bus.inspect_nodes"),
+    Command("router", "host the embedded Zenoh router for a single-machine graph", "birdie.bus.router"),
+    Command("demo-talker", "demo node: publish JointStates at 500 Hz", "birdie.bus.demo_talker"),
+    Command("demo-listener", "demo node: subscribe JointStates and report", "birdie.bus.demo_listener"),
+    Command("simrig", "the MuJoCo sim rig node (cameras, WAM, shuttle, serve machine)", "birdie.simrig.node"),
+    Command("simrig-views", "write a PNG strip or MP4 of the rig cameras' views", "birdie.simrig.views"),
+    Command("tracker", "camera tracker driver node: detect, undistort, triangulate", "birdie.drivers.camera.node"),
+    Command("estimator", "shuttle EKF and interception predictor node", "birdie.estimation.node"),
+    Command("wam", "WAM joint driver node with the safety filter", "birdie.drivers.wam.node"),
+    Command("controller", "hitting controller node (policy -> ProMP -> Ruckig)", "birdie.control.node"),
+    Command("rally", "the main job: serve shuttles to the simulated WAM and return them", "birdie.launch.rally"),
+    Command("eval", "evaluations against rig ground truth (eval tracking)", "birdie.estimation.evaluate"),
+    Command("experiment", "the paper's experiments: portfolio, exploration, toy-badminton", "birdie.learning.experiments.cli"),
+    Command("bench", "run benchmarks and print one JSON object", "birdie.benchmarks.cli"),
+)
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="birdie",
+        description="birdie: Zenoh-connected drivers, estimator, controller and learner for a "
+        "badminton-playing Barrett WAM, with a MuJoCo sim rig.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="commands:\n"
+        + "\n".join(f"  {c.name:<14} {c.help}" for c in COMMANDS)
+        + "\n\n'birdie COMMAND --help' shows a command's options.",
+    )
+    parser.add_argument("--version", action="version", version=f"birdie {__version__}")
+    parser.add_argument("command", nargs="?", help="one of the commands below")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``birdie COMMAND ...`` and return the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    by_name = {c.name: c for c in COMMANDS}
+    if not argv or argv[0].startswith("-"):
+        parser = _top_parser()
+        parser.parse_args(argv)
+        parser.print_help()
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    command = by_name.get(name)
+    if command is None:
+        print(
+            f"birdie: unknown command {name!r}; choose one of: {', '.join(by_name)}",
+            file=sys.stderr,
+        )
+        return 2
+    module = importlib.import_module(command.module)
+    parser = argparse.ArgumentParser(prog=f"birdie {name}", description=command.help)
+    module.add_arguments(parser)
+    args = parser.parse_args(rest)
+    try:
+        return int(module.run(args) or 0)
+    except BirdieError as exc:
+        print(f"birdie {name}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
