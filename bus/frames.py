@@ -33,6 +33,7 @@ RACKET_BED_OFFSET = 0.565
 RACKET_HEAD_SEMI_Z = 0.115
 RACKET_HEAD_SEMI_Y = 0.10
 
+
 #: Camera frame names are f"camera_{id}" (OpenCV optical convention: x right, y down, z forward).
 def camera_frame(camera_id: str) -> str:
     """The TF frame name of a camera."""

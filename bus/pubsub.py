@@ -1,0 +1,263 @@
+"""Typed publishers and subscribers over Zenoh.
+
+A :class:`Publisher` encodes one protobuf type on one key, sets the encoding
+``application/protobuf;<type>`` and the stamp/seq attachment on every put. A
+:class:`Subscriber` decodes the declared type; a payload that is malformed or of another
+type is counted, logged once per key and reason, and dropped: a node never dies of a bad
+message. Per-key counters (received, delivered, malformed, wrong type, sequence gaps,
+queue drops) are exposed for status messages and tests.
+
+Receive paths: a callback (runs on Zenoh's thread, lowest latency), or a bounded queue
+polled by the node's own loop (``poll``/``recv``), which drops the *oldest* sample when
+full and counts it.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Generic, NamedTuple, TypeVar
+
+import zenoh
+from google.protobuf.message import Message
+
+from birdie.bus import codec
+from birdie.bus.errors import BusError, DecodeError
+
+M = TypeVar("M", bound=Message)
+log = logging.getLogger("birdie.bus")
+
+
+@dataclass
+class KeyCounters:
+    """Counters of one key as seen by one subscriber (or sent by one publisher)."""
+
+    received: int = 0
+    delivered: int = 0
+    malformed: int = 0
+    wrong_type: int = 0
+    no_attachment: int = 0
+    seq_gaps: int = 0
+    seq_regressions: int = 0
+    queue_drops: int = 0
+    last_seq: int = -1
+
+    def note_seq(self, seq: int) -> None:
+        """Account for a received sequence number (gaps and restarts are counted)."""
+        if self.last_seq >= 0:
+            if seq > self.last_seq + 1:
+                self.seq_gaps += seq - self.last_seq - 1
+            elif seq <= self.last_seq:
+                self.seq_regressions += 1
+        self.last_seq = seq
+
+
+class Received(NamedTuple, Generic[M]):
+    """A decoded sample: key, message, publisher stamp [ns], sequence, receive time [ns]."""
+
+    key: str
+    message: M
+    stamp_ns: int
+    seq: int
+    recv_ns: int
+
+
+class Publisher(Generic[M]):
+    """Publishes messages of one protobuf type on one key.
+
+    session: an open Zenoh session.
+    key: the key expression (from :mod:`birdie.bus.keys`).
+    message_type: the protobuf class every put must be.
+    clock: returns the stamp [ns] for puts without one (default: wall clock).
+    express: send at once instead of batching (control paths).
+    priority: Zenoh priority (``zenoh.Priority.REAL_TIME`` for control paths).
+    drop: congestion control DROP (newest value matters) instead of BLOCK.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key: str,
+        message_type: type[M],
+        *,
+        clock: Callable[[], int] = time.time_ns,
+        express: bool = False,
+        priority: zenoh.Priority | None = None,
+        drop: bool = False,
+    ) -> None:
+        self.key = key
+        self.message_type = message_type
+        self.encoding = codec.encoding_for(message_type)
+        self._clock = clock
+        self._seq = 0
+        self.sent = 0
+        self._publisher = session.declare_publisher(
+            key,
+            encoding=zenoh.Encoding(self.encoding),
+            congestion_control=zenoh.CongestionControl.DROP
+            if drop
+            else zenoh.CongestionControl.BLOCK,
+            priority=priority,
+            express=express,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
+
+    def put(self, message: M, *, stamp_ns: int | None = None) -> int:
+        """Publish one message; return the sequence number it carries."""
+        if not isinstance(message, self.message_type):
+            raise BusError(
+                f"{self.key} publishes {codec.type_name(self.message_type)}, "
+                f"not {type(message).__name__}"
+            )
+        return self.put_bytes(message.SerializeToString(), stamp_ns=stamp_ns)
+
+    def put_bytes(self, payload: bytes, *, stamp_ns: int | None = None) -> int:
+        """Publish an already-serialized message of this publisher's type."""
+        seq = self._seq
+        self._seq += 1
+        stamp = self._clock() if stamp_ns is None else stamp_ns
+        self._publisher.put(payload, attachment=codec.pack_attachment(stamp, seq))
+        self.sent += 1
+        return seq
+
+    def close(self) -> None:
+        """Undeclare the publisher."""
+        self._publisher.undeclare()
+
+
+class Subscriber(Generic[M]):
+    """Receives and decodes messages of one protobuf type on a key expression.
+
+    callback: called with each :class:`Received` on Zenoh's thread; when None the samples
+        go to a bounded queue read with :meth:`poll` / :meth:`recv`.
+    queue_size: queue capacity; when full the oldest sample is dropped and counted.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keyexpr: str,
+        message_type: type[M],
+        callback: Callable[[Received[M]], None] | None = None,
+        *,
+        queue_size: int = 64,
+    ) -> None:
+        if queue_size < 1:
+            raise BusError(f"`queue_size` must be >= 1, got {queue_size}")
+        self.keyexpr = keyexpr
+        self.message_type = message_type
+        self.encoding = codec.encoding_for(message_type)
+        self._callback = callback
+        self._counters: dict[str, KeyCounters] = {}
+        self._logged: set[tuple[str, str]] = set()
+        self._lock = threading.Lock()
+        self._queue: deque[zenoh.Sample] = deque()
+        self._queue_size = queue_size
+        self._ready = threading.Event()
+        handler = self._on_sample_callback if callback is not None else self._on_sample_queue
+        self._subscriber = session.declare_subscriber(keyexpr, handler)
+
+    def counters(self) -> dict[str, KeyCounters]:
+        """A snapshot of the per-key counters."""
+        with self._lock:
+            return {k: KeyCounters(**vars(v)) for k, v in self._counters.items()}
+
+    def total(self, field: str) -> int:
+        """The sum of one counter over all keys."""
+        with self._lock:
+            return sum(getattr(c, field) for c in self._counters.values())
+
+    def _count(self, key: str) -> KeyCounters:
+        counters = self._counters.get(key)
+        if counters is None:
+            counters = self._counters[key] = KeyCounters()
+        return counters
+
+    def _decode(self, sample: zenoh.Sample) -> Received[M] | None:
+        key = str(sample.key_expr)
+        recv_ns = time.time_ns()
+        stamp = codec.unpack_attachment(
+            sample.attachment.to_bytes() if sample.attachment is not None else None
+        )
+        try:
+            message = codec.decode(
+                key, str(sample.encoding), sample.payload.to_bytes(), self.message_type
+            )
+        except DecodeError as exc:
+            with self._lock:
+                counters = self._count(key)
+                if exc.reason == "wrong type":
+                    counters.wrong_type += 1
+                else:
+                    counters.malformed += 1
+                first = (key, exc.reason) not in self._logged
+                self._logged.add((key, exc.reason))
+            if first:
+                log.warning("dropping message (logged once per key and reason): %s", exc)
+            return None
+        with self._lock:
+            counters = self._count(key)
+            counters.delivered += 1
+            if stamp is None:
+                counters.no_attachment += 1
+            else:
+                counters.note_seq(stamp.seq)
+        if stamp is None:
+            return Received(key, message, recv_ns, -1, recv_ns)
+        return Received(key, message, stamp.stamp_ns, stamp.seq, recv_ns)
+
+    def _on_sample_callback(self, sample: zenoh.Sample) -> None:
+        with self._lock:
+            self._count(str(sample.key_expr)).received += 1
+        received = self._decode(sample)
+        if received is not None:
+            self._callback(received)
+
+    def _on_sample_queue(self, sample: zenoh.Sample) -> None:
+        with self._lock:
+            counters = self._count(str(sample.key_expr))
+            counters.received += 1
+            if len(self._queue) >= self._queue_size:
+                dropped = self._queue.popleft()
+                self._count(str(dropped.key_expr)).queue_drops += 1
+            self._queue.append(sample)
+        self._ready.set()
+
+    def poll(self) -> Received[M] | None:
+        """The oldest queued message, or None when the queue is empty (never blocks)."""
+        while True:
+            with self._lock:
+                if not self._queue:
+                    self._ready.clear()
+                    return None
+                sample = self._queue.popleft()
+            received = self._decode(sample)
+            if received is not None:
+                return received
+
+    def drain(self) -> list[Received[M]]:
+        """Every queued message, oldest first."""
+        out: list[Received[M]] = []
+        while (received := self.poll()) is not None:
+            out.append(received)
+        return out
+
+    def recv(self, timeout: float | None = None) -> Received[M] | None:
+        """The next message, waiting up to ``timeout`` seconds (None: forever)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            received = self.poll()
+            if received is not None:
+                return received
+            remaining = None if deadline is None else deadline - time.monotonic()
+            if remaining is not None and remaining <= 0:
+                return None
+            self._ready.wait(remaining)
+
+    def close(self) -> None:
+        """Undeclare the subscriber."""
+        self._subscriber.undeclare()
