@@ -1,0 +1,162 @@
+"""Calibrated pinhole cameras of the rig: projection and the published calibration.
+
+A :class:`Camera` is built from a :class:`~birdie.simrig.camera_config.CameraConfig` and
+is the single source of truth for what the rig renders *and* what it publishes: the
+renderer projects with exactly the K, D, rvec and tvec that go out as Foxglove
+``CameraCalibration`` and ``FrameTransform``, so a tracker that rebuilds them from the
+messages sees the same geometry the images were drawn with.
+
+Conventions
+-----------
+- Camera frame ``camera_{id}``: OpenCV optical frame, x right, y down, z forward.
+- ``rotation_world_camera`` (3, 3) has the camera axes, expressed in world coordinates,
+  as columns; ``position_world`` (3,) is the optical centre in the world frame [m].
+- World → camera (what ``cv2.projectPoints`` takes): ``p_cam = R_cw @ (p_world - c)``
+  with ``R_cw = rotation_world_camera.T``, i.e. ``rvec = Rodrigues(R_cw)`` and
+  ``tvec = -R_cw @ c``.
+- ``FrameTransform`` (parent ``world``, child ``camera_{id}``) carries the camera pose in
+  the world: translation = ``position_world``, rotation = the quaternion (x, y, z, w) of
+  ``rotation_world_camera``. A point given in camera coordinates maps to the world as
+  ``p_world = R(q) @ p_cam + translation`` (the ROS/Foxglove tf convention).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from scipy.spatial.transform import Rotation
+
+from birdie.bus.frames import WORLD_FRAME, camera_frame
+
+if TYPE_CHECKING:
+    from birdie.simrig.camera_config import CameraConfig
+
+#: Points closer to the optical centre than this along the optical axis are "behind" [m].
+NEAR_DEPTH = 1e-3
+
+
+def look_at_rotation(position: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """The camera-in-world rotation of a camera at ``position`` looking at ``target``.
+
+    position, target, up: (3,) world coordinates [m]; ``up`` is the world direction that
+    should appear upwards in the image (it must not be parallel to the viewing direction).
+    Returns R_wc (3, 3) whose columns are the optical x (right), y (down), z (forward) axes.
+    """
+    forward = np.asarray(target, float) - np.asarray(position, float)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(up, float))
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    return np.column_stack([right, down, forward])
+
+
+@dataclass(frozen=True)
+class Projection:
+    """Image projection of world points.
+
+    pixels: (n, 2) distorted pixel coordinates (u, v) [px], OpenCV convention (the centre
+        of pixel (row i, column j) is (u, v) = (j, i));
+    depth: (n,) z in the camera frame [m]; points with depth <= NEAR_DEPTH are behind the
+        camera and their pixels are meaningless;
+    in_image: (n,) in front of the camera and inside [0, width - 1] x [0, height - 1].
+    """
+
+    pixels: np.ndarray
+    depth: np.ndarray
+    in_image: np.ndarray
+
+
+class Camera:
+    """A calibrated camera: intrinsics K, plumb_bob distortion D, pose in the world.
+
+    config: the camera's configuration (see ``CameraConfig``).
+    """
+
+    def __init__(self, config: CameraConfig) -> None:
+        self.config = config
+        self.camera_id = config.camera_id
+        self.frame_id = camera_frame(config.camera_id)
+        self.width = config.width
+        self.height = config.height
+        self.K = np.array(
+            [[config.fx, 0.0, config.cx], [0.0, config.fy, config.cy], [0.0, 0.0, 1.0]]
+        )
+        self.D = np.array(config.distortion, dtype=float)
+        self.position_world = np.array(config.position, dtype=float)
+        self.rotation_world_camera = look_at_rotation(
+            self.position_world, np.array(config.look_at, float), np.array(config.up, float)
+        )
+        self.R_cw = self.rotation_world_camera.T.copy()
+        self.tvec = -self.R_cw @ self.position_world
+        self.rvec = cv2.Rodrigues(self.R_cw)[0].ravel()
+        self.period_ns = round(1e9 / config.rate_hz)
+
+    def world_to_camera(self, points_world: np.ndarray) -> np.ndarray:
+        """World points (n, 3) [m] in the camera's optical frame (n, 3) [m]."""
+        return (np.asarray(points_world, float) - self.position_world) @ self.rotation_world_camera
+
+    def project(self, points_world: np.ndarray) -> Projection:
+        """Project world points (n, 3) [m] with ``cv2.projectPoints`` and the published calibration."""
+        points = np.asarray(points_world, dtype=float).reshape(-1, 3)
+        pixels = cv2.projectPoints(points, self.rvec, self.tvec, self.K, self.D)[0].reshape(-1, 2)
+        depth = self.world_to_camera(points)[:, 2]
+        u, v = pixels[:, 0], pixels[:, 1]
+        in_image = (
+            (depth > NEAR_DEPTH)
+            & (u >= 0.0)
+            & (u <= self.width - 1)
+            & (v >= 0.0)
+            & (v <= self.height - 1)
+        )
+        return Projection(pixels=pixels, depth=depth, in_image=in_image)
+
+    def normalized_rays(self, pixels: np.ndarray) -> np.ndarray:
+        """Undistorted viewing rays (n, 3) with z = 1 in the camera frame for pixels (n, 2) [px]."""
+        pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+        xy = cv2.undistortPoints(pts, self.K, self.D).reshape(-1, 2)
+        return np.column_stack([xy, np.ones(len(xy))])
+
+    def exposure_start_ns(self, frame_index: int) -> int:
+        """Start of frame ``frame_index``'s exposure on the rig clock [ns]."""
+        return frame_index * self.period_ns + round(self.config.phase_s * 1e9)
+
+    def mid_exposure_ns(self, frame_index: int) -> int:
+        """Mid-exposure instant of frame ``frame_index`` [ns]: the frame's stamp."""
+        return self.exposure_start_ns(frame_index) + round(self.config.exposure_s * 0.5e9)
+
+    def calibration_message(self, stamp_ns: int) -> CameraCalibration:
+        """The Foxglove ``CameraCalibration``: plumb_bob D (5), K (9), R = I (9), P = [K|0] (12)."""
+        msg = CameraCalibration(
+            frame_id=self.frame_id,
+            width=self.width,
+            height=self.height,
+            distortion_model="plumb_bob",
+        )
+        msg.timestamp.FromNanoseconds(int(stamp_ns))
+        msg.D.extend(self.D.tolist())
+        msg.K.extend(self.K.ravel().tolist())
+        msg.R.extend(np.eye(3).ravel().tolist())
+        msg.P.extend(np.hstack([self.K, np.zeros((3, 1))]).ravel().tolist())
+        return msg
+
+    def frame_transform_message(self, stamp_ns: int) -> FrameTransform:
+        """The Foxglove ``FrameTransform`` world → ``camera_{id}``: the camera's pose in the world."""
+        msg = FrameTransform(parent_frame_id=WORLD_FRAME, child_frame_id=self.frame_id)
+        msg.timestamp.FromNanoseconds(int(stamp_ns))
+        x, y, z = self.position_world.tolist()
+        msg.translation.x, msg.translation.y, msg.translation.z = x, y, z
+        qx, qy, qz, qw = Rotation.from_matrix(self.rotation_world_camera).as_quat().tolist()
+        msg.rotation.x, msg.rotation.y, msg.rotation.z, msg.rotation.w = qx, qy, qz, qw
+        return msg
+
+    def ray_angle_deg(self, other: Camera, point_world: np.ndarray) -> float:
+        """Angle between this camera's and ``other``'s rays to a world point (3,) [deg]."""
+        a = np.asarray(point_world, float) - self.position_world
+        b = np.asarray(point_world, float) - other.position_world
+        cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+        return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))

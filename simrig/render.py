@@ -1,0 +1,411 @@
+"""Marker rendering: what a rig camera sees of the shuttle, frame by frame.
+
+Each frame starts from a static procedural background (made once per camera from its
+``background_seed``), draws the optional distractor blob, then the shuttle as a bright
+sphere at its apparent size, smeared along its image motion during the exposure, with
+the arm and racket capsules drawn dark where they lie in its region (in front of the
+shuttle they hide it: a per-pixel depth test of the viewing ray against each capsule).
+Pixel noise comes from a precomputed Gaussian tile shifted by a random offset each
+frame, so only the marker's region of interest is computed per frame.
+
+The marker's intensity is an anti-aliased disc (a 1 px linear edge ramp, radially
+symmetric, so its intensity centroid is the projected centre) averaged over sample
+positions spaced <= 0.5 px along the exposure's image path. Projection uses exactly the
+published calibration (``Camera.project``, i.e. ``cv2.projectPoints`` with K, D, rvec,
+tvec).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+
+from birdie.bus.frames import camera_frame
+from birdie.simrig.camera_config import CameraError, CameraSetConfig
+from birdie.simrig.cameras import NEAR_DEPTH, Camera
+
+#: A capsule occluder in the world frame: (p0 (3,) [m], p1 (3,) [m], radius [m]).
+Occluder = tuple[np.ndarray, np.ndarray, float]
+
+_NOISE_MARGIN = 64
+_ROI_PAD = 2
+_MAX_BLUR_SAMPLES = 64
+
+
+@dataclass(frozen=True)
+class MarkerTruth:
+    """Where the shuttle is in a frame, for tests and evaluation (not published).
+
+    centre_px: (2,) projection of the mid-exposure position [px];
+    radius_px: apparent radius [px]; depth_m: depth in the camera frame [m];
+    in_image: the centre is in front of the camera and inside the image;
+    visible_fraction: share of the marker's intensity not hidden by occluders, in [0, 1]
+        (0 when not in the image).
+    """
+
+    centre_px: np.ndarray
+    radius_px: float
+    depth_m: float
+    in_image: bool
+    visible_fraction: float
+
+
+@dataclass(frozen=True)
+class RenderedFrame:
+    """One camera frame.
+
+    camera_id: the camera; frame_index: frame counter of the camera;
+    stamp_ns: mid-exposure time on the rig clock [ns];
+    dropped: the frame was lost (the rig must not publish it); image is then None;
+    image: (height, width) uint8 mono8, or None when dropped;
+    marker: ground truth of the shuttle in this frame.
+    """
+
+    camera_id: str
+    frame_index: int
+    stamp_ns: int
+    dropped: bool
+    image: np.ndarray | None
+    marker: MarkerTruth
+
+
+def procedural_background(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
+    """A static textured lab-wall background (height, width) uint8 with grey levels in [15, 165].
+
+    Smooth multi-octave value noise, a light vertical gradient and soft-edged panels;
+    the bright marker (≈ 250) stays well above it.
+    """
+    rows = np.linspace(0.0, 1.0, height, dtype=np.float32)[:, None]
+    image = np.full((height, width), 75.0, np.float32) + 25.0 * (1.0 - rows)
+    for cells, amplitude in ((4, 16.0), (16, 8.0), (64, 4.0)):
+        grid = rng.standard_normal((max(2, cells * height // width) + 2, cells + 2)).astype(
+            np.float32
+        )
+        image += amplitude * cv2.resize(grid, (width, height), interpolation=cv2.INTER_CUBIC)
+    panels = np.zeros_like(image)
+    for _ in range(14):
+        x0, x1 = np.sort(rng.integers(0, width, 2))
+        y0, y1 = np.sort(rng.integers(0, height, 2))
+        panels[y0:y1, x0:x1] += rng.uniform(-22.0, 22.0)
+    image += cv2.GaussianBlur(panels, (0, 0), 0.8 * max(1.0, width / 640))
+    return np.clip(image, 15.0, 165.0).round().astype(np.uint8)
+
+
+class _NoiseTiles:
+    """Gaussian noise of std sigma split in a positive and a negative uint8 tile."""
+
+    def __init__(self, width: int, height: int, sigma: float, rng: np.random.Generator) -> None:
+        noise = np.round(rng.normal(0.0, sigma, (height + _NOISE_MARGIN, width + _NOISE_MARGIN)))
+        self.positive = np.clip(noise, 0, 255).astype(np.uint8)
+        self.negative = np.clip(-noise, 0, 255).astype(np.uint8)
+        self.width, self.height = width, height
+
+    def apply(self, image: np.ndarray, offset: np.ndarray) -> None:
+        """Add the tile window at ``offset`` (row, column) to ``image`` in place, saturating."""
+        r, c = int(offset[0]), int(offset[1])
+        window = (slice(r, r + self.height), slice(c, c + self.width))
+        cv2.add(image, self.positive[window], dst=image)
+        cv2.subtract(image, self.negative[window], dst=image)
+
+
+def _disc_coverage(
+    us: np.ndarray, vs: np.ndarray, centres: np.ndarray, radius: float
+) -> np.ndarray:
+    """Mean anti-aliased coverage (len(vs), len(us)) of discs of ``radius`` [px] at centres (n, 2)."""
+    du = us[None, None, :] - centres[:, 0, None, None]
+    dv = vs[None, :, None] - centres[:, 1, None, None]
+    distance = np.sqrt(du * du + dv * dv)
+    return np.clip(radius + 0.5 - distance, 0.0, 1.0).mean(axis=0)
+
+
+def _roi(
+    points: np.ndarray, reach: float, width: int, height: int
+) -> tuple[int, int, int, int] | None:
+    """Integer pixel box (u0, u1, v0, v1), end-exclusive, covering points (n, 2) ± reach, clipped."""
+    u0 = max(0, math.floor(points[:, 0].min() - reach))
+    u1 = min(width, math.ceil(points[:, 0].max() + reach) + 1)
+    v0 = max(0, math.floor(points[:, 1].min() - reach))
+    v1 = min(height, math.ceil(points[:, 1].max() + reach) + 1)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    return u0, u1, v0, v1
+
+
+class CameraRenderer:
+    """Renders one camera's frames.
+
+    camera: the calibrated camera; marker_radius_m: shuttle sphere radius [m];
+    marker_intensity, occluder_intensity: grey levels [0, 255].
+    """
+
+    def __init__(
+        self,
+        camera: Camera,
+        *,
+        marker_radius_m: float,
+        marker_intensity: float,
+        occluder_intensity: float,
+    ) -> None:
+        self.camera = camera
+        self.marker_radius_m = float(marker_radius_m)
+        self.marker_intensity = float(marker_intensity)
+        self.occluder_intensity = float(occluder_intensity)
+        config = camera.config
+        setup = np.random.default_rng(config.background_seed)
+        self.background = procedural_background(camera.width, camera.height, setup)
+        self.background.flags.writeable = False
+        self._noise = (
+            _NoiseTiles(camera.width, camera.height, config.noise_sigma, setup)
+            if config.noise_sigma > 0.0
+            else None
+        )
+        self._axis_right = camera.rotation_world_camera[:, 0]
+        self._focal = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
+
+    def render(
+        self,
+        frame_index: int,
+        shuttle_position: np.ndarray,
+        shuttle_velocity: np.ndarray,
+        occluders: Sequence[Occluder],
+        rng: np.random.Generator,
+    ) -> RenderedFrame:
+        """Render frame ``frame_index``.
+
+        shuttle_position, shuttle_velocity: (3,) world state at the frame's mid-exposure
+            instant ``camera.mid_exposure_ns(frame_index)`` [m], [m/s];
+        occluders: world capsules (p0 (3,), p1 (3,), radius) of arm links and racket head;
+        rng: draws the drop decision and the noise offset (the same draws whether or not
+            the frame is dropped, so a drop never changes later frames).
+        """
+        position = np.asarray(shuttle_position, dtype=float).reshape(3)
+        velocity = np.asarray(shuttle_velocity, dtype=float).reshape(3)
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
+            raise CameraError(
+                f"shuttle state must be finite, got position {position}, velocity {velocity}"
+            )
+        config = self.camera.config
+        dropped = bool(rng.random() < config.drop_probability)
+        offset = rng.integers(0, _NOISE_MARGIN + 1, size=2)
+        stamp_ns = self.camera.mid_exposure_ns(frame_index)
+        canvas = self.background.copy()
+        if config.distractor is not None:
+            self._draw_distractor(canvas, stamp_ns * 1e-9)
+        marker = self._draw_marker(canvas, position, velocity, occluders)
+        if self._noise is not None:
+            self._noise.apply(canvas, offset)
+        return RenderedFrame(
+            camera_id=self.camera.camera_id,
+            frame_index=frame_index,
+            stamp_ns=stamp_ns,
+            dropped=dropped,
+            image=None if dropped else canvas,
+            marker=marker,
+        )
+
+    def _draw_distractor(self, canvas: np.ndarray, time_s: float) -> None:
+        distractor = self.camera.config.distractor
+        centre = distractor.centre_at(time_s)[None, :]
+        box = _roi(centre, distractor.radius_px + _ROI_PAD, self.camera.width, self.camera.height)
+        if box is None:
+            return
+        u0, u1, v0, v1 = box
+        alpha = _disc_coverage(
+            np.arange(u0, u1, dtype=float),
+            np.arange(v0, v1, dtype=float),
+            centre,
+            distractor.radius_px,
+        )
+        region = canvas[v0:v1, u0:u1].astype(np.float64)
+        canvas[v0:v1, u0:u1] = np.rint(region + alpha * (distractor.intensity - region))
+
+    def _draw_marker(
+        self,
+        canvas: np.ndarray,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        occluders: Sequence[Occluder],
+    ) -> MarkerTruth:
+        camera = self.camera
+        half = 0.5 * camera.config.exposure_s * velocity
+        view = position - camera.position_world
+        side = np.cross(view, camera.rotation_world_camera[:, 1])
+        side *= self.marker_radius_m / max(np.linalg.norm(side), 1e-12)
+        projected = camera.project(
+            np.array([position, position - half, position + half, position + side])
+        )
+        centre = projected.pixels[0]
+        depth = float(projected.depth[0])
+        if np.any(projected.depth[:3] <= NEAR_DEPTH):
+            return MarkerTruth(
+                centre_px=centre, radius_px=0.0, depth_m=depth, in_image=False, visible_fraction=0.0
+            )
+        radius = float(np.linalg.norm(projected.pixels[3] - centre))
+        start, end = projected.pixels[1], projected.pixels[2]
+        samples = int(min(_MAX_BLUR_SAMPLES, max(1, math.ceil(2.0 * np.linalg.norm(end - start)))))
+        fractions = (np.arange(samples) + 0.5) / samples
+        path = start + fractions[:, None] * (end - start)
+        in_image = bool(projected.in_image[0])
+        box = _roi(path, radius + _ROI_PAD, camera.width, camera.height)
+        if box is None:
+            return MarkerTruth(
+                centre_px=centre,
+                radius_px=radius,
+                depth_m=depth,
+                in_image=in_image,
+                visible_fraction=0.0,
+            )
+        u0, u1, v0, v1 = box
+        alpha = _disc_coverage(
+            np.arange(u0, u1, dtype=float), np.arange(v0, v1, dtype=float), path, radius
+        )
+        front, behind = self._occluder_coverage(box, depth, occluders)
+        region = canvas[v0:v1, u0:u1].astype(np.float64)
+        dark = self.occluder_intensity
+        if behind is not None:
+            region += behind * (dark - region)
+        region += alpha * (self.marker_intensity - region)
+        total = float(alpha.sum())
+        visible = total
+        if front is not None:
+            region += front * (dark - region)
+            visible = float((alpha * (1.0 - front)).sum())
+        canvas[v0:v1, u0:u1] = np.rint(region)
+        fraction = visible / total if in_image and total > 0.0 else 0.0
+        return MarkerTruth(
+            centre_px=centre,
+            radius_px=radius,
+            depth_m=depth,
+            in_image=in_image,
+            visible_fraction=fraction,
+        )
+
+    def _occluder_coverage(
+        self, box: tuple[int, int, int, int], marker_depth: float, occluders: Sequence[Occluder]
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Coverage (h, w) of the ROI by capsules in front of and behind the marker (None: none)."""
+        if not occluders:
+            return None, None
+        u0, u1, v0, v1 = box
+        corners = np.array([[u0, v0], [u1 - 1, v0], [u0, v1 - 1], [u1 - 1, v1 - 1]], dtype=float)
+        corner_rays = self.camera.normalized_rays(corners)[:, :2]
+        centre_ray = corner_rays.mean(axis=0)
+        cone = float(np.max(np.linalg.norm(corner_rays - centre_ray, axis=1)))
+        candidates = []
+        for p0, p1, radius in occluders:
+            ends = self.camera.world_to_camera(np.array([p0, p1], dtype=float))
+            if not np.all(np.isfinite(ends)) or not math.isfinite(radius) or radius <= 0.0:
+                raise CameraError(
+                    f"occluder must have finite ends and radius > 0, got {p0}, {p1}, {radius}"
+                )
+            clipped = _clip_to_front(ends[0], ends[1])
+            if clipped is None:
+                continue
+            a, b = clipped
+            flat_a, flat_b = a[:2] / a[2], b[:2] / b[2]
+            reach = cone + 1.5 * radius / min(a[2], b[2])
+            if _point_segment_distance(centre_ray, flat_a, flat_b) <= reach:
+                candidates.append((a, b, float(radius)))
+        if not candidates:
+            return None, None
+        h, w = v1 - v0, u1 - u0
+        sx = np.linspace(0.0, 1.0, w) if w > 1 else np.zeros(1)
+        sy = np.linspace(0.0, 1.0, h) if h > 1 else np.zeros(1)
+        top = corner_rays[0] + sx[:, None] * (corner_rays[1] - corner_rays[0])
+        bottom = corner_rays[2] + sx[:, None] * (corner_rays[3] - corner_rays[2])
+        xy = top[None, :, :] + sy[:, None, None] * (bottom - top)[None, :, :]
+        rays = np.concatenate([xy, np.ones((h, w, 1))], axis=2)
+        front = np.zeros((h, w))
+        behind = np.zeros((h, w))
+        for a, b, radius in candidates:
+            coverage, hit_depth = _ray_capsule(rays, a, b, radius, self._focal)
+            is_front = hit_depth < marker_depth
+            np.maximum(front, np.where(is_front, coverage, 0.0), out=front)
+            np.maximum(behind, np.where(is_front, 0.0, coverage), out=behind)
+        return (front if front.any() else None), (behind if behind.any() else None)
+
+
+def _clip_to_front(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The part of segment a–b (camera frame) in front of the near plane, or None."""
+    near = 10.0 * NEAR_DEPTH
+    if a[2] < near and b[2] < near:
+        return None
+    if a[2] < near or b[2] < near:
+        s = (near - a[2]) / (b[2] - a[2])
+        cut = a + s * (b - a)
+        a, b = (cut, b) if a[2] < near else (a, cut)
+    return a, b
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from point p to segment a–b (any dimension)."""
+    ab = b - a
+    s = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-300), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + s * ab)))
+
+
+def _ray_capsule(
+    rays: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float, focal: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Anti-aliased coverage and front-surface depth of a capsule along pixel rays.
+
+    rays: (h, w, 3) directions with z = 1 from the optical centre; a, b: (3,) capsule axis
+    ends, camera frame [m]; radius [m]; focal: focal length [px] (sets the edge ramp to
+    one pixel at the capsule's range). Returns coverage (h, w) in [0, 1] and the depth z
+    of the capsule's nearest surface along each ray (h, w) [m].
+    """
+    axis = b - a
+    dd = np.einsum("hwk,hwk->hw", rays, rays)
+    da = rays @ a
+    dv = rays @ axis
+    vv = float(axis @ axis)
+    va = float(axis @ a)
+    denom = dd * vv - dv * dv
+    safe = np.where(np.abs(denom) > 1e-12 * dd * max(vv, 1e-12), denom, np.inf)
+    s = np.clip((dv * da - dd * va) / safe, 0.0, 1.0)
+    t = np.maximum((da + s * dv) / dd, 0.0)
+    closest = a[None, None, :] + s[..., None] * axis[None, None, :]
+    gap = np.linalg.norm(t[..., None] * rays - closest, axis=2)
+    pixel_size = np.maximum(t * np.sqrt(dd), 1e-6) / focal
+    coverage = np.clip((radius - gap) / pixel_size + 0.5, 0.0, 1.0)
+    return coverage, t - radius
+
+
+def renderers_for(config: CameraSetConfig) -> tuple[CameraRenderer, ...]:
+    """One renderer per camera of ``config``, in order."""
+    return tuple(
+        CameraRenderer(
+            Camera(camera),
+            marker_radius_m=config.marker_radius_m,
+            marker_intensity=config.marker_intensity,
+            occluder_intensity=config.occluder_intensity,
+        )
+        for camera in config.cameras
+    )
+
+
+def to_raw_image(frame: RenderedFrame, stamp_ns: int | None = None) -> RawImage:
+    """Foxglove ``RawImage`` (mono8, step = width) of a frame, stamped ``stamp_ns`` (default: mid-exposure).
+
+    Raises CameraError for a dropped frame, which has no image to publish.
+    """
+    if frame.dropped or frame.image is None:
+        raise CameraError(
+            f"frame {frame.frame_index} of camera {frame.camera_id!r} was dropped; nothing to publish"
+        )
+    height, width = frame.image.shape
+    msg = RawImage(
+        frame_id=camera_frame(frame.camera_id),
+        width=width,
+        height=height,
+        encoding="mono8",
+        step=width,
+        data=np.ascontiguousarray(frame.image).tobytes(),
+    )
+    msg.timestamp.FromNanoseconds(int(frame.stamp_ns if stamp_ns is None else stamp_ns))
+    return msg
