@@ -145,7 +145,8 @@ class NodeRuntime:
         if self._heartbeat_thread is not None:
             self._heartbeat_thread.join(timeout=2.0)
         for item in reversed(self._closables):
-            item.close()
+            close = getattr(item, "close", None) or item.undeclare
+            close()
         self._closables.clear()
         if self._token is not None:
             self._token.undeclare()
@@ -208,7 +209,7 @@ class NodeRuntime:
         self._counter_sources.append(source)
 
     def close_later(self, item: Any) -> Any:
-        """Close ``item`` (anything with ``close()``) when the runtime exits."""
+        """Close ``item`` (anything with ``close()`` or Zenoh's ``undeclare()``) at exit."""
         self._closables.append(item)
         return item
 

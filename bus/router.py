@@ -19,7 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help=f"endpoint to listen on (default {router_endpoint()})",
     )
-    parser.add_argument("--zenoh-config", metavar="FILE", help="Zenoh JSON5 config layered over the defaults")
+    parser.add_argument(
+        "--zenoh-config", metavar="FILE", help="Zenoh JSON5 config layered over the defaults"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -42,7 +42,8 @@ def stale_files() -> list[str]:
         return [
             p.name
             for p in fresh
-            if not (SCHEMA_DIR / p.name).exists() or (SCHEMA_DIR / p.name).read_bytes() != p.read_bytes()
+            if not (SCHEMA_DIR / p.name).exists()
+            or (SCHEMA_DIR / p.name).read_bytes() != p.read_bytes()
         ]
 
 
