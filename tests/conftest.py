@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -28,10 +29,8 @@ def kill_group(proc: subprocess.Popen, timeout: float = 5.0) -> None:
         deadline = time.monotonic() + timeout
         while proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
-    try:
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
     proc.wait(timeout=timeout)
 
 

@@ -1,0 +1,100 @@
+"""Node runtime in real processes: liveliness, heartbeat, bounded exit on signals."""
+
+from __future__ import annotations
+
+import itertools
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from birdie.bus import keys
+from birdie.bus.pubsub import Subscriber
+from birdie.bus.schemas.birdie_pb2 import Heartbeat
+from birdie.bus.session import RouterHost, SessionOptions, open_session
+from tests.conftest import free_tcp_port, kill_group
+
+FIXTURE = Path(__file__).with_name("node_fixture.py")
+
+
+def _start(name: str, endpoint: str, mode: str = "normal") -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, str(FIXTURE), name, endpoint, mode],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _alive(session, name: str) -> bool:
+    replies = session.liveliness().get(keys.node_liveliness(name), timeout=1.0)
+    return any(r.ok is not None for r in replies)
+
+
+@pytest.mark.integration
+def test_token_heartbeat_and_clean_sigint() -> None:
+    """A node declares its token and heartbeats; SIGINT ends it with code 0 and the token goes."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+        beats = Subscriber(session, keys.node_heartbeat("fixture"), Heartbeat, queue_size=100)
+        proc = _start("fixture", endpoint)
+        try:
+            deadline = time.monotonic() + 10
+            while not _alive(session, "fixture") and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert _alive(session, "fixture")
+            beat = beats.recv(timeout=3.0)
+            assert (
+                beat is not None and beat.message.node == "fixture" and beat.message.state == "run"
+            )
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(timeout=5) == 0
+            time.sleep(0.5)
+            assert not _alive(session, "fixture")
+        finally:
+            kill_group(proc)
+
+
+@pytest.mark.integration
+def test_hanging_shutdown_is_forced_within_bound() -> None:
+    """A node whose shutdown hangs still exits (code 124) within its shutdown timeout."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint):
+        proc = _start("hanger", endpoint, "hang")
+        try:
+            assert proc.stdout.readline().strip() == "configured"
+            time.sleep(0.5)
+            start = time.monotonic()
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(timeout=5) == 124
+            assert time.monotonic() - start < 2.5
+        finally:
+            kill_group(proc)
+
+
+@pytest.mark.integration
+def test_gil_bound_node_keeps_token_but_heartbeat_stops() -> None:
+    """Holding the GIL stops the heartbeat, while the liveliness token (Zenoh's threads) stays."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+        stamps: list[int] = []
+        Subscriber(
+            session,
+            keys.node_heartbeat("spinner"),
+            Heartbeat,
+            lambda r: stamps.append(time.monotonic_ns()),
+        )
+        proc = _start("spinner", endpoint, "gil")
+        try:
+            assert proc.stdout.readline().strip() == "configured"
+            time.sleep(1.5)
+            assert _alive(session, "spinner")
+            time.sleep(2.5)
+            gaps = [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
+            assert gaps and max(gaps) > 1.5
+        finally:
+            kill_group(proc)

@@ -1,0 +1,136 @@
+"""Typed pub/sub over real Zenoh sessions: encoding, attachment, counters, bad payloads."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from birdie.bus import codec
+from birdie.bus.joint_states import from_joint_states, to_joint_states
+from birdie.bus.pubsub import Publisher, Subscriber
+from birdie.bus.schemas.birdie_pb2 import Clock
+from birdie.bus.session import RouterHost, SessionOptions, open_session
+
+KEY = "birdie/test/joint_states"
+
+
+@pytest.fixture(scope="module")
+def sessions() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
+    from tests.conftest import free_tcp_port
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint):
+        a = open_session(SessionOptions(connect=(endpoint,)))
+        b = open_session(SessionOptions(connect=(endpoint,)))
+        try:
+            yield a, b
+        finally:
+            a.close()
+            b.close()
+
+
+def _wait(predicate, timeout: float = 3.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.01)
+    return predicate()
+
+
+def test_typed_round_trip_with_stamp_and_seq(sessions) -> None:
+    """Messages arrive decoded, with the publisher's stamp and consecutive sequence numbers."""
+    a, b = sessions
+    sub = Subscriber(b, KEY, JointStates, queue_size=100)
+    pub = Publisher(a, KEY, JointStates)
+    time.sleep(0.3)
+    for i in range(5):
+        pub.put(to_joint_states(1000 + i, [0.1 * i] * 7, [0.0] * 7), stamp_ns=1000 + i)
+    assert _wait(lambda: sub.total("received") == 5)
+    got = sub.drain()
+    assert [r.seq for r in got] == [0, 1, 2, 3, 4]
+    assert [r.stamp_ns for r in got] == [1000, 1001, 1002, 1003, 1004]
+    assert from_joint_states(got[3].message).position[0] == pytest.approx(0.3)
+    assert sub.counters()[KEY].seq_gaps == 0
+    sub.close()
+    pub.close()
+
+
+def test_wrong_type_and_malformed_are_counted_and_dropped(sessions, caplog) -> None:
+    """A wrong type or unparsable bytes are counted per reason, logged once, and dropped."""
+    a, b = sessions
+    got = []
+    sub = Subscriber(b, KEY, JointStates, got.append)
+    time.sleep(0.3)
+    for _ in range(3):
+        a.put(
+            KEY,
+            Clock(tick=1).SerializeToString(),
+            encoding=zenoh.Encoding(codec.encoding_for(Clock)),
+        )
+        a.put(KEY, b"\xff\xff\xff\xff", encoding=zenoh.Encoding(codec.encoding_for(JointStates)))
+    a.put(
+        KEY,
+        to_joint_states(1, [0] * 7, [0] * 7).SerializeToString(),
+        encoding=zenoh.Encoding(codec.encoding_for(JointStates)),
+    )
+    assert _wait(lambda: sub.total("received") == 7)
+    counters = sub.counters()[KEY]
+    assert (counters.wrong_type, counters.malformed, counters.delivered) == (3, 3, 1)
+    assert counters.no_attachment == 1
+    assert len(got) == 1
+    assert sum("dropping message" in r.message for r in caplog.records) == 2
+    sub.close()
+
+
+def test_queue_drops_oldest_and_counts(sessions) -> None:
+    """A full queue drops the oldest sample and counts the drop; the newest survive."""
+    a, b = sessions
+    sub = Subscriber(b, KEY, JointStates, queue_size=3)
+    pub = Publisher(a, KEY, JointStates)
+    time.sleep(0.3)
+    for i in range(10):
+        pub.put(to_joint_states(i, [0] * 7, [0] * 7), stamp_ns=i)
+    assert _wait(lambda: sub.total("received") == 10)
+    assert sub.total("queue_drops") == 7
+    assert [r.stamp_ns for r in sub.drain()] == [7, 8, 9]
+    assert sub.recv(timeout=0.05) is None
+    sub.close()
+    pub.close()
+
+
+def test_sequence_gaps_are_counted() -> None:
+    """Missing sequence numbers on a key add up in seq_gaps; a restart is a regression."""
+    from birdie.bus.pubsub import KeyCounters
+
+    counters = KeyCounters()
+    for seq in (0, 1, 4, 5, 9, 0):
+        counters.note_seq(seq)
+    assert counters.seq_gaps == 5
+    assert counters.seq_regressions == 1
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(payload=st.binary(max_size=256))
+def test_random_bytes_never_break_a_subscriber(sessions, payload: bytes) -> None:
+    """Random bytes on a typed key are either decoded or counted malformed: nothing raises or vanishes."""
+    a, b = sessions
+    key = "birdie/test/fuzz"
+    sub = Subscriber(b, key, JointStates, queue_size=8)
+    try:
+        time.sleep(0.05)
+        a.put(key, payload, encoding=zenoh.Encoding(codec.encoding_for(JointStates)))
+        assert _wait(lambda: sub.total("received") == 1, timeout=2.0)
+        sub.drain()
+        c = sub.counters()[key]
+        assert c.delivered + c.malformed == 1
+    finally:
+        sub.close()
