@@ -1,0 +1,225 @@
+"""Camera model, published calibration and camera configuration validation."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+
+from birdie import BirdieError
+from birdie.simrig.camera_config import (
+    CameraConfig,
+    CameraConfigError,
+    CameraSetConfig,
+    DistractorConfig,
+    WatchVolume,
+    default_camera_set,
+)
+from birdie.simrig.cameras import Camera
+
+
+def _quaternion_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """Rotation matrix of a unit quaternion, written out (independent of scipy)."""
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _tracker_view(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """K, D, rvec, tvec rebuilt from the serialized messages, as a tracker would."""
+    calibration = CameraCalibration.FromString(camera.calibration_message(123).SerializeToString())
+    transform = FrameTransform.FromString(camera.frame_transform_message(123).SerializeToString())
+    K = np.array(calibration.K).reshape(3, 3)
+    D = np.array(calibration.D)
+    q = transform.rotation
+    rotation_world_camera = _quaternion_matrix(q.x, q.y, q.z, q.w)
+    t = np.array([transform.translation.x, transform.translation.y, transform.translation.z])
+    R_cw = rotation_world_camera.T
+    return K, D, cv2.Rodrigues(R_cw)[0], -R_cw @ t
+
+
+@pytest.mark.parametrize(("count", "width", "height"), [(2, 640, 480), (3, 1280, 1024)])
+def test_projection_matches_cv2_of_published_calibration(
+    count: int, width: int, height: int
+) -> None:
+    """Camera.project equals cv2.projectPoints with K, D, rvec, tvec rebuilt from the protobufs."""
+    rng = np.random.default_rng(3)
+    config = default_camera_set(count=count, width=width, height=height)
+    points = rng.uniform([0.7, -1.5, 0.5], [8.0, 1.5, 4.0], size=(500, 3))
+    for camera_config in config.cameras:
+        camera = Camera(camera_config)
+        K, D, rvec, tvec = _tracker_view(camera)
+        expected = cv2.projectPoints(points, rvec, tvec, K, D)[0].reshape(-1, 2)
+        np.testing.assert_allclose(camera.project(points).pixels, expected, atol=1e-6)
+
+
+def test_projection_matches_closed_form_plumb_bob() -> None:
+    """Projection equals a hand-written pinhole + plumb_bob model of the same K, D and pose."""
+    camera = Camera(default_camera_set().cameras[1])
+    rng = np.random.default_rng(4)
+    points = rng.uniform([0.7, -1.5, 0.5], [8.0, 1.5, 4.0], size=(200, 3))
+    local = (points - camera.position_world) @ camera.rotation_world_camera
+    x, y = local[:, 0] / local[:, 2], local[:, 1] / local[:, 2]
+    k1, k2, p1, p2, k3 = camera.D
+    r2 = x * x + y * y
+    radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    expected = np.column_stack(
+        [camera.K[0, 0] * xd + camera.K[0, 2], camera.K[1, 1] * yd + camera.K[1, 2]]
+    )
+    np.testing.assert_allclose(camera.project(points).pixels, expected, atol=1e-6)
+
+
+def test_look_at_point_projects_to_principal_point_with_world_up_up() -> None:
+    """The look-at point lands on (cx, cy); a point above it appears higher (smaller v)."""
+    config = default_camera_set().cameras[0]
+    camera = Camera(config)
+    target = np.array(config.look_at)
+    seen = camera.project(np.array([target, target + np.array([0.0, 0.0, 0.5])]))
+    np.testing.assert_allclose(seen.pixels[0], [config.cx, config.cy], atol=1e-9)
+    assert seen.pixels[1, 1] < seen.pixels[0, 1] - 10
+
+
+def test_calibration_message_fields() -> None:
+    """CameraCalibration is plumb_bob with D (5), K, R = I, P = [K|0], size, frame and stamp."""
+    camera = Camera(default_camera_set(width=1280, height=1024).cameras[0])
+    msg = camera.calibration_message(1_500_000_123)
+    assert msg.distortion_model == "plumb_bob"
+    assert msg.frame_id == "camera_0"
+    assert (msg.width, msg.height) == (1280, 1024)
+    assert len(msg.D) == 5
+    np.testing.assert_allclose(np.array(msg.R).reshape(3, 3), np.eye(3))
+    np.testing.assert_allclose(
+        np.array(msg.P).reshape(3, 4), np.hstack([camera.K, np.zeros((3, 1))])
+    )
+    assert msg.timestamp.ToNanoseconds() == 1_500_000_123
+
+
+def test_frame_transform_is_camera_pose_in_world() -> None:
+    """FrameTransform world -> camera_{id} maps camera-frame points to their world positions."""
+    camera = Camera(default_camera_set().cameras[1])
+    msg = camera.frame_transform_message(7)
+    assert (msg.parent_frame_id, msg.child_frame_id) == ("world", "camera_1")
+    q, t = msg.rotation, msg.translation
+    rotation = _quaternion_matrix(q.x, q.y, q.z, q.w)
+    points = np.random.default_rng(5).uniform(-5, 5, size=(50, 3))
+    in_camera = camera.world_to_camera(points)
+    np.testing.assert_allclose(in_camera @ rotation.T + [t.x, t.y, t.z], points, atol=1e-9)
+    np.testing.assert_allclose([t.x, t.y, t.z], camera.config.position)
+
+
+@pytest.mark.parametrize("count", [2, 3, 5])
+def test_default_cameras_triangulate_the_hitting_volume_well(count: int) -> None:
+    """The outermost default cameras meet at 60-100 deg between the hitting plane and the net."""
+    config = default_camera_set(count=count)
+    first, last = Camera(config.cameras[0]), Camera(config.cameras[-1])
+    for point in ([0.7, 0.0, 1.5], [1.8, 0.3, 1.8], [3.0, 0.0, 1.8]):
+        assert 60.0 <= first.ray_angle_deg(last, np.array(point)) <= 100.0
+    assert [c.camera_id for c in config.cameras] == [str(i) for i in range(count)]
+
+
+def test_default_cameras_see_the_approach() -> None:
+    """Every default camera sees the far approach (x = 8 m, z in [1, 4] m) and the hitting area."""
+    config = default_camera_set(count=3)
+    points = np.array([[x, y, z] for x in (0.7, 3.0, 8.0) for y in (-1.5, 1.5) for z in (1.0, 4.0)])
+    for camera_config in config.cameras:
+        assert Camera(camera_config).project(points).in_image.all()
+
+
+def test_mid_exposure_stamps() -> None:
+    """Frame k is stamped at k / rate + phase + exposure / 2."""
+    base = default_camera_set().cameras[0]
+    camera = Camera(replace(base, rate_hz=200.0, exposure_s=0.002, phase_s=0.001))
+    assert camera.mid_exposure_ns(0) == 2_000_000
+    assert camera.mid_exposure_ns(10) == 52_000_000
+
+
+_DEFAULT = default_camera_set().cameras[0]
+
+
+def _camera(**overrides: object) -> CameraConfig:
+    return replace(_DEFAULT, **overrides)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [
+        ({"rate_hz": -200.0}, "rate_hz"),
+        ({"rate_hz": float("nan")}, "rate_hz"),
+        ({"fx": 0.0}, "fx"),
+        ({"fy": -5.0}, "fy"),
+        ({"cx": 700.0}, "cx"),
+        ({"exposure_s": 0.006}, "exposure_s"),
+        ({"phase_s": -0.001}, "phase_s"),
+        ({"noise_sigma": -1.0}, "noise_sigma"),
+        ({"drop_probability": 1.0}, "drop_probability"),
+        ({"width": 0}, "width"),
+        ({"camera_id": "a/b"}, "camera_id"),
+        ({"position": (0.0, float("inf"), 3.0)}, "position"),
+        ({"look_at": _DEFAULT.position}, "look_at"),
+        ({"up": tuple(np.subtract(_DEFAULT.look_at, _DEFAULT.position))}, "up"),
+        ({"distortion": (0.5, -1.0, 0.0, 0.0, 0.0)}, "distortion"),
+        ({"distortion": (-0.9, 0.0, 0.0, 0.0, 0.0)}, "distortion"),
+        ({"background_seed": -1}, "background_seed"),
+    ],
+)
+def test_invalid_camera_config_names_the_field(overrides: dict, field: str) -> None:
+    """An out-of-range camera field is rejected at construction with its name in the message."""
+    with pytest.raises(CameraConfigError, match=f"`{field}`"):
+        _camera(**overrides)
+
+
+def test_invalid_distractor_names_the_field() -> None:
+    """A distractor with a non-positive radius is rejected, naming distractor.radius_px."""
+    with pytest.raises(CameraConfigError, match=r"distractor\.radius_px"):
+        DistractorConfig(centre_px=(10.0, 10.0), radius_px=0.0)
+
+
+def test_camera_that_does_not_see_the_court_is_rejected() -> None:
+    """A camera turned away from the watch volume fails CameraSetConfig, naming cameras[1]."""
+    good = default_camera_set()
+    away = replace(good.cameras[1], look_at=(-10.0, -4.0, 3.8))
+    with pytest.raises(CameraConfigError, match=r"`cameras\[1\]`.*does not see the watch volume"):
+        CameraSetConfig(cameras=(good.cameras[0], away))
+    narrow = replace(good.cameras[0], fx=3000.0, fy=3000.0)
+    with pytest.raises(CameraConfigError, match=r"`cameras\[0\]`"):
+        CameraSetConfig(cameras=(narrow, good.cameras[1]))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"marker_radius_m": 0.0}, "marker_radius_m"),
+        ({"marker_intensity": 300.0}, "marker_intensity"),
+        ({"occluder_intensity": -1.0}, "occluder_intensity"),
+    ],
+)
+def test_invalid_camera_set_fields(kwargs: dict, field: str) -> None:
+    """Out-of-range camera-set fields are rejected, naming the field."""
+    with pytest.raises(CameraConfigError, match=f"`{field}`"):
+        CameraSetConfig(cameras=default_camera_set().cameras, **kwargs)
+
+
+def test_camera_set_needs_two_distinct_cameras() -> None:
+    """One camera, or two with the same id, is not a valid camera set."""
+    cameras = default_camera_set().cameras
+    with pytest.raises(CameraConfigError, match="at least 2"):
+        CameraSetConfig(cameras=cameras[:1])
+    with pytest.raises(CameraConfigError, match="distinct camera_id"):
+        CameraSetConfig(cameras=(cameras[0], replace(cameras[1], camera_id="0")))
+    with pytest.raises(CameraConfigError, match=r"watch_volume\.minimum"):
+        WatchVolume(minimum=(3.0, 0.0, 0.0), maximum=(1.0, 1.0, 1.0))
+
+
+def test_config_errors_are_birdie_errors() -> None:
+    """Camera configuration errors derive from the project's root exception."""
+    assert issubclass(CameraConfigError, BirdieError)

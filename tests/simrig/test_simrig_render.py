@@ -1,0 +1,282 @@
+"""Marker rendering: centroid accuracy, apparent size, blur, occlusion, noise, drops, determinism."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from birdie.simrig.camera_config import (
+    CameraError,
+    CameraSetConfig,
+    DistractorConfig,
+    default_camera_set,
+)
+from birdie.simrig.cameras import Camera
+from birdie.simrig.render import CameraRenderer, RenderedFrame, renderers_for, to_raw_image
+
+VOLUME_LOW = np.array([0.7, -1.5, 0.6])
+VOLUME_HIGH = np.array([7.0, 1.5, 3.8])
+
+
+def _camera_set(
+    *, width: int = 640, height: int = 480, **camera_overrides: object
+) -> CameraSetConfig:
+    config = default_camera_set(width=width, height=height)
+    return replace(config, cameras=tuple(replace(c, **camera_overrides) for c in config.cameras))
+
+
+def _blob_centroid(renderer: CameraRenderer, frame: RenderedFrame, reach: int = 0) -> np.ndarray:
+    """Intensity centroid (u, v) [px] of what was drawn over the background.
+
+    reach: if > 0, only a window of this half-size around the true centre is examined
+    (at zero noise everything else is background; this only saves time).
+    """
+    u0 = v0 = 0
+    window = (slice(None), slice(None))
+    if reach > 0:
+        u, v = np.round(frame.marker.centre_px).astype(int)
+        u0, v0 = max(0, u - reach), max(0, v - reach)
+        window = (slice(v0, v + reach + 1), slice(u0, u + reach + 1))
+    added = np.maximum(frame.image[window].astype(float) - renderer.background[window], 0.0)
+    rows, cols = np.nonzero(added)
+    weights = added[rows, cols]
+    return np.array([cols @ weights, rows @ weights]) / weights.sum() + [u0, v0]
+
+
+@pytest.mark.parametrize(("width", "height"), [(640, 480), (1280, 1024)])
+@pytest.mark.parametrize("moving", [False, True])
+def test_blob_centroid_matches_projection(width: int, height: int, moving: bool) -> None:
+    """At zero noise the blob's centroid is within 0.3 px of the projected centre (random sub-pixel positions)."""
+    renderers = renderers_for(
+        _camera_set(width=width, height=height, noise_sigma=0.0, exposure_s=0.002)
+    )
+    rng = np.random.default_rng(11)
+    errors = []
+    for index in range(150):
+        position = rng.uniform(VOLUME_LOW, VOLUME_HIGH)
+        velocity = rng.normal(0.0, 15.0, 3) if moving else np.zeros(3)
+        for renderer in renderers:
+            frame = renderer.render(index, position, velocity, [], rng)
+            if frame.marker.in_image:
+                errors.append(
+                    np.linalg.norm(_blob_centroid(renderer, frame, 30) - frame.marker.centre_px)
+                )
+    assert len(errors) > 250
+    assert max(errors) < 0.3
+    fractional = np.array(
+        [
+            renderers[0].render(0, p, np.zeros(3), [], rng).marker.centre_px % 1.0
+            for p in rng.uniform(VOLUME_LOW, VOLUME_HIGH, (50, 3))
+        ]
+    )
+    assert fractional.std() > 0.2
+
+
+def test_marker_is_drawn_at_apparent_size() -> None:
+    """The blob's area above half intensity is pi r^2 with r = f R / depth (within 15 %)."""
+    config = _camera_set(noise_sigma=0.0)
+    renderer = renderers_for(config)[0]
+    camera = renderer.camera
+    direction = np.array(config.cameras[0].look_at) - camera.position_world
+    direction /= np.linalg.norm(direction)
+    for distance in (3.0, 5.0, 8.0):
+        position = camera.position_world + distance * direction
+        frame = renderer.render(0, position, np.zeros(3), [], np.random.default_rng(0))
+        expected_radius = camera.K[0, 0] * config.marker_radius_m / distance
+        assert frame.marker.radius_px == pytest.approx(expected_radius, rel=0.05)
+        added = frame.image.astype(float) - renderer.background
+        half = 0.5 * (config.marker_intensity - renderer.background.astype(float))
+        area = np.count_nonzero(added >= half)
+        assert area == pytest.approx(np.pi * expected_radius**2, rel=0.15)
+
+
+def test_motion_blur_smears_along_image_motion() -> None:
+    """A moving marker is elongated along its projected motion by the exposure's displacement."""
+    config = _camera_set(noise_sigma=0.0, exposure_s=0.004)
+    renderer = renderers_for(config)[0]
+    camera = renderer.camera
+    position = np.array([2.5, 0.0, 1.8])
+    velocity = 40.0 * camera.rotation_world_camera[:, 0] + np.array([-8.0, 0.0, -4.0])
+    frame = renderer.render(0, position, velocity, [], np.random.default_rng(0))
+    ends = camera.project(
+        np.array([position - 0.002 * velocity, position + 0.002 * velocity])
+    ).pixels
+    streak = ends[1] - ends[0]
+    assert np.linalg.norm(streak) > 10.0
+    added = np.maximum(frame.image.astype(float) - renderer.background, 0.0)
+    rows, cols = np.nonzero(added)
+    w = added[rows, cols] / added[rows, cols].sum()
+    pts = np.column_stack([cols, rows]).astype(float)
+    centred = pts - w @ pts
+    cov = (centred * w[:, None]).T @ centred
+    values, vectors = np.linalg.eigh(cov)
+    major = vectors[:, 1]
+    assert abs(major @ streak / np.linalg.norm(streak)) > 0.99
+    length_from_variance = np.sqrt(12.0 * (values[1] - values[0]))
+    assert length_from_variance == pytest.approx(np.linalg.norm(streak), rel=0.1)
+
+
+def _occluder_between(
+    camera: Camera, position: np.ndarray, fraction: float, radius: float
+) -> tuple:
+    """A horizontal capsule across the camera-to-shuttle ray at ``fraction`` of the way."""
+    centre = camera.position_world + fraction * (position - camera.position_world)
+    across = np.cross(position - camera.position_world, [0.0, 0.0, 1.0])
+    across /= np.linalg.norm(across)
+    return (centre - 0.3 * across, centre + 0.3 * across, radius)
+
+
+def test_occluder_in_front_hides_marker_and_behind_does_not() -> None:
+    """A capsule between camera and shuttle hides the marker; the same capsule behind it does not."""
+    config = _camera_set(noise_sigma=0.0)
+    rng = np.random.default_rng(2)
+    position = np.array([1.8, 0.2, 1.6])
+    for renderer in renderers_for(config):
+        camera = renderer.camera
+        clear = renderer.render(0, position, np.zeros(3), [], rng)
+        in_front = renderer.render(
+            0, position, np.zeros(3), [_occluder_between(camera, position, 0.85, 0.06)], rng
+        )
+        behind = renderer.render(
+            0, position, np.zeros(3), [_occluder_between(camera, position, 1.2, 0.06)], rng
+        )
+        u, v = np.round(clear.marker.centre_px).astype(int)
+        window = (slice(v - 3, v + 4), slice(u - 3, u + 4))
+        assert clear.image[window].max() >= 240
+        assert in_front.image[window].max() <= config.occluder_intensity + 1
+        assert in_front.marker.visible_fraction == 0.0
+        assert behind.image[window].max() >= 240
+        assert behind.marker.visible_fraction == 1.0
+
+
+def test_partial_occlusion_hides_part_of_marker() -> None:
+    """A thin capsule grazing the marker's edge hides a fraction strictly between 0 and 1."""
+    config = _camera_set(noise_sigma=0.0)
+    renderer = renderers_for(config)[0]
+    camera = renderer.camera
+    position = np.array([1.8, 0.2, 1.6])
+    p0, p1, _ = _occluder_between(camera, position, 0.8, 0.01)
+    up = 0.8 * config.marker_radius_m * np.array([0.0, 0.0, 1.0])
+    frame = renderer.render(
+        0, position, np.zeros(3), [(p0 + up, p1 + up, 0.01)], np.random.default_rng(0)
+    )
+    assert 0.05 < frame.marker.visible_fraction < 0.95
+
+
+def test_dropped_frames_are_flagged_and_do_not_change_other_frames() -> None:
+    """With drop probability 0.3 about 30 % of frames are flagged dropped (no image); the rest equal a drop-free run."""
+    lossy = renderers_for(_camera_set(drop_probability=0.3))[0]
+    clean = renderers_for(_camera_set(drop_probability=0.0))[0]
+    rng_a, rng_b = np.random.default_rng(9), np.random.default_rng(9)
+    dropped = 0
+    for index in range(400):
+        position = np.array([6.0 - 0.01 * index, 0.1, 2.0])
+        a = lossy.render(index, position, np.array([-2.0, 0.0, 0.0]), [], rng_a)
+        b = clean.render(index, position, np.array([-2.0, 0.0, 0.0]), [], rng_b)
+        assert not b.dropped
+        if a.dropped:
+            dropped += 1
+            assert a.image is None
+            with pytest.raises(CameraError, match="dropped"):
+                to_raw_image(a)
+        else:
+            np.testing.assert_array_equal(a.image, b.image)
+    assert 90 <= dropped <= 150
+
+
+def test_same_seed_same_frames_other_seed_other_noise() -> None:
+    """Two renderers fed the same seed give identical frames; another seed gives different noise."""
+    config = _camera_set(
+        noise_sigma=3.0,
+        distractor=DistractorConfig(centre_px=(100.0, 80.0), amplitude_px=(30.0, 0.0)),
+    )
+    first, second = renderers_for(config)[0], renderers_for(config)[0]
+    rngs = np.random.default_rng(5), np.random.default_rng(5), np.random.default_rng(6)
+    for index in range(20):
+        position = np.array([5.0 - 0.2 * index, 0.0, 2.0])
+        a, b, c = (
+            r.render(index, position, np.array([-20.0, 0.0, 0.0]), [], g)
+            for r, g in zip((first, second, first), rngs, strict=True)
+        )
+        np.testing.assert_array_equal(a.image, b.image)
+        assert not np.array_equal(a.image, c.image)
+
+
+def test_noise_has_configured_sigma() -> None:
+    """Away from the marker, frame minus background has mean ~0 and std ~noise_sigma."""
+    renderer = renderers_for(_camera_set(noise_sigma=4.0))[0]
+    frame = renderer.render(
+        0, np.array([-50.0, 0.0, 1.0]), np.zeros(3), [], np.random.default_rng(1)
+    )
+    residual = frame.image.astype(float) - renderer.background
+    assert abs(residual.mean()) < 0.1
+    assert residual.std() == pytest.approx(4.0, rel=0.05)
+    again = renderer.render(
+        1, np.array([-50.0, 0.0, 1.0]), np.zeros(3), [], np.random.default_rng(2)
+    )
+    assert not np.array_equal(again.image, frame.image)
+
+
+def test_distractor_drawn_where_configured_and_moves() -> None:
+    """A distractor's centroid is at its configured centre; a moving one moves between frames."""
+    static = DistractorConfig(centre_px=(120.3, 200.7), radius_px=3.0, intensity=230.0)
+    renderer = renderers_for(_camera_set(noise_sigma=0.0, distractor=static))[0]
+    frame = renderer.render(
+        0, np.array([-50.0, 0.0, 1.0]), np.zeros(3), [], np.random.default_rng(0)
+    )
+    np.testing.assert_allclose(_blob_centroid(renderer, frame), static.centre_px, atol=0.3)
+    moving = replace(static, amplitude_px=(40.0, 0.0), period_s=0.2)
+    renderer = renderers_for(_camera_set(noise_sigma=0.0, distractor=moving))[0]
+    at_0 = renderer.render(
+        0, np.array([-50.0, 0.0, 1.0]), np.zeros(3), [], np.random.default_rng(0)
+    )
+    at_10 = renderer.render(
+        10, np.array([-50.0, 0.0, 1.0]), np.zeros(3), [], np.random.default_rng(0)
+    )
+    shift = _blob_centroid(renderer, at_10) - _blob_centroid(renderer, at_0)
+    expected = moving.centre_at(at_10.stamp_ns * 1e-9) - moving.centre_at(at_0.stamp_ns * 1e-9)
+    assert abs(expected[0]) > 10.0
+    np.testing.assert_allclose(shift, expected, atol=0.3)
+
+
+def test_marker_outside_or_behind_is_not_drawn() -> None:
+    """A shuttle behind the camera or outside its view leaves the background untouched."""
+    renderer = renderers_for(_camera_set(noise_sigma=0.0))[0]
+    behind = renderer.camera.position_world - np.array([3.0, 0.0, 0.0])
+    for position in (behind, np.array([3.0, 40.0, 1.0])):
+        frame = renderer.render(0, position, np.zeros(3), [], np.random.default_rng(0))
+        assert not frame.marker.in_image
+        assert frame.marker.visible_fraction == 0.0
+        np.testing.assert_array_equal(frame.image, renderer.background)
+
+
+def test_raw_image_message() -> None:
+    """to_raw_image builds mono8 RawImage, step = width, with the frame's bytes and stamp."""
+    renderer = renderers_for(_camera_set(width=1280, height=1024))[1]
+    frame = renderer.render(3, np.array([2.0, 0.0, 1.5]), np.zeros(3), [], np.random.default_rng(0))
+    msg = to_raw_image(frame)
+    assert (msg.encoding, msg.width, msg.height, msg.step, msg.frame_id) == (
+        "mono8",
+        1280,
+        1024,
+        1280,
+        "camera_1",
+    )
+    assert msg.timestamp.ToNanoseconds() == frame.stamp_ns == renderer.camera.mid_exposure_ns(3)
+    image = np.frombuffer(msg.data, np.uint8).reshape(1024, 1280)
+    np.testing.assert_array_equal(image, frame.image)
+    assert to_raw_image(frame, 42).timestamp.ToNanoseconds() == 42
+
+
+def test_bad_render_input_is_rejected() -> None:
+    """A non-finite shuttle state or a degenerate occluder raises CameraError."""
+    renderer = renderers_for(_camera_set())[0]
+    rng = np.random.default_rng(0)
+    with pytest.raises(CameraError, match="finite"):
+        renderer.render(0, np.array([np.nan, 0.0, 1.0]), np.zeros(3), [], rng)
+    with pytest.raises(CameraError, match="occluder"):
+        renderer.render(
+            0, np.array([2.0, 0.0, 1.5]), np.zeros(3), [(np.zeros(3), np.ones(3), -0.1)], rng
+        )
