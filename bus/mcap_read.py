@@ -7,6 +7,7 @@ result says it was truncated; a file that is not MCAP at all is a clear error.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,8 @@ from mcap.stream_reader import StreamReader
 from birdie.bus.errors import ReplayError
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: What the mcap readers raise where a file stops mid-record.
+TRUNCATION_ERRORS = (McapError, EOFError, ValueError, struct.error)
 
 
 @dataclass
@@ -50,7 +53,7 @@ def has_summary(path: Path) -> bool:
     try:
         with path.open("rb") as handle:
             return make_reader(handle).get_summary() is not None
-    except (McapError, EOFError, ValueError, OSError):
+    except (*TRUNCATION_ERRORS, OSError):
         return False
 
 
@@ -80,7 +83,7 @@ def iter_messages(
         reader = NonSeekingReader(handle)
         try:
             yield from reader.iter_messages(log_time_order=False)
-        except (McapError, EOFError, ValueError) as exc:
+        except TRUNCATION_ERRORS as exc:
             info.error = f"{type(exc).__name__}: {exc}"
     info.metadata.update(_metadata_of_truncated(file))
 
@@ -92,6 +95,6 @@ def _metadata_of_truncated(file: Path) -> dict[str, dict[str, str]]:
             for record in StreamReader(handle).records:
                 if isinstance(record, Metadata):
                     found[record.name] = dict(record.metadata)
-        except (McapError, EOFError, ValueError):
-            pass
+        except TRUNCATION_ERRORS:
+            pass  # the end of a truncated file: what came before it is kept
     return found
