@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -280,3 +281,31 @@ def test_bad_render_input_is_rejected() -> None:
         renderer.render(
             0, np.array([2.0, 0.0, 1.5]), np.zeros(3), [(np.zeros(3), np.ones(3), -0.1)], rng
         )
+
+
+def test_views_command_writes_strip_showing_the_serves(tmp_path) -> None:
+    """`birdie simrig-views` writes a PNG with one row per camera whose trail panel holds marker-bright pixels."""
+    from birdie.launch.cli import main
+
+    output = tmp_path / "views.png"
+    assert (
+        main(
+            [
+                "simrig-views",
+                "--output",
+                str(output),
+                "--serves",
+                "1",
+                "--snapshots",
+                "2",
+                "--cameras",
+                "3",
+            ]
+        )
+        == 0
+    )
+    strip = cv2.imread(str(output), cv2.IMREAD_GRAYSCALE)
+    assert strip.shape == (3 * 240, 3 * 320)
+    for row in range(3):
+        trail = strip[row * 240 + 20 : (row + 1) * 240, :320]
+        assert np.count_nonzero(trail >= 230) > 50

@@ -1,0 +1,177 @@
+"""``birdie simrig-views``: a PNG strip (and an MP4) of what the rig cameras see of a few serves.
+
+The strip has one row per camera: a trail panel (the brightest value of every frame of
+every serve, so each serve's flight shows as a streak), then snapshots of the first
+serve at evenly spaced instants. The MP4 shows all cameras side by side, frame by frame,
+slowed down to ``--fps``.
+
+The shuttle paths here are drag-free ballistic flights from the far court to the hitting
+plane (no arm in the picture): this command shows the cameras, their framing, blur,
+noise and distractor, not the rig's physics.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from birdie.bus.frames import DEFAULT_X_HIT
+from birdie.simrig.camera_config import CameraError, DistractorConfig, default_camera_set
+from birdie.simrig.render import CameraRenderer, renderers_for
+
+_GRAVITY = np.array([0.0, 0.0, -9.81])
+_PANEL_WIDTH = 320
+
+
+def ballistic_serves(
+    count: int, rng: np.random.Generator
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """``count`` drag-free serves: (start (3,) [m], velocity (3,) [m/s], flight time [s]) each.
+
+    Each starts near (8, 0, 2.5) m and reaches the hitting plane x = DEFAULT_X_HIT inside
+    |y| <= 0.5 m, z in [1.2, 2.2] m after 0.8-1.2 s.
+    """
+    serves = []
+    for _ in range(count):
+        start = np.array([8.0, rng.uniform(-0.8, 0.8), rng.uniform(2.2, 2.8)])
+        target = np.array([DEFAULT_X_HIT, rng.uniform(-0.5, 0.5), rng.uniform(1.2, 2.2)])
+        flight = rng.uniform(0.8, 1.2)
+        velocity = (target - start - 0.5 * _GRAVITY * flight**2) / flight
+        serves.append((start, velocity, flight))
+    return serves
+
+
+def _render_serve(
+    renderers: tuple[CameraRenderer, ...],
+    serve: tuple[np.ndarray, np.ndarray, float],
+    rng: np.random.Generator,
+) -> list[list[np.ndarray]]:
+    """Frames [camera][frame] (dropped frames repeat the last image) of one serve."""
+    start, velocity, flight = serve
+    camera = renderers[0].camera
+    frames_total = int(flight * camera.config.rate_hz)
+    images: list[list[np.ndarray]] = [[] for _ in renderers]
+    for index in range(frames_total):
+        for images_of, renderer in zip(images, renderers, strict=True):
+            t = renderer.camera.mid_exposure_ns(index) * 1e-9
+            position = start + velocity * t + 0.5 * _GRAVITY * t * t
+            frame = renderer.render(index, position, velocity + _GRAVITY * t, [], rng)
+            if frame.image is not None:
+                images_of.append(frame.image)
+            elif images_of:
+                images_of.append(images_of[-1])
+            else:
+                images_of.append(renderer.background.copy())
+    return images
+
+
+def _panel(image: np.ndarray, label: str) -> np.ndarray:
+    scale = _PANEL_WIDTH / image.shape[1]
+    small = cv2.resize(
+        image, (_PANEL_WIDTH, round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA
+    )
+    colour = cv2.cvtColor(small, cv2.COLOR_GRAY2BGR)
+    cv2.putText(
+        colour, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 220, 255), 1, cv2.LINE_AA
+    )
+    return colour
+
+
+def write_strip(
+    path: Path, serves_images: list[list[list[np.ndarray]]], snapshots: int, rate_hz: float
+) -> None:
+    """Write the PNG strip: per camera a trail panel and ``snapshots`` frames of the first serve."""
+    rows = []
+    cameras = len(serves_images[0])
+    for camera_index in range(cameras):
+        all_frames = [image for serve in serves_images for image in serve[camera_index]]
+        trail = np.max(np.stack(all_frames), axis=0)
+        first = serves_images[0][camera_index]
+        picks = np.linspace(0, len(first) - 1, snapshots).round().astype(int)
+        panels = [_panel(trail, f"camera {camera_index}: {len(serves_images)} serves")]
+        panels += [
+            _panel(first[i], f"camera {camera_index}  t = {i / rate_hz:.3f} s") for i in picks
+        ]
+        rows.append(np.hstack(panels))
+    if not cv2.imwrite(str(path), np.vstack(rows)):
+        raise CameraError(f"could not write PNG {str(path)!r}")
+
+
+def write_video(path: Path, serves_images: list[list[list[np.ndarray]]], fps: float) -> bool:
+    """Write an MP4 (mp4v) of all cameras side by side; False if OpenCV cannot encode it here."""
+    first = np.hstack([camera[0] for camera in serves_images[0]])
+    height, width = first.shape
+    writer = cv2.VideoWriter(
+        str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height), False
+    )
+    if not writer.isOpened():
+        return False
+    try:
+        for serve in serves_images:
+            for frames in zip(*serve, strict=True):
+                writer.write(np.hstack(frames))
+    finally:
+        writer.release()
+    return True
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Command-line options of ``birdie simrig-views``."""
+    parser.add_argument("--output", default="simrig-views.png", help="PNG strip path")
+    parser.add_argument(
+        "--video", default=None, help="also write an MP4 here (e.g. simrig-views.mp4)"
+    )
+    parser.add_argument("--serves", type=int, default=3, help="number of serves (default 3)")
+    parser.add_argument("--cameras", type=int, default=2, help="number of cameras (default 2)")
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    parser.add_argument(
+        "--snapshots", type=int, default=4, help="snapshot panels per camera (default 4)"
+    )
+    parser.add_argument(
+        "--fps", type=float, default=30.0, help="MP4 frame rate (200 Hz frames, slowed)"
+    )
+    parser.add_argument(
+        "--distractor", action="store_true", help="add a moving distractor blob to camera 0"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Render the serves and write the PNG strip (and the MP4 if asked)."""
+    if args.serves < 1 or args.snapshots < 1:
+        raise CameraError(
+            f"--serves and --snapshots must be >= 1, got {args.serves}, {args.snapshots}"
+        )
+    if not args.fps > 0:
+        raise CameraError(f"--fps must be > 0, got {args.fps}")
+    distractor = (
+        DistractorConfig(
+            centre_px=(args.width * 0.2, args.height * 0.3), amplitude_px=(args.width * 0.05, 0.0)
+        )
+        if args.distractor
+        else None
+    )
+    config = default_camera_set(
+        count=args.cameras, width=args.width, height=args.height, distractor=distractor
+    )
+    renderers = renderers_for(config)
+    rng = np.random.default_rng(args.seed)
+    serves = ballistic_serves(args.serves, rng)
+    serves_images = [_render_serve(renderers, serve, rng) for serve in serves]
+    output = Path(args.output)
+    write_strip(output, serves_images, args.snapshots, config.cameras[0].rate_hz)
+    print(f"wrote {output} ({len(renderers)} cameras, {len(serves)} drag-free ballistic serves)")
+    if args.video:
+        if write_video(Path(args.video), serves_images, args.fps):
+            print(f"wrote {args.video}")
+        else:
+            print(
+                f"OpenCV cannot encode mp4v here; no video written to {args.video}", file=sys.stderr
+            )
+            return 1
+    return 0
