@@ -1,0 +1,354 @@
+"""Marker detection in one camera's mono8 frames: candidates with sub-pixel centroids.
+
+Method, chosen for speed (``benchmarks/tracker.py`` measures it against a naive
+full-frame threshold + ``cv2.connectedComponentsWithStats``):
+
+1. Foreground = I − B, saturating (``cv2.subtract``), against a static background B: the
+   per-pixel median of the first ``background_frames`` frames, then updated every
+   ``background_update_interval`` frames only where the pixel still looks like background
+   (so neither the marker nor dark occluders are learned into it). The marker is brighter
+   than what it covers, so the signed difference ignores dark occluders (arm, racket) and a
+   textured background costs nothing: one SIMD subtraction, ~10 µs at 640×480 here. With
+   ``background_frames=0`` the detector thresholds plain brightness instead.
+2. Threshold at ``max(threshold, noise_sigmas · σ)`` (σ: pixel noise estimated while
+   learning the background) and count foreground pixels; an empty mask ends the search.
+3. Blobs from ``cv2.findContours`` (external contours): on a sparse mask it costs about a
+   tenth of ``cv2.connectedComponentsWithStats`` on the same frame, so no downsampled
+   pre-search is needed; a search window around the predicted position, when given,
+   shrinks every step to the window.
+4. Per blob, in its bounding box only: size gate on the pixel count, shape gate on a
+   moment-based circularity A²/(2π(μ20 + μ02 + A/6)) (1 for a filled disc, robust for
+   blobs of a few pixels where a contour perimeter is not) and on the axis ratio (motion
+   blur stretches the disc), then the centroid weighted by the estimated coverage
+   (I − B)/(peak − B), which is exact for an anti-aliased or blurred uniform marker over a
+   textured background.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from birdie.drivers.camera.errors import CameraConfigError, FrameFormatError
+
+_KERNEL_3X3 = np.ones((3, 3), dtype=np.uint8)
+#: Variance of a uniform unit pixel about its centre, per axis [px²].
+_PIXEL_VARIANCE = 1.0 / 12.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class DetectorConfig:
+    """Marker detector settings.
+
+    threshold: minimum foreground I − B of a marker pixel [grey levels], in [1, 254].
+    noise_sigmas: the threshold is raised to this many noise σ, >= 0.
+    noise_sigma: pixel noise σ [grey levels] for the centroid uncertainty; None: estimate it
+        from the background frames (2.0 when thresholding plain brightness).
+    min_area_px, max_area_px: accepted blob size [px] (pixels above threshold).
+    min_circularity: moment circularity gate in [0, 1] (1 = disc).
+    max_aspect: axis-ratio gate >= 1 (blur elongates the marker).
+    background_frames: frames whose median is the background; 0 thresholds brightness.
+    background_update_interval: frames between selective background updates; 0 = never.
+    background_update_rate: weight of the new frame in an update, in (0, 1].
+    max_foreground_fraction: above this fraction of the searched area the scene is taken
+        to have changed (light, camera moved): no candidates, and after
+        ``relearn_after_overflow`` such frames in a row the background is learned again.
+    max_candidates: at most this many candidates per frame, best score first.
+    window_fallback: search the full frame when a search window holds no candidate.
+    """
+
+    threshold: int = 40
+    noise_sigmas: float = 6.0
+    noise_sigma: float | None = None
+    min_area_px: int = 3
+    max_area_px: int = 5000
+    min_circularity: float = 0.5
+    max_aspect: float = 4.0
+    background_frames: int = 9
+    background_update_interval: int = 25
+    background_update_rate: float = 0.05
+    max_foreground_fraction: float = 0.02
+    relearn_after_overflow: int = 100
+    max_candidates: int = 8
+    window_fallback: bool = True
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("threshold", 1 <= self.threshold <= 254, "in [1, 254]"),
+            ("noise_sigmas", self.noise_sigmas >= 0, ">= 0"),
+            ("noise_sigma", self.noise_sigma is None or self.noise_sigma > 0, "None or > 0"),
+            ("min_area_px", self.min_area_px >= 1, ">= 1"),
+            ("max_area_px", self.max_area_px >= self.min_area_px, ">= min_area_px"),
+            ("min_circularity", 0 <= self.min_circularity <= 1, "in [0, 1]"),
+            ("max_aspect", self.max_aspect >= 1, ">= 1"),
+            ("background_frames", self.background_frames >= 0, ">= 0"),
+            ("background_update_interval", self.background_update_interval >= 0, ">= 0"),
+            ("background_update_rate", 0 < self.background_update_rate <= 1, "in (0, 1]"),
+            ("max_foreground_fraction", 0 < self.max_foreground_fraction <= 1, "in (0, 1]"),
+            ("relearn_after_overflow", self.relearn_after_overflow >= 1, ">= 1"),
+            ("max_candidates", self.max_candidates >= 1, ">= 1"),
+        ]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise CameraConfigError(
+                    f"DetectorConfig.{name} = {getattr(self, name)!r} must be {allowed}"
+                )
+
+
+class SearchWindow(NamedTuple):
+    """A rectangle to search [px]: centre (u, v) and half sizes."""
+
+    u: float
+    v: float
+    half_width: float
+    half_height: float
+
+
+@dataclass(frozen=True, slots=True)
+class Candidate:
+    """One marker candidate in distorted pixel coordinates.
+
+    u, v: coverage-weighted centroid [px]. area_px: pixels above threshold.
+    circularity: moment circularity (1 = disc). aspect: axis ratio >= 1.
+    contrast: peak I − B [grey levels]. score: confidence in [0, 1].
+    sigma_px: standard deviation of the centroid from pixel noise alone [px].
+    """
+
+    u: float
+    v: float
+    area_px: int
+    circularity: float
+    aspect: float
+    contrast: float
+    score: float
+    sigma_px: float
+
+
+class DetectionResult(NamedTuple):
+    """Candidates of one frame, best first, and how they were searched.
+
+    mode: "learning" (background not yet known), "window", "full", or "overflow" (too much
+    foreground: scene change). foreground_px: pixels above threshold in the searched area.
+    """
+
+    candidates: tuple[Candidate, ...]
+    mode: str
+    foreground_px: int
+
+
+class MarkerDetector:
+    """Finds bright disc markers in the frames of one camera of size ``width`` × ``height``."""
+
+    def __init__(self, *, width: int, height: int, config: DetectorConfig | None = None) -> None:
+        if width <= 0 or height <= 0:
+            raise CameraConfigError(f"detector image size must be > 0, got {width}x{height}")
+        self.width, self.height = width, height
+        self.config = config or DetectorConfig()
+        self._learning: list[np.ndarray] = []
+        self._background: np.ndarray | None = None
+        self._background_f32: np.ndarray | None = None
+        self._noise_sigma = self.config.noise_sigma or 2.0
+        self._threshold = self.config.threshold
+        self._frames_since_update = 0
+        self._overflow_run = 0
+        self.relearned = 0
+
+    @property
+    def background(self) -> np.ndarray | None:
+        """The background image (H, W) uint8, or None while learning or in brightness mode."""
+        return self._background
+
+    @property
+    def noise_sigma(self) -> float:
+        """Pixel noise σ used for thresholds and centroid uncertainty [grey levels]."""
+        return self._noise_sigma
+
+    @property
+    def threshold(self) -> int:
+        """Effective foreground threshold [grey levels]."""
+        return self._threshold
+
+    @property
+    def learning(self) -> bool:
+        """True until the background model is ready."""
+        return self.config.background_frames > 0 and self._background is None
+
+    def reset_background(self) -> None:
+        """Forget the background and learn it again from the next frames."""
+        self._learning.clear()
+        self._background = None
+        self._background_f32 = None
+
+    def detect(self, image: np.ndarray, window: SearchWindow | None = None) -> DetectionResult:
+        """Marker candidates in ``image`` (H, W) uint8, searched in ``window`` if given.
+
+        Raises FrameFormatError if the image does not match the detector's size or dtype.
+        """
+        if image.ndim != 2 or image.dtype != np.uint8 or image.shape != (self.height, self.width):
+            raise FrameFormatError(
+                f"image is {image.shape} {image.dtype}; the detector expects "
+                f"({self.height}, {self.width}) uint8 (mono8)"
+            )
+        if self.learning:
+            self._learn(image)
+            return DetectionResult((), "learning", 0)
+        result = None
+        if window is not None:
+            rect = self._window_rect(window)
+            if rect is not None:
+                result = self._search(image, rect, "window")
+                if not result.candidates and self.config.window_fallback:
+                    result = None
+        if result is None:
+            result = self._search(image, (0, 0, self.width, self.height), "full")
+        self._after_frame(image, result)
+        return result
+
+    def _learn(self, image: np.ndarray) -> None:
+        self._learning.append(image.copy())
+        if len(self._learning) < self.config.background_frames:
+            return
+        stack = np.stack(self._learning)
+        self._learning.clear()
+        median = np.median(stack, axis=0)
+        self._background_f32 = median.astype(np.float32)
+        self._background = np.rint(median).astype(np.uint8)
+        if self.config.noise_sigma is None and len(stack) > 1:
+            residual = stack[:, ::4, ::4].astype(np.float32) - self._background_f32[::4, ::4]
+            mad = float(np.median(np.abs(residual)))
+            # Median of an odd number of frames has zero residual in one frame per pixel.
+            correction = len(stack) / (len(stack) - 1) if len(stack) % 2 else 1.0
+            self._noise_sigma = max(0.5, 1.4826 * mad * correction)
+        noise_threshold = int(np.ceil(self.config.noise_sigmas * self._noise_sigma))
+        self._threshold = int(min(254, max(self.config.threshold, noise_threshold)))
+
+    def _after_frame(self, image: np.ndarray, result: DetectionResult) -> None:
+        if result.mode == "overflow":
+            self._overflow_run += 1
+            if (
+                self._overflow_run >= self.config.relearn_after_overflow
+                and self._background is not None
+            ):
+                self._overflow_run = 0
+                self.relearned += 1
+                self.reset_background()
+            return
+        self._overflow_run = 0
+        interval = self.config.background_update_interval
+        if self._background is None or interval == 0:
+            return
+        self._frames_since_update += 1
+        if self._frames_since_update < interval:
+            return
+        self._frames_since_update = 0
+        difference = cv2.absdiff(image, self._background)
+        _, still = cv2.threshold(difference, self._threshold // 2, 255, cv2.THRESH_BINARY_INV)
+        cv2.accumulateWeighted(
+            image, self._background_f32, self.config.background_update_rate, still
+        )
+        self._background = cv2.convertScaleAbs(self._background_f32)
+
+    def _window_rect(self, window: SearchWindow) -> tuple[int, int, int, int] | None:
+        x0 = max(0, int(np.floor(window.u - window.half_width)))
+        y0 = max(0, int(np.floor(window.v - window.half_height)))
+        x1 = min(self.width, int(np.ceil(window.u + window.half_width)) + 1)
+        y1 = min(self.height, int(np.ceil(window.v + window.half_height)) + 1)
+        if x1 - x0 < 3 or y1 - y0 < 3:
+            return None
+        return x0, y0, x1, y1
+
+    def _search(
+        self, image: np.ndarray, rect: tuple[int, int, int, int], mode: str
+    ) -> DetectionResult:
+        x0, y0, x1, y1 = rect
+        region = image[y0:y1, x0:x1]
+        background = None if self._background is None else self._background[y0:y1, x0:x1]
+        foreground = region if background is None else cv2.subtract(region, background)
+        _, mask = cv2.threshold(foreground, self._threshold - 1, 255, cv2.THRESH_BINARY)
+        count = cv2.countNonZero(mask)
+        if count == 0:
+            return DetectionResult((), mode, 0)
+        if count > self.config.max_foreground_fraction * mask.size:
+            return DetectionResult((), "overflow", count)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        candidates = []
+        for contour in contours:
+            candidate = self._measure(region, background, mask, contour, x0, y0)
+            if candidate is not None:
+                candidates.append(candidate)
+        candidates.sort(key=lambda c: c.score, reverse=True)
+        return DetectionResult(tuple(candidates[: self.config.max_candidates]), mode, count)
+
+    def _measure(
+        self,
+        region: np.ndarray,
+        background: np.ndarray | None,
+        mask: np.ndarray,
+        contour: np.ndarray,
+        x_offset: int,
+        y_offset: int,
+    ) -> Candidate | None:
+        config = self.config
+        bx, by, bw, bh = cv2.boundingRect(contour)
+        if bw * bh < config.min_area_px or min(bw, bh) * min(bw, bh) > 2 * config.max_area_px:
+            return None
+        height, width = mask.shape
+        x0, y0 = max(0, bx - 2), max(0, by - 2)
+        x1, y1 = min(width, bx + bw + 2), min(height, by + bh + 2)
+        support = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
+        cv2.drawContours(support, [contour], -1, 255, thickness=cv2.FILLED, offset=(-x0, -y0))
+        cv2.bitwise_and(support, mask[y0:y1, x0:x1], dst=support)
+        shape = cv2.moments(support, binaryImage=True)
+        area = shape["m00"]
+        if not config.min_area_px <= area <= config.max_area_px:
+            return None
+        mu20 = shape["mu20"] / area + _PIXEL_VARIANCE
+        mu02 = shape["mu02"] / area + _PIXEL_VARIANCE
+        mu11 = shape["mu11"] / area
+        circularity = area / (2 * np.pi * (mu20 + mu02))
+        spread = np.sqrt(((mu20 - mu02) / 2) ** 2 + mu11**2)
+        major, minor = (mu20 + mu02) / 2 + spread, (mu20 + mu02) / 2 - spread
+        aspect = float(np.sqrt(major / max(minor, 1e-9)))
+        if circularity < config.min_circularity or aspect > config.max_aspect:
+            return None
+
+        pixels = region[y0:y1, x0:x1]
+        halo = cv2.dilate(support, _KERNEL_3X3)
+        intensity = pixels.astype(np.float32)
+        if background is None:
+            outside = pixels[halo == 0]
+            level = np.full(pixels.shape, np.median(outside) if outside.size else 0, np.float32)
+        else:
+            level = background[y0:y1, x0:x1].astype(np.float32)
+        peak = np.float32(cv2.minMaxLoc(pixels, support)[1])
+        span = np.maximum(peak - level, np.float32(self._threshold))
+        coverage = np.clip((intensity - level) / span, 0, 1)
+        coverage[halo == 0] = 0
+        weights = cv2.moments(coverage)
+        total = weights["m00"]
+        if total <= 0:
+            return None
+        cu, cv = weights["m10"] / total, weights["m01"] / total
+        # Noise of coverage is σ/span per pixel: var(cu) = Σ (σ/span)² (x − cu)² / total².
+        halo_moments = cv2.moments(halo, binaryImage=True)
+        n_halo = halo_moments["m00"]
+        hu, hv = halo_moments["m10"] / n_halo, halo_moments["m01"] / n_halo
+        spread_u = halo_moments["mu20"] + n_halo * (hu - cu) ** 2
+        spread_v = halo_moments["mu02"] + n_halo * (hv - cv) ** 2
+        mean_span = float(np.mean(span[support > 0]))
+        sigma = self._noise_sigma / mean_span * np.sqrt((spread_u + spread_v) / 2) / total
+        contrast = float(peak - np.mean(level[support > 0]))
+        score = min(1.0, circularity) * min(1.0, contrast / (2.0 * self._threshold))
+        return Candidate(
+            u=float(cu + x0 + x_offset),
+            v=float(cv + y0 + y_offset),
+            area_px=int(area),
+            circularity=float(circularity),
+            aspect=aspect,
+            contrast=contrast,
+            score=float(score),
+            sigma_px=float(sigma),
+        )

@@ -1,0 +1,363 @@
+"""From per-camera marker candidates to one 3D observation with covariance.
+
+* :class:`FrameSynchronizer` groups per-camera results whose mid-exposure stamps lie
+  within a tolerance (cameras deliver in order; a camera that has moved past a group, or
+  a group older than ``max_wait_ns``, closes it incomplete).
+* :func:`triangulate` solves one choice of pixels: linear DLT on undistorted normalized
+  points (any number of views; for two it equals ``cv2.triangulatePoints``), then
+  Gauss-Newton on the distorted-pixel reprojection error, weighted by each pixel's σ.
+  The covariance is (Jᵀ W J)⁻¹ at the solution: pixel noise propagated to first order
+  through the triangulation (the Jacobian of the weighted least-squares estimate).
+* :func:`triangulate_best` chooses among several candidates per camera (distractors,
+  reflections): every combination is tried with a cheap DLT first, the consistent ones are
+  refined and gated on the reprojection error, and the one using the most cameras, then
+  the smallest χ², wins.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Generic, NamedTuple, TypeVar
+
+import numpy as np
+
+from birdie.drivers.camera.calibration import CameraModel
+from birdie.drivers.camera.errors import CameraConfigError
+
+Item = TypeVar("Item")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TriangulationConfig:
+    """Triangulation settings.
+
+    gate_px: largest reprojection error accepted in any camera [px], > 0.
+    min_views: cameras needed for a 3D point, >= 2.
+    max_candidates_per_camera: best-scored candidates tried per camera, >= 1.
+    max_refinements: combinations refined after the DLT pre-gate, >= 1.
+    refine_iterations: Gauss-Newton iterations, >= 0 (0: DLT only).
+    min_sigma_px: floor on each pixel's σ (renderer, blur and calibration error) [px], > 0.
+    min_depth_m: the point must be at least this far in front of every camera [m], > 0.
+    """
+
+    gate_px: float = 2.0
+    min_views: int = 2
+    max_candidates_per_camera: int = 4
+    max_refinements: int = 3
+    refine_iterations: int = 5
+    min_sigma_px: float = 0.1
+    min_depth_m: float = 0.1
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("gate_px", self.gate_px > 0, "> 0"),
+            ("min_views", self.min_views >= 2, ">= 2"),
+            ("max_candidates_per_camera", self.max_candidates_per_camera >= 1, ">= 1"),
+            ("max_refinements", self.max_refinements >= 1, ">= 1"),
+            ("refine_iterations", self.refine_iterations >= 0, ">= 0"),
+            ("min_sigma_px", self.min_sigma_px > 0, "> 0"),
+            ("min_depth_m", self.min_depth_m > 0, "> 0"),
+        ]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise CameraConfigError(
+                    f"TriangulationConfig.{name} = {getattr(self, name)!r} must be {allowed}"
+                )
+
+
+class PixelObservation(NamedTuple):
+    """One marker position in one camera: distorted pixel (u, v) and its σ [px]."""
+
+    u: float
+    v: float
+    sigma_px: float
+
+
+class Triangulation(NamedTuple):
+    """A triangulated point.
+
+    position: (3,) world [m]; covariance: (3, 3) [m²] from the pixel σ;
+    residuals_px: (n, 2) reprojection residuals, projected minus observed [px];
+    rms_px: RMS reprojection error over the n cameras [px]; chi2: Σ (residual/σ)².
+    """
+
+    position: np.ndarray
+    covariance: np.ndarray
+    residuals_px: np.ndarray
+    rms_px: float
+    chi2: float
+
+
+@dataclass(frozen=True)
+class Observation3D:
+    """A 3D marker observation in the world frame.
+
+    stamp_ns: mid-exposure stamp of the frames used [ns]; position: (3,) [m];
+    covariance: (3, 3) [m²]; reprojection_error_px: RMS over the cameras used [px];
+    camera_ids: cameras used; candidate_indices: which candidate of each camera.
+    """
+
+    stamp_ns: int
+    position: np.ndarray
+    covariance: np.ndarray
+    reprojection_error_px: float
+    camera_ids: tuple[str, ...]
+    candidate_indices: tuple[int, ...]
+
+
+class BestTriangulation(NamedTuple):
+    """The outcome of :func:`triangulate_best`: an observation, or None and why.
+
+    reason: "ok", "too_few_views" (fewer than min_views cameras have a candidate) or
+    "gated" (no combination passed the reprojection and depth gates).
+    """
+
+    observation: Observation3D | None
+    reason: str
+
+
+def dlt(cameras: Sequence[CameraModel], normalized: np.ndarray) -> np.ndarray | None:
+    """Linear triangulation (3,) [m] of normalized image points (n, 2), n >= 2; None if degenerate."""
+    rows = []
+    for camera, (x, y) in zip(cameras, normalized, strict=True):
+        extrinsic = camera.extrinsic
+        rows.append(x * extrinsic[2] - extrinsic[0])
+        rows.append(y * extrinsic[2] - extrinsic[1])
+    _, _, vt = np.linalg.svd(np.asarray(rows))
+    homogeneous = vt[-1]
+    if abs(homogeneous[3]) < 1e-12:
+        return None
+    return homogeneous[:3] / homogeneous[3]
+
+
+def triangulate(
+    cameras: Sequence[CameraModel],
+    pixels: Sequence[PixelObservation],
+    *,
+    iterations: int = 5,
+    normalized: np.ndarray | None = None,
+) -> Triangulation | None:
+    """Triangulate one pixel per camera (distorted coordinates) and propagate its σ.
+
+    cameras, pixels: n >= 2 of each, in the same order. iterations: Gauss-Newton steps.
+    normalized: (n, 2) undistorted normalized points if already computed.
+    Returns None if the views are degenerate (parallel rays).
+    """
+    if normalized is None:
+        normalized = np.vstack(
+            [c.undistort(np.array([[p.u, p.v]])) for c, p in zip(cameras, pixels, strict=True)]
+        )
+    position = dlt(cameras, normalized)
+    if position is None:
+        return None
+    observed = np.array([[p.u, p.v] for p in pixels])
+    weights = 1.0 / np.array([p.sigma_px for p in pixels]) ** 2
+    for _ in range(iterations):
+        projected, jacobians = _project_all(cameras, position)
+        normal = np.einsum("n,nij,nik->jk", weights, jacobians, jacobians)
+        gradient = np.einsum("n,nij,ni->j", weights, jacobians, projected - observed)
+        try:
+            delta = np.linalg.solve(normal, -gradient)
+        except np.linalg.LinAlgError:
+            return None
+        position = position + delta
+        if np.linalg.norm(delta) < 1e-10:
+            break
+    projected, jacobians = _project_all(cameras, position)
+    residuals = projected - observed
+    normal = np.einsum("n,nij,nik->jk", weights, jacobians, jacobians)
+    try:
+        covariance = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        return None
+    squared = np.sum(residuals**2, axis=1)
+    return Triangulation(
+        position=position,
+        covariance=0.5 * (covariance + covariance.T),
+        residuals_px=residuals,
+        rms_px=float(np.sqrt(np.mean(squared))),
+        chi2=float(np.sum(weights * squared)),
+    )
+
+
+def _project_all(
+    cameras: Sequence[CameraModel], position: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    projected = np.empty((len(cameras), 2))
+    jacobians = np.empty((len(cameras), 2, 3))
+    for index, camera in enumerate(cameras):
+        projected[index], jacobians[index] = camera.project_with_jacobian(position)
+    return projected, jacobians
+
+
+def triangulate_best(
+    views: Mapping[str, tuple[CameraModel, Sequence[PixelObservation]]],
+    *,
+    stamp_ns: int,
+    config: TriangulationConfig | None = None,
+) -> BestTriangulation:
+    """The most consistent 3D point from candidates in several cameras.
+
+    views: camera id -> (camera model, its candidates best first; may be empty).
+    stamp_ns: stamp given to the observation [ns].
+    """
+    config = config or TriangulationConfig()
+    usable = {
+        camera_id: (camera, list(candidates)[: config.max_candidates_per_camera])
+        for camera_id, (camera, candidates) in views.items()
+        if candidates
+    }
+    if len(usable) < config.min_views:
+        return BestTriangulation(None, "too_few_views")
+    normalized = {
+        camera_id: camera.undistort(np.array([[c.u, c.v] for c in candidates]))
+        for camera_id, (camera, candidates) in usable.items()
+    }
+    ids = sorted(usable)
+    for size in range(len(ids), config.min_views - 1, -1):
+        ranked = []
+        for subset in itertools.combinations(ids, size):
+            cameras = [usable[i][0] for i in subset]
+            for choice in itertools.product(*(range(len(usable[i][1])) for i in subset)):
+                points = np.array([normalized[i][k] for i, k in zip(subset, choice, strict=True)])
+                cost = _dlt_cost(cameras, points, config)
+                if cost is not None:
+                    ranked.append((cost, subset, choice, points))
+        ranked.sort(key=lambda entry: entry[0])
+        best: tuple[Triangulation, tuple[str, ...], tuple[int, ...]] | None = None
+        for _, subset, choice, points in ranked[: config.max_refinements]:
+            cameras = [usable[i][0] for i in subset]
+            pixels = [
+                _floored(usable[i][1][k], config) for i, k in zip(subset, choice, strict=True)
+            ]
+            solution = triangulate(
+                cameras, pixels, iterations=config.refine_iterations, normalized=points
+            )
+            if solution is None or not _passes(cameras, solution, config):
+                continue
+            if best is None or solution.chi2 < best[0].chi2:
+                best = (solution, subset, choice)
+        if best is not None:
+            solution, subset, choice = best
+            observation = Observation3D(
+                stamp_ns=int(stamp_ns),
+                position=solution.position,
+                covariance=solution.covariance,
+                reprojection_error_px=solution.rms_px,
+                camera_ids=subset,
+                candidate_indices=choice,
+            )
+            return BestTriangulation(observation, "ok")
+    return BestTriangulation(None, "gated")
+
+
+def _floored(candidate: object, config: TriangulationConfig) -> PixelObservation:
+    sigma = float(np.hypot(getattr(candidate, "sigma_px", 0.0), config.min_sigma_px))
+    return PixelObservation(float(candidate.u), float(candidate.v), sigma)
+
+
+def _dlt_cost(
+    cameras: Sequence[CameraModel], points: np.ndarray, config: TriangulationConfig
+) -> float | None:
+    """Largest undistorted reprojection error [px] of the DLT point, None if it fails the pre-gate."""
+    position = dlt(cameras, points)
+    if position is None:
+        return None
+    worst = 0.0
+    for camera, (x, y) in zip(cameras, points, strict=True):
+        p_cam = camera.R_cw @ position + camera.t_cw
+        if p_cam[2] < config.min_depth_m:
+            return None
+        error = np.hypot(p_cam[0] / p_cam[2] - x, p_cam[1] / p_cam[2] - y) * camera.K[0, 0]
+        worst = max(worst, float(error))
+    # Undistorted and distorted pixel errors differ by the local distortion scale.
+    return worst if worst <= 2.0 * config.gate_px else None
+
+
+def _passes(
+    cameras: Sequence[CameraModel], solution: Triangulation, config: TriangulationConfig
+) -> bool:
+    if np.max(np.hypot(solution.residuals_px[:, 0], solution.residuals_px[:, 1])) > config.gate_px:
+        return False
+    return all(camera.depth(solution.position) >= config.min_depth_m for camera in cameras)
+
+
+@dataclass
+class SyncGroup(Generic[Item]):
+    """Per-camera items whose stamps lie within the tolerance of ``stamp_ns`` [ns].
+
+    items: camera id -> item; stamps: camera id -> that item's stamp [ns];
+    complete: every expected camera is present.
+    """
+
+    stamp_ns: int
+    items: dict[str, Item] = field(default_factory=dict)
+    stamps: dict[str, int] = field(default_factory=dict)
+    complete: bool = False
+
+
+class FrameSynchronizer(Generic[Item]):
+    """Groups per-camera items by stamp; every item ends up in exactly one emitted group.
+
+    camera_ids: the cameras expected in a complete group.
+    tolerance_ns: largest stamp difference within a group [ns], >= 0.
+    max_wait_ns: a group is closed, incomplete, once any camera delivers an item this much
+        newer [ns] (a camera that stopped does not stall the others), > tolerance_ns.
+    """
+
+    def __init__(self, camera_ids: Sequence[str], *, tolerance_ns: int, max_wait_ns: int) -> None:
+        if tolerance_ns < 0 or max_wait_ns <= tolerance_ns:
+            raise CameraConfigError(
+                f"synchronizer needs tolerance_ns >= 0 and max_wait_ns > tolerance_ns, "
+                f"got {tolerance_ns} and {max_wait_ns}"
+            )
+        self.camera_ids = frozenset(camera_ids)
+        self.tolerance_ns = tolerance_ns
+        self.max_wait_ns = max_wait_ns
+        self._pending: list[SyncGroup[Item]] = []
+        self._latest: dict[str, int] = {}
+
+    @property
+    def pending(self) -> int:
+        """Groups still waiting for cameras."""
+        return len(self._pending)
+
+    def add(self, camera_id: str, stamp_ns: int, item: Item) -> list[SyncGroup[Item]]:
+        """Add one camera's item; returns the groups this closes, oldest first."""
+        self._latest[camera_id] = max(stamp_ns, self._latest.get(camera_id, stamp_ns))
+        target = None
+        for group in self._pending:
+            if camera_id not in group.items and abs(group.stamp_ns - stamp_ns) <= self.tolerance_ns:
+                target = group
+                break
+        if target is None:
+            target = SyncGroup(stamp_ns=stamp_ns)
+            self._pending.append(target)
+            self._pending.sort(key=lambda g: g.stamp_ns)
+        target.items[camera_id] = item
+        target.stamps[camera_id] = stamp_ns
+        return self._close(newest_ns=stamp_ns)
+
+    def flush(self) -> list[SyncGroup[Item]]:
+        """Close every pending group (end of stream), oldest first."""
+        closed, self._pending = self._pending, []
+        for group in closed:
+            group.complete = self.camera_ids <= group.items.keys()
+        return closed
+
+    def _close(self, *, newest_ns: int) -> list[SyncGroup[Item]]:
+        last_final = -1
+        for index, group in enumerate(self._pending):
+            missing = self.camera_ids - group.items.keys()
+            passed = all(
+                self._latest.get(c, -(2**62)) > group.stamp_ns + self.tolerance_ns for c in missing
+            )
+            if not missing or passed or newest_ns - group.stamp_ns > self.max_wait_ns:
+                last_final = index
+        # Cameras deliver in order: once a group closes, every older group is final too.
+        closed, self._pending = self._pending[: last_final + 1], self._pending[last_final + 1 :]
+        for group in closed:
+            group.complete = self.camera_ids <= group.items.keys()
+        return closed
