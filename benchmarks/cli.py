@@ -39,7 +39,9 @@ def discover() -> dict[str, ModuleType]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
-    parser.add_argument("--quick", action="store_true", help="short runs (smoke test, noisy figures)")
+    parser.add_argument(
+        "--quick", action="store_true", help="short runs (smoke test, noisy figures)"
+    )
     parser.add_argument("--list", action="store_true", help="list benchmark names and exit")
     parser.add_argument("-o", "--output", help="also write the JSON to this file")
 
