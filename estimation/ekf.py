@@ -154,6 +154,11 @@ class ShuttleEkf:
         """(7, 7) covariance at stamp_ns (a copy)."""
         return self._filter.P.copy()
 
+    @property
+    def transition(self) -> np.ndarray:
+        """F (7, 7) of the last predict sub-step: the Jacobian of the RK4 step at its prior."""
+        return self._filter.F.copy()
+
     def predict_to(self, stamp_ns: int) -> None:
         """Propagate mean and covariance to stamp_ns [ns] (not earlier than the current stamp)."""
         duration = (int(stamp_ns) - self._stamp_ns) * 1e-9
