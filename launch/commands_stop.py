@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     except RunDirError:
         print(f"birdie stop: supervisor pid {pid} stopped")
         return 0
-    order = ", ".join(reversed(state.get("start_order", [])))
+    order = ", ".join(state.get("stop_sequence", [])) or "-"
     print(
         f"birdie stop: launch {state.get('launch')} stopped (supervisor pid {pid}, "
         f"exit {state.get('exit_code')}); stop order {order}"

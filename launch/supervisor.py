@@ -266,9 +266,9 @@ class Supervisor:
             self._start_sequence.append(spec.name)
         node.process, node.pid, node.started_at = process, process.pid, process.started_at
         node.exit_code, node.reason, node.token_seen = None, "", False
+        self.output.launcher(f"{spec.name}: started pid {process.pid}: {spec.program}")
         log = self.run_dir.node_log(spec.name) if self.run_dir is not None else None
         self._pumps.append(self.output.pump(spec.name, process.output, log))
-        self.output.launcher(f"{spec.name}: started pid {process.pid}: {spec.program}")
         if spec.ready == "started":
             node.state = NodeState.READY
         else:
@@ -444,6 +444,8 @@ class Supervisor:
                 "exit_code": exit_code,
                 "updated_at": time.time(),
                 "start_order": list(self.spec.start_order),
+                "start_sequence": list(self._start_sequence),
+                "stop_sequence": list(self._stop_sequence),
                 "stop_timeout_s": sum(
                     n.stop_signal_timeout_s * len(STOP_SIGNALS) for n in self.spec.nodes
                 ),

@@ -1,0 +1,201 @@
+"""The supervisor against real processes: ordered start with liveliness readiness, restarts
+with back-off, ordered stop with escalation, no orphans, exit codes.
+
+Each test runs ``birdie launch`` as a real process in its own group, hosting its router on a
+fresh loopback port, with ``fake_node.py`` children that log their life events (start,
+token, signals, exit) with pids and wall-clock times to a shared file.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+from pathlib import Path
+
+import pytest
+
+from tests.launch.launch_testkit import (
+    fake_node,
+    find,
+    launch_text,
+    output_of,
+    pid_gone,
+    read_events,
+    router_endpoint,
+    running_launcher,
+    wait_for,
+)
+
+pytestmark = pytest.mark.integration
+
+
+def _write(tmp_path: Path, nodes: list[dict], **launch: object) -> Path:
+    path = tmp_path / "graph.toml"
+    path.write_text(launch_text(nodes, name="t", router=router_endpoint(), **launch))
+    return path
+
+
+def test_start_waits_for_readiness_and_stop_is_reverse_order_with_escalation(
+    tmp_path: Path,
+) -> None:
+    """Nodes start in topological order, each only after the nodes it names in `after` hold
+    their liveliness token; every node's output reaches the launcher's stream prefixed with
+    its name; at the end nodes are stopped one by one in reverse start order, a node
+    ignoring SIGINT gets SIGTERM and one ignoring both gets SIGKILL, and the launch exits 0."""
+    ev = tmp_path / "events"
+    nodes = [
+        fake_node("c", ev, after=["b"]),
+        fake_node("b", ev, "--ready-delay", "0.4", after=["a"]),
+        fake_node("a", ev, "--ready-delay", "1.0"),
+        fake_node("deaf", ev, "--ignore-sigint", stop_signal_timeout_s=0.5),
+        fake_node("stone", ev, "--ignore-sigint", "--ignore-sigterm", stop_signal_timeout_s=0.5),
+    ]
+    path = _write(tmp_path, nodes)
+    with running_launcher(path, "--duration", "5", events=ev) as proc:
+        assert proc.wait(timeout=30) == 0, output_of(path)
+    events = read_events(ev)
+    text = output_of(path)
+    spawned = re.findall(r"\[launch\] (\w+): started pid", text)
+    assert spawned == ["a", "b", "c", "deaf", "stone"], spawned
+    (a_token,) = find(events, "a", "token")
+    (b_start,) = find(events, "b", "start")
+    (b_token,) = find(events, "b", "token")
+    (c_start,) = find(events, "c", "start")
+    assert b_start.t_ns > a_token.t_ns
+    assert c_start.t_ns > b_token.t_ns
+    assert find(events, "deaf", "signal-SIGTERM") and not find(events, "deaf", "signal-SIGINT")
+    assert not [e for e in events if e.name == "stone" and e.what.startswith("signal")]
+    stops = [e.name for e in events if e.what.startswith("signal")]
+    assert stops == ["deaf", "c", "b", "a"], stops
+    assert "[a] fake node a up" in text and "[c] fake node c up" in text
+    assert "stone: still running; sending SIGKILL" in text
+    assert "stopped in order stone, deaf, c, b, a" in text
+    assert all(pid_gone(e.pid) for e in events)
+
+
+def test_failing_node_is_restarted_with_backoff_until_max_restarts(tmp_path: Path) -> None:
+    """An on-failure node exiting 1 is restarted after min(initial * 2**(k-1), max) seconds,
+    exactly max_restarts times, then marked failed; not being required, the launch goes on
+    and exits 0."""
+    ev = tmp_path / "events"
+    nodes = [
+        fake_node("steady", ev),
+        fake_node(
+            "crashy",
+            ev,
+            "--exit-after",
+            "0.2",
+            restart="on-failure",
+            max_restarts=2,
+            backoff_initial_s=0.4,
+            backoff_max_s=0.6,
+            required=False,
+        ),
+    ]
+    path = _write(tmp_path, nodes)
+    with running_launcher(path, "--duration", "6", events=ev) as proc:
+        assert proc.wait(timeout=30) == 0, output_of(path)
+    events = read_events(ev)
+    starts = find(events, "crashy", "start")
+    exits = find(events, "crashy", "exit-1")
+    assert len(starts) == 3 and len(exits) == 3, events
+    for restart, expected in ((1, 0.4), (2, 0.6)):
+        gap = (starts[restart].t_ns - exits[restart - 1].t_ns) / 1e9
+        assert expected <= gap < expected + 2.0, (restart, gap)
+    text = output_of(path)
+    assert "crashy: restart 1/2 in 0.40 s" in text and "crashy: restart 2/2 in 0.60 s" in text
+    assert "no restarts left (max_restarts = 2)" in text
+    assert len(find(events, "steady", "start")) == 1
+
+
+def test_sigkilled_node_is_restarted_and_sigint_leaves_no_process(tmp_path: Path) -> None:
+    """A SIGKILLed on-failure node is started again (new pid, token again); SIGINT to the
+    launcher then stops the graph, exit 0, and no node, restarted or not, and no grandchild
+    is left running."""
+    ev = tmp_path / "events"
+    grandchild_file = tmp_path / "grandchild.pid"
+    nodes = [
+        fake_node("victim", ev, restart="on-failure", backoff_initial_s=0.2),
+        fake_node("parent", ev, "--grandchild-pid-file", str(grandchild_file)),
+    ]
+    path = _write(tmp_path, nodes)
+    with running_launcher(path, events=ev) as proc:
+        wait_for(lambda: find(read_events(ev), "parent", "token"), 20, "parent's token")
+        (first,) = find(read_events(ev), "victim", "start")
+        os.kill(first.pid, signal.SIGKILL)
+        tokens = wait_for(
+            lambda: len(find(read_events(ev), "victim", "token")) == 2, 20, "victim's new token"
+        )
+        assert tokens
+        second = find(read_events(ev), "victim", "start")[1]
+        assert second.pid != first.pid
+        grandchild = int(grandchild_file.read_text())
+        os.kill(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=20) == 0, output_of(path)
+    pids = {e.pid for e in read_events(ev)} | {grandchild}
+    assert wait_for(lambda: all(pid_gone(p) for p in pids), 3, "every process gone")
+    assert "victim: killed by SIGKILL" in output_of(path)
+
+
+def test_sigkilled_launcher_leaves_no_orphan(tmp_path: Path) -> None:
+    """When the launcher itself is SIGKILLed, its children die too (PR_SET_PDEATHSIG) within
+    a few seconds."""
+    ev = tmp_path / "events"
+    path = _write(tmp_path, [fake_node("one", ev), fake_node("two", ev)])
+    with running_launcher(path, events=ev) as proc:
+        wait_for(lambda: find(read_events(ev), "two", "token"), 20, "both nodes up")
+        pids = [e.pid for e in read_events(ev) if e.what == "start"]
+        assert len(pids) == 2 and not any(pid_gone(p) for p in pids)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=5)
+        assert wait_for(lambda: all(pid_gone(p) for p in pids), 3, "children gone")
+
+
+def test_required_node_failure_stops_the_graph_with_exit_1(tmp_path: Path) -> None:
+    """A required node that exits non-zero with restart="never" stops the whole graph (the
+    other node gets SIGINT) and the launch exits 1 before its duration."""
+    ev = tmp_path / "events"
+    nodes = [
+        fake_node("other", ev),
+        fake_node("fragile", ev, "--exit-after", "0.3", "--exit-code", "3"),
+    ]
+    path = _write(tmp_path, nodes)
+    with running_launcher(path, "--duration", "60", events=ev) as proc:
+        assert proc.wait(timeout=20) == 1, output_of(path)
+    assert find(read_events(ev), "other", "signal-SIGINT")
+    assert "fragile: failed for good (required): exit 3" in output_of(path)
+
+
+def test_readiness_timeout_fails_the_node_and_its_dependents(tmp_path: Path) -> None:
+    """A node that never declares its liveliness token is stopped after readiness_timeout_s
+    and fails; a required node waiting on it in `after` is never started, and the launch
+    exits 1."""
+    ev = tmp_path / "events"
+    nodes = [
+        fake_node("mute", ev, "--no-token", readiness_timeout_s=1.0, required=False),
+        fake_node("dependent", ev, after=["mute"]),
+    ]
+    path = _write(tmp_path, nodes)
+    with running_launcher(path, "--duration", "60", events=ev) as proc:
+        assert proc.wait(timeout=20) == 1, output_of(path)
+    events = read_events(ev)
+    assert find(events, "mute", "signal-SIGINT")
+    assert not find(events, "dependent", "start")
+    text = output_of(path)
+    assert "mute: not ready after 1 s" in text
+    assert "dependent: failed for good (required): dependency mute failed" in text
+
+
+def test_started_readiness_for_a_plain_program(tmp_path: Path) -> None:
+    """A non-birdie program with ready="started" needs no token; its output is prefixed and
+    its successful exit leaves it "exited" without failing the launch."""
+    path = _write(
+        tmp_path,
+        [{"name": "hello", "command": ["sh", "-c", "echo hi there"], "ready": "started"}],
+    )
+    with running_launcher(path, "--duration", "20") as proc:
+        assert proc.wait(timeout=20) == 0, output_of(path)
+    text = output_of(path)
+    assert "[hello] hi there" in text
+    assert "stopping (every node finished)" in text
