@@ -1,4 +1,4 @@
-"""Tiny synthetic camera frames for the tracker tests: textured background, exact discs.
+"""Tiny synthetic cameras and frames for the tracker tests: textured background, exact discs.
 
 Independent of the rig's renderer: coverage of a disc is integrated by 16×16
 super-sampling per pixel, so the true centroid of what is drawn is the disc centre to
@@ -10,7 +10,49 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from birdie.drivers.camera.calibration import CameraModel
+
 SUPERSAMPLE = 16
+DISTORTION = np.array([-0.12, 0.05, 0.001, -0.0007, -0.01])
+
+
+def look_at_camera(
+    camera_id: str,
+    position: tuple[float, float, float],
+    target: tuple[float, float, float] = (3.0, 0.0, 1.5),
+) -> CameraModel:
+    """A 640x480 camera with strong-ish distortion at ``position`` aimed at ``target`` [m]."""
+    position = np.asarray(position, float)
+    forward = np.asarray(target, float) - position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    K = np.array([[600.0, 0.0, 321.5], [0.0, 600.0, 238.2], [0.0, 0.0, 1.0]])
+    return CameraModel.from_pose(
+        camera_id=camera_id,
+        width=640,
+        height=480,
+        K=K,
+        D=DISTORTION,
+        R_wc=np.column_stack([right, down, forward]),
+        t_wc=position,
+    )
+
+
+#: Three cameras around the hitting volume (left, right, behind).
+CAMERAS = (
+    look_at_camera("a", (-3.0, 4.0, 3.8)),
+    look_at_camera("b", (-3.0, -4.0, 3.8)),
+    look_at_camera("c", (-4.5, 0.0, 3.0)),
+)
+
+
+def opencv_pixels(camera: CameraModel, point: np.ndarray) -> np.ndarray:
+    """Distorted pixel of a world point straight from cv2.projectPoints (2,)."""
+    rvec, _ = cv2.Rodrigues(camera.R_cw)
+    pixels, _ = cv2.projectPoints(point.reshape(1, 1, 3), rvec, camera.t_cw, camera.K, camera.D)
+    return pixels.reshape(2)
 
 
 def textured_background(width: int, height: int, rng: np.random.Generator) -> np.ndarray:

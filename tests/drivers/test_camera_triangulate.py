@@ -1,0 +1,168 @@
+"""Triangulation: exact recovery, covariance vs Monte-Carlo, gating, candidate choice, sync."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from camera_synth import CAMERAS, opencv_pixels
+
+from birdie.drivers.camera.errors import CameraConfigError
+from birdie.drivers.camera.triangulate import (
+    FrameSynchronizer,
+    PixelObservation,
+    TriangulationConfig,
+    dlt,
+    triangulate,
+    triangulate_best,
+)
+
+
+def random_points(rng: np.random.Generator, count: int) -> np.ndarray:
+    return rng.uniform([0.7, -1.5, 0.5], [6.0, 1.5, 3.0], (count, 3))
+
+
+@pytest.mark.parametrize("views", [2, 3])
+def test_recovers_projected_points_exactly(views: int) -> None:
+    """Points projected with distortion by cv2.projectPoints are recovered within 1e-6 m."""
+    rng = np.random.default_rng(1)
+    cameras = CAMERAS[:views]
+    for point in random_points(rng, 50):
+        pixels = [PixelObservation(*opencv_pixels(c, point), 0.5) for c in cameras]
+        solution = triangulate(cameras, pixels)
+        assert solution is not None
+        assert np.linalg.norm(solution.position - point) < 1e-6
+        assert solution.rms_px < 1e-6
+
+
+def test_dlt_agrees_with_cv2_triangulate_points() -> None:
+    """For two views the linear DLT equals cv2.triangulatePoints on the same normalized points."""
+    rng = np.random.default_rng(2)
+    a, b = CAMERAS[:2]
+    for point in random_points(rng, 20):
+        noisy = [
+            c.undistort(opencv_pixels(c, point)[None] + rng.normal(0, 1.0, (1, 2)))[0]
+            for c in (a, b)
+        ]
+        ours = dlt([a, b], np.array(noisy))
+        homogeneous = cv2.triangulatePoints(
+            a.extrinsic, b.extrinsic, noisy[0].reshape(2, 1), noisy[1].reshape(2, 1)
+        )
+        theirs = homogeneous[:3, 0] / homogeneous[3, 0]
+        assert np.allclose(ours, theirs, atol=1e-9)
+
+
+def test_covariance_matches_monte_carlo() -> None:
+    """The propagated covariance matches the scatter of triangulations of noisy pixels."""
+    rng = np.random.default_rng(3)
+    cameras = CAMERAS[:2]
+    point = np.array([2.5, 0.4, 1.8])
+    sigmas = (0.5, 0.8)
+    clean = [opencv_pixels(c, point) for c in cameras]
+    predicted = triangulate(
+        cameras, [PixelObservation(*p, s) for p, s in zip(clean, sigmas, strict=True)]
+    ).covariance
+    samples = []
+    for _ in range(3000):
+        noisy = [
+            PixelObservation(*(p + rng.normal(0, s, 2)), s)
+            for p, s in zip(clean, sigmas, strict=True)
+        ]
+        samples.append(triangulate(cameras, noisy).position)
+    empirical = np.cov(np.array(samples).T)
+    whitening = np.linalg.inv(np.linalg.cholesky(predicted))
+    assert np.allclose(whitening @ empirical @ whitening.T, np.eye(3), atol=0.1)
+
+
+def test_reprojection_gate_rejects_inconsistent_pair() -> None:
+    """A pair whose rays miss each other by 10 px gives no observation ("gated")."""
+    a, b = CAMERAS[:2]
+    point = np.array([3.0, 0.2, 1.5])
+    inconsistent = opencv_pixels(b, point) + np.array([0.0, 10.0])
+    views = {
+        "a": (a, [PixelObservation(*opencv_pixels(a, point), 0.2)]),
+        "b": (b, [PixelObservation(*inconsistent, 0.2)]),
+    }
+    assert triangulate_best(views, stamp_ns=0).reason == "gated"
+    consistent = {**views, "b": (b, [PixelObservation(*opencv_pixels(b, point), 0.2)])}
+    assert triangulate_best(consistent, stamp_ns=0).reason == "ok"
+
+
+def test_best_combination_ignores_distractors() -> None:
+    """With a distractor listed first in each camera, the consistent pair is chosen."""
+    a, b = CAMERAS[:2]
+    point = np.array([2.0, -0.7, 2.2])
+    views = {
+        "a": (
+            a,
+            [PixelObservation(100.0, 90.0, 0.2), PixelObservation(*opencv_pixels(a, point), 0.2)],
+        ),
+        "b": (
+            b,
+            [PixelObservation(500.0, 400.0, 0.2), PixelObservation(*opencv_pixels(b, point), 0.2)],
+        ),
+    }
+    best = triangulate_best(views, stamp_ns=7)
+    assert best.reason == "ok"
+    assert best.observation.candidate_indices == (1, 1)
+    assert best.observation.stamp_ns == 7
+    assert np.linalg.norm(best.observation.position - point) < 1e-6
+
+
+def test_camera_with_only_a_distractor_is_left_out() -> None:
+    """Of three cameras, one seeing only a distractor is dropped and the other two are used."""
+    point = np.array([4.0, 0.5, 2.0])
+    views = {c.camera_id: (c, [PixelObservation(*opencv_pixels(c, point), 0.2)]) for c in CAMERAS}
+    views["c"] = (CAMERAS[2], [PixelObservation(50.0, 60.0, 0.2)])
+    best = triangulate_best(views, stamp_ns=0)
+    assert best.observation.camera_ids == ("a", "b")
+    assert np.linalg.norm(best.observation.position - point) < 1e-6
+
+
+def test_too_few_views() -> None:
+    """One camera with candidates and one without give "too_few_views"."""
+    a, b = CAMERAS[:2]
+    views = {"a": (a, [PixelObservation(320.0, 240.0, 0.2)]), "b": (b, [])}
+    assert triangulate_best(views, stamp_ns=0) == (None, "too_few_views")
+
+
+def test_synchronizer_groups_by_stamp() -> None:
+    """Items within tolerance form a group emitted when the last camera arrives; others do not mix."""
+    sync: FrameSynchronizer[str] = FrameSynchronizer(
+        ["a", "b"], tolerance_ns=1000, max_wait_ns=50_000
+    )
+    assert sync.add("a", 10_000, "a0") == []
+    (group,) = sync.add("b", 10_400, "b0")
+    assert group.complete and group.items == {"a": "a0", "b": "b0"}
+    assert group.stamps == {"a": 10_000, "b": 10_400}
+    assert sync.add("a", 15_000, "a1") == []
+    (passed,) = sync.add("b", 17_000, "b1")
+    assert passed.items == {"a": "a1"} and not passed.complete
+    assert sync.pending == 1
+
+
+def test_synchronizer_closes_incomplete_groups() -> None:
+    """A camera that moved past a group closes it incomplete; a stopped camera is waited for max_wait_ns."""
+    sync: FrameSynchronizer[str] = FrameSynchronizer(
+        ["a", "b"], tolerance_ns=1000, max_wait_ns=20_000
+    )
+    assert sync.add("a", 0, "a0") == []
+    (missed,) = sync.add("b", 5_000, "b1")
+    assert missed.items == {"a": "a0"} and not missed.complete
+    (complete,) = sync.add("a", 5_100, "a1")
+    assert complete.items == {"b": "b1", "a": "a1"} and complete.complete
+    sync.add("a", 10_000, "a2")
+    assert sync.add("a", 25_000, "a3") == []
+    (stalled,) = sync.add("a", 30_001, "a4")
+    assert stalled.items == {"a": "a2"} and not stalled.complete
+    assert [g.items for g in sync.flush()] == [{"a": "a3"}, {"a": "a4"}]
+
+
+def test_config_out_of_range_is_rejected() -> None:
+    """Bad triangulation and synchronizer settings raise CameraConfigError naming the field."""
+    with pytest.raises(CameraConfigError, match="gate_px"):
+        TriangulationConfig(gate_px=0)
+    with pytest.raises(CameraConfigError, match="min_views"):
+        TriangulationConfig(min_views=1)
+    with pytest.raises(CameraConfigError, match="max_wait_ns"):
+        FrameSynchronizer(["a"], tolerance_ns=10, max_wait_ns=10)
