@@ -1,4 +1,4 @@
-"""Calibrated pinhole cameras of the rig: projection and the published calibration.
+"""Calibrated pinhole cameras of the rig: projection, viewing rays, the published calibration.
 
 A :class:`Camera` is built from a :class:`~birdie.simrig.camera_config.CameraConfig` and
 is the single source of truth for what the rig renders *and* what it publishes: the
@@ -18,6 +18,9 @@ Conventions
   the world: translation = ``position_world``, rotation = the quaternion (x, y, z, w) of
   ``rotation_world_camera``. A point given in camera coordinates maps to the world as
   ``p_world = R(q) @ p_cam + translation`` (the ROS/Foxglove tf convention).
+
+The ray geometry at the end (capsules along pixel rays, in the camera frame) is what the
+renderer uses to hide the shuttle behind the arm and racket.
 """
 
 from __future__ import annotations
@@ -160,3 +163,49 @@ class Camera:
         b = np.asarray(point_world, float) - other.position_world
         cos = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
         return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def clip_segment_to_front(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The part of segment a–b (camera frame) in front of the near plane, or None."""
+    near = 10.0 * NEAR_DEPTH
+    if a[2] < near and b[2] < near:
+        return None
+    if a[2] < near or b[2] < near:
+        s = (near - a[2]) / (b[2] - a[2])
+        cut = a + s * (b - a)
+        a, b = (cut, b) if a[2] < near else (a, cut)
+    return a, b
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from point p to segment a–b (any dimension)."""
+    ab = b - a
+    s = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-300), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + s * ab)))
+
+
+def ray_capsule_coverage(
+    rays: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float, focal: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Anti-aliased coverage and front-surface depth of a capsule along pixel rays.
+
+    rays: (h, w, 3) directions with z = 1 from the optical centre; a, b: (3,) capsule axis
+    ends, camera frame [m]; radius [m]; focal: focal length [px] (sets the edge ramp to
+    one pixel at the capsule's range). Returns coverage (h, w) in [0, 1] and the depth z
+    of the capsule's nearest surface along each ray (h, w) [m].
+    """
+    axis = b - a
+    dd = np.einsum("hwk,hwk->hw", rays, rays)
+    da = rays @ a
+    dv = rays @ axis
+    vv = float(axis @ axis)
+    va = float(axis @ a)
+    denom = dd * vv - dv * dv
+    safe = np.where(np.abs(denom) > 1e-12 * dd * max(vv, 1e-12), denom, np.inf)
+    s = np.clip((dv * da - dd * va) / safe, 0.0, 1.0)
+    t = np.maximum((da + s * dv) / dd, 0.0)
+    closest = a[None, None, :] + s[..., None] * axis[None, None, :]
+    gap = np.linalg.norm(t[..., None] * rays - closest, axis=2)
+    pixel_size = np.maximum(t * np.sqrt(dd), 1e-6) / focal
+    coverage = np.clip((radius - gap) / pixel_size + 0.5, 0.0, 1.0)
+    return coverage, t - radius

@@ -27,7 +27,13 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from birdie.bus.frames import camera_frame
 from birdie.simrig.camera_config import CameraError, CameraSetConfig
-from birdie.simrig.cameras import NEAR_DEPTH, Camera
+from birdie.simrig.cameras import (
+    NEAR_DEPTH,
+    Camera,
+    clip_segment_to_front,
+    point_segment_distance,
+    ray_capsule_coverage,
+)
 
 #: A capsule occluder in the world frame: (p0 (3,) [m], p1 (3,) [m], radius [m]).
 Occluder = tuple[np.ndarray, np.ndarray, float]
@@ -248,18 +254,30 @@ class CameraRenderer:
         radius = float(np.linalg.norm(projected.pixels[3] - centre))
         start, end = projected.pixels[1], projected.pixels[2]
         samples = int(min(_MAX_BLUR_SAMPLES, max(1, math.ceil(2.0 * np.linalg.norm(end - start)))))
-        fractions = (np.arange(samples) + 0.5) / samples
-        path = start + fractions[:, None] * (end - start)
+        path = start + ((np.arange(samples) + 0.5) / samples)[:, None] * (end - start)
         in_image = bool(projected.in_image[0])
         box = _roi(path, radius + _ROI_PAD, camera.width, camera.height)
-        if box is None:
-            return MarkerTruth(
-                centre_px=centre,
-                radius_px=radius,
-                depth_m=depth,
-                in_image=in_image,
-                visible_fraction=0.0,
-            )
+        fraction = 0.0
+        if box is not None:
+            fraction = self._composite(canvas, box, path, radius, depth, occluders)
+        return MarkerTruth(
+            centre_px=centre,
+            radius_px=radius,
+            depth_m=depth,
+            in_image=in_image,
+            visible_fraction=fraction if in_image else 0.0,
+        )
+
+    def _composite(
+        self,
+        canvas: np.ndarray,
+        box: tuple[int, int, int, int],
+        path: np.ndarray,
+        radius: float,
+        depth: float,
+        occluders: Sequence[Occluder],
+    ) -> float:
+        """Draw capsules behind, the marker, capsules in front into ``box``; return the visible share."""
         u0, u1, v0, v1 = box
         alpha = _disc_coverage(
             np.arange(u0, u1, dtype=float), np.arange(v0, v1, dtype=float), path, radius
@@ -276,14 +294,7 @@ class CameraRenderer:
             region += front * (dark - region)
             visible = float((alpha * (1.0 - front)).sum())
         canvas[v0:v1, u0:u1] = np.rint(region)
-        fraction = visible / total if in_image and total > 0.0 else 0.0
-        return MarkerTruth(
-            centre_px=centre,
-            radius_px=radius,
-            depth_m=depth,
-            in_image=in_image,
-            visible_fraction=fraction,
-        )
+        return visible / total if total > 0.0 else 0.0
 
     def _occluder_coverage(
         self, box: tuple[int, int, int, int], marker_depth: float, occluders: Sequence[Occluder]
@@ -303,13 +314,13 @@ class CameraRenderer:
                 raise CameraError(
                     f"occluder must have finite ends and radius > 0, got {p0}, {p1}, {radius}"
                 )
-            clipped = _clip_to_front(ends[0], ends[1])
+            clipped = clip_segment_to_front(ends[0], ends[1])
             if clipped is None:
                 continue
             a, b = clipped
             flat_a, flat_b = a[:2] / a[2], b[:2] / b[2]
             reach = cone + 1.5 * radius / min(a[2], b[2])
-            if _point_segment_distance(centre_ray, flat_a, flat_b) <= reach:
+            if point_segment_distance(centre_ray, flat_a, flat_b) <= reach:
                 candidates.append((a, b, float(radius)))
         if not candidates:
             return None, None
@@ -323,57 +334,11 @@ class CameraRenderer:
         front = np.zeros((h, w))
         behind = np.zeros((h, w))
         for a, b, radius in candidates:
-            coverage, hit_depth = _ray_capsule(rays, a, b, radius, self._focal)
+            coverage, hit_depth = ray_capsule_coverage(rays, a, b, radius, self._focal)
             is_front = hit_depth < marker_depth
             np.maximum(front, np.where(is_front, coverage, 0.0), out=front)
             np.maximum(behind, np.where(is_front, 0.0, coverage), out=behind)
         return (front if front.any() else None), (behind if behind.any() else None)
-
-
-def _clip_to_front(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """The part of segment a–b (camera frame) in front of the near plane, or None."""
-    near = 10.0 * NEAR_DEPTH
-    if a[2] < near and b[2] < near:
-        return None
-    if a[2] < near or b[2] < near:
-        s = (near - a[2]) / (b[2] - a[2])
-        cut = a + s * (b - a)
-        a, b = (cut, b) if a[2] < near else (a, cut)
-    return a, b
-
-
-def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """Distance from point p to segment a–b (any dimension)."""
-    ab = b - a
-    s = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-300), 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + s * ab)))
-
-
-def _ray_capsule(
-    rays: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float, focal: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Anti-aliased coverage and front-surface depth of a capsule along pixel rays.
-
-    rays: (h, w, 3) directions with z = 1 from the optical centre; a, b: (3,) capsule axis
-    ends, camera frame [m]; radius [m]; focal: focal length [px] (sets the edge ramp to
-    one pixel at the capsule's range). Returns coverage (h, w) in [0, 1] and the depth z
-    of the capsule's nearest surface along each ray (h, w) [m].
-    """
-    axis = b - a
-    dd = np.einsum("hwk,hwk->hw", rays, rays)
-    da = rays @ a
-    dv = rays @ axis
-    vv = float(axis @ axis)
-    va = float(axis @ a)
-    denom = dd * vv - dv * dv
-    safe = np.where(np.abs(denom) > 1e-12 * dd * max(vv, 1e-12), denom, np.inf)
-    s = np.clip((dv * da - dd * va) / safe, 0.0, 1.0)
-    t = np.maximum((da + s * dv) / dd, 0.0)
-    closest = a[None, None, :] + s[..., None] * axis[None, None, :]
-    gap = np.linalg.norm(t[..., None] * rays - closest, axis=2)
-    pixel_size = np.maximum(t * np.sqrt(dd), 1e-6) / focal
-    coverage = np.clip((radius - gap) / pixel_size + 0.5, 0.0, 1.0)
-    return coverage, t - radius
 
 
 def renderers_for(config: CameraSetConfig) -> tuple[CameraRenderer, ...]:

@@ -19,7 +19,7 @@ from birdie.simrig.camera_config import (
     WatchVolume,
     default_camera_set,
 )
-from birdie.simrig.cameras import Camera
+from birdie.simrig.cameras import Camera, clip_segment_to_front, ray_capsule_coverage
 
 
 def _quaternion_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
@@ -223,3 +223,36 @@ def test_camera_set_needs_two_distinct_cameras() -> None:
 def test_config_errors_are_birdie_errors() -> None:
     """Camera configuration errors derive from the project's root exception."""
     assert issubclass(CameraConfigError, BirdieError)
+
+
+def test_ray_capsule_coverage_matches_brute_force() -> None:
+    """With a sharp edge, coverage is 1 exactly where a densely sampled axis comes within the radius of the ray."""
+    rng = np.random.default_rng(8)
+    rays = np.concatenate([rng.uniform(-0.3, 0.3, (40, 40, 2)), np.ones((40, 40, 1))], axis=2)
+    a, b, radius = np.array([-0.4, 0.1, 3.0]), np.array([0.5, -0.2, 4.5]), 0.25
+    coverage, depth = ray_capsule_coverage(rays, a, b, radius, focal=1e9)
+    axis_points = a + np.linspace(0.0, 1.0, 4001)[:, None] * (b - a)
+    flat = rays.reshape(-1, 3)
+    unit = flat / np.linalg.norm(flat, axis=1, keepdims=True)
+    along = axis_points @ unit.T
+    distance = np.sqrt(np.maximum(np.sum(axis_points**2, axis=1)[:, None] - along**2, 0.0))
+    best = np.argmin(distance, axis=0)
+    gaps = distance[best, np.arange(len(flat))]
+    hits = along[best, np.arange(len(flat))] / np.linalg.norm(flat, axis=1)
+    clear = np.abs(gaps - radius) > 0.005
+    assert clear.sum() > 1000
+    assert 100 < (gaps < radius).sum() < 1500
+    np.testing.assert_array_equal(coverage.ravel()[clear] > 0.5, gaps[clear] < radius)
+    inside = gaps < radius - 0.005
+    np.testing.assert_allclose(depth.ravel()[inside], hits[inside] - radius, atol=0.005)
+
+
+def test_segment_clipping_to_front() -> None:
+    """A segment crossing the near plane is cut there; one wholly behind the camera is dropped."""
+    a, b = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 1.0])
+    front = clip_segment_to_front(a, b)
+    assert front is not None
+    assert front[0][2] == pytest.approx(0.01)
+    assert front[0][1] == pytest.approx(0.505)
+    np.testing.assert_array_equal(front[1], b)
+    assert clip_segment_to_front(a, np.array([1.0, 0.0, -0.5])) is None
