@@ -30,6 +30,7 @@ class OutputMux:
         self.colour = self.stream.isatty() if colour is None else colour
         self._lock = threading.Lock()
         self._colours: dict[str, str] = {}
+        self._broken = False
 
     def _prefix(self, name: str) -> str:
         if not self.colour:
@@ -38,10 +39,19 @@ class OutputMux:
         return f"\x1b[{code}m[{name}]\x1b[0m "
 
     def line(self, name: str, text: str) -> None:
-        """Print one line of node ``name``."""
+        """Print one line of node ``name``.
+
+        A stream that cannot be written any more (a closed pipe) is dropped, so the
+        children's pipes are still drained and their log files still written.
+        """
         with self._lock:
-            self.stream.write(self._prefix(name) + text.rstrip("\r\n") + "\n")
-            self.stream.flush()
+            if self._broken:
+                return
+            try:
+                self.stream.write(self._prefix(name) + text.rstrip("\r\n") + "\n")
+                self.stream.flush()
+            except (OSError, ValueError):
+                self._broken = True
 
     def launcher(self, text: str) -> None:
         """Print one line of the launcher itself."""

@@ -3,7 +3,7 @@
 Layout of ``<run dir>`` (default ``$BIRDIE_RUN_DIR/<launch name>``, where
 ``$BIRDIE_RUN_DIR`` defaults to ``~/.local/state/birdie/runs``)::
 
-    supervisor.pid      the supervisor's pid (text)
+    supervisor.pid      the supervisor's pid and start time (text: "PID TICKS")
     state.json          phase, router, and per node: state, pid, restarts, started_at, exit code
     launch.log          the supervisor's own output (all nodes, prefixed) when detached
     logs/<node>.log     each node's output, appended across restarts
@@ -48,6 +48,16 @@ def pid_alive(pid: int) -> bool:
     return stat.rpartition(")")[2].split()[0] != "Z"
 
 
+def process_start_time(pid: int) -> str | None:
+    """The start time of process ``pid`` in clock ticks since boot (``/proc/<pid>/stat``
+    field 22), which tells a process from a later one that reuses its pid; None if unknown."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return stat.rpartition(")")[2].split()[19]
+
+
 class RunDir:
     """Paths and files of one run directory."""
 
@@ -88,15 +98,21 @@ class RunDir:
             raise RunDirError(f"cannot prepare run directory {self.path}: {exc}") from exc
 
     def write_pid(self, pid: int) -> None:
-        """Record the supervisor's pid."""
-        self._write_atomic(self.pid_file, f"{pid}\n")
+        """Record the supervisor's pid (with its start time, to detect pid reuse)."""
+        self._write_atomic(self.pid_file, f"{pid} {process_start_time(pid) or '-'}\n")
 
     def supervisor_pid(self) -> int | None:
-        """The recorded supervisor pid, or None when there is none."""
+        """The recorded supervisor pid, or None when there is none or it now belongs to
+        another process (same pid, different start time)."""
         try:
-            return int(self.pid_file.read_text().strip())
+            pid_text, _, started = self.pid_file.read_text().strip().partition(" ")
+            pid = int(pid_text)
         except (OSError, ValueError):
             return None
+        now = process_start_time(pid)
+        if started not in ("", "-") and now is not None and now != started:
+            return None
+        return pid
 
     def write_state(self, state: dict[str, Any]) -> None:
         """Replace ``state.json`` atomically."""

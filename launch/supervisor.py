@@ -186,9 +186,13 @@ class Supervisor:
         with LivelinessWatch(self.session) as watch:
             self._watch = watch
             self._write_state(force=True)
-            reason = self._supervise(began)
-            self.output.launcher(f"stopping ({reason})")
-            self._shutdown()
+            try:
+                reason = self._supervise(began)
+                self.output.launcher(f"stopping ({reason})")
+                self._shutdown()
+            except BaseException:
+                self._kill_everything()
+                raise
             self._phase = "stopped"
             result = self._result(reason)
             self._write_state(force=True, exit_code=result.exit_code)
@@ -400,6 +404,14 @@ class Supervisor:
         for node in self._order:
             if node.state == NodeState.PENDING:
                 self._finish(node, failed=False, reason="never started", state=NodeState.STOPPED)
+
+    def _kill_everything(self) -> None:
+        """Last resort when the supervisor itself fails: SIGKILL every node's group."""
+        for node in self._order:
+            if node.process is not None:
+                node.process.signal_group(signal.SIGKILL)
+                node.process.popen.wait()
+                node.process = None
 
     def _report(self, node: _Node) -> NodeReport:
         alive = self._watch is not None and self._watch.alive(node.spec.name)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -199,3 +200,23 @@ def test_started_readiness_for_a_plain_program(tmp_path: Path) -> None:
     text = output_of(path)
     assert "[hello] hi there" in text
     assert "stopping (every node finished)" in text
+
+
+def test_second_stop_request_skips_to_sigkill(tmp_path: Path) -> None:
+    """While the launcher waits out a 10 s SIGINT timeout on a node that ignores SIGINT and
+    SIGTERM, a second SIGINT makes it send SIGKILL at once: the launch ends within seconds."""
+    ev = tmp_path / "events"
+    nodes = [
+        fake_node("stone", ev, "--ignore-sigint", "--ignore-sigterm", stop_signal_timeout_s=10.0)
+    ]
+    path = _write(tmp_path, nodes)
+    with running_launcher(path, events=ev) as proc:
+        wait_for(lambda: find(read_events(ev), "stone", "token"), 20, "stone's token")
+        os.kill(proc.pid, signal.SIGINT)
+        wait_for(lambda: "stopping (SIGINT received)" in output_of(path), 5, "the stop")
+        began = time.monotonic()
+        os.kill(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=8) == 0, output_of(path)
+        assert time.monotonic() - began < 3.0
+    assert "stone: still running; sending SIGKILL" in output_of(path)
+    assert all(pid_gone(e.pid) for e in read_events(ev))
