@@ -3,13 +3,14 @@
 Method, chosen for speed (``benchmarks/tracker.py`` measures it against a naive
 full-frame threshold + ``cv2.connectedComponentsWithStats``):
 
-1. Foreground = I − B, saturating (``cv2.subtract``), against a static background B: the
-   per-pixel median of the first ``background_frames`` frames, then updated every
-   ``background_update_interval`` frames only where the pixel still looks like background
-   (so neither the marker nor dark occluders are learned into it). The marker is brighter
-   than what it covers, so the signed difference ignores dark occluders (arm, racket) and a
-   textured background costs nothing: one SIMD subtraction, ~10 µs at 640×480 here. With
-   ``background_frames=0`` the detector thresholds plain brightness instead.
+1. Foreground = I − B, saturating (``cv2.subtract``), against a background B: the
+   per-pixel median of the first ``background_frames`` frames, then a running average
+   updated every ``background_update_interval`` frames (time constant interval / rate
+   frames, 2.5 s by default at 200 Hz). The marker is brighter than what it covers, so
+   the signed difference ignores dark occluders (arm, racket), and a textured background
+   costs nothing: one SIMD subtraction, ~10 µs at 640×480 here, and an amortised ~10 µs
+   for the update. With ``background_frames=0`` the detector thresholds plain brightness
+   instead (fastest, but any bright background texture becomes a candidate).
 2. Threshold at ``max(threshold, noise_sigmas · σ)`` (σ: pixel noise estimated while
    learning the background) and count foreground pixels; an empty mask ends the search.
 3. Blobs from ``cv2.findContours`` (external contours): on a sparse mask it costs about a
@@ -51,7 +52,7 @@ class DetectorConfig:
     min_circularity: moment circularity gate in [0, 1] (1 = disc).
     max_aspect: axis-ratio gate >= 1 (blur elongates the marker).
     background_frames: frames whose median is the background; 0 thresholds brightness.
-    background_update_interval: frames between selective background updates; 0 = never.
+    background_update_interval: frames between running-average background updates; 0 = never.
     background_update_rate: weight of the new frame in an update, in (0, 1].
     max_foreground_fraction: above this fraction of the searched area the scene is taken
         to have changed (light, camera moved): no candidates, and after
@@ -244,11 +245,10 @@ class MarkerDetector:
         if self._frames_since_update < interval:
             return
         self._frames_since_update = 0
-        difference = cv2.absdiff(image, self._background)
-        _, still = cv2.threshold(difference, self._threshold // 2, 255, cv2.THRESH_BINARY_INV)
-        cv2.accumulateWeighted(
-            image, self._background_f32, self.config.background_update_rate, still
-        )
+        # Every pixel, the marker's too: a passing marker adds rate × contrast once and
+        # fades, while things that stay (a lamp switched on, an arm parked, a ghost left
+        # by either) join or leave the background within interval / rate frames.
+        cv2.accumulateWeighted(image, self._background_f32, self.config.background_update_rate)
         self._background = cv2.convertScaleAbs(self._background_f32)
 
     def _window_rect(self, window: SearchWindow) -> tuple[int, int, int, int] | None:
@@ -325,7 +325,7 @@ class MarkerDetector:
             level = background[y0:y1, x0:x1].astype(np.float32)
         peak = np.float32(cv2.minMaxLoc(pixels, support)[1])
         span = np.maximum(peak - level, np.float32(self._threshold))
-        coverage = np.clip((intensity - level) / span, 0, 1)
+        coverage = np.minimum(np.maximum((intensity - level) / span, 0), 1)
         coverage[halo == 0] = 0
         weights = cv2.moments(coverage)
         total = weights["m00"]
@@ -338,9 +338,9 @@ class MarkerDetector:
         hu, hv = halo_moments["m10"] / n_halo, halo_moments["m01"] / n_halo
         spread_u = halo_moments["mu20"] + n_halo * (hu - cu) ** 2
         spread_v = halo_moments["mu02"] + n_halo * (hv - cv) ** 2
-        mean_span = float(np.mean(span[support > 0]))
+        mean_span = cv2.mean(span, support)[0]
         sigma = self._noise_sigma / mean_span * np.sqrt((spread_u + spread_v) / 2) / total
-        contrast = float(peak - np.mean(level[support > 0]))
+        contrast = float(peak) - cv2.mean(level, support)[0]
         score = min(1.0, circularity) * min(1.0, contrast / (2.0 * self._threshold))
         return Candidate(
             u=float(cu + x0 + x_offset),

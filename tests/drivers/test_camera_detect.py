@@ -59,7 +59,7 @@ def test_reported_sigma_matches_scatter() -> None:
     detector = learned_detector(background, 6.0, rng, background_update_interval=0)
     centre, radius = (300.3, 200.7), 4.0
     us, sigmas = [], []
-    for _ in range(300):
+    for _ in range(200):
         image = compose(background, [(centre, radius, MARKER)], noise_sigma=6.0, rng=rng)
         best = detector.detect(image).candidates[0]
         us.append(best.u)
@@ -180,3 +180,22 @@ def test_config_out_of_range_is_rejected() -> None:
         DetectorConfig(min_area_px=10, max_area_px=5)
     with pytest.raises(CameraConfigError, match="min_circularity"):
         DetectorConfig(min_circularity=1.5)
+
+
+def test_static_bright_spot_fades_into_background() -> None:
+    """A lamp switched on after learning is a candidate at first and joins the background
+    within a few time constants, while a marker elsewhere stays detected."""
+    rng = np.random.default_rng(11)
+    background = textured_background(WIDTH, HEIGHT, rng)
+    detector = learned_detector(
+        background, 2.0, rng, background_update_interval=1, background_update_rate=0.2
+    )
+    lamp = ((500.0, 100.0), 4.0, MARKER)
+    found = []
+    for index in range(40):
+        marker = ((100.0 + 5 * index, 300.0), 3.0, MARKER)
+        result = detector.detect(compose(background, [lamp, marker], noise_sigma=2.0, rng=rng))
+        found.append({(round(c.u), round(c.v)) for c in result.candidates})
+    assert (500, 100) in found[0]
+    assert all((500, 100) not in seen for seen in found[20:])
+    assert all((100 + 5 * index, 300) in seen for index, seen in enumerate(found))

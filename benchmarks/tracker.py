@@ -1,0 +1,190 @@
+"""Tracker speed per core: marker detection frames/s vs a naive full-frame threshold + CC.
+
+Frames come from the rig's renderer (default cameras: textured background, σ = 2 noise,
+1 ms motion blur, a moving distractor) for a serve crossing the view, at 640×480 and
+1280×1024. On the same frames, in the same run, interleaved round by round:
+
+* ``naive``: ``cv2.threshold`` at a fixed level + ``cv2.connectedComponentsWithStats``
+  over the full frame, centroid from the component statistics;
+* ``detector_full``: :class:`MarkerDetector` searching the whole frame (no track);
+* ``detector_window``: the same with an 80×80 search window around the marker (a track);
+* ``pipeline``: :class:`TrackerPipeline` over both cameras (detection in the predicted
+  window, synchronisation, triangulation), frames/s counted per camera frame, after the
+  background has been learned.
+
+``cv2.setNumThreads(1)`` makes the figures per core. Also reported: the centroid error of
+the detector and of the naive peer against the renderer's truth [px].
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+
+from birdie.drivers.camera.calibration import CameraModel
+from birdie.drivers.camera.detect import MarkerDetector, SearchWindow
+from birdie.drivers.camera.pipeline import TrackerPipeline
+from birdie.drivers.camera.source import Frame
+from birdie.simrig.camera_config import DistractorConfig, default_camera_set
+from birdie.simrig.render import renderers_for
+
+NAME = "tracker"
+NAIVE_THRESHOLD = 200
+GRAVITY = np.array([0.0, 0.0, -9.81])
+
+
+def _serve(time_s: float) -> tuple[np.ndarray, np.ndarray]:
+    start, velocity = np.array([7.0, 0.3, 2.4]), np.array([-10.0, -0.5, 2.5])
+    return start + velocity * time_s + 0.5 * GRAVITY * time_s**2, velocity + GRAVITY * time_s
+
+
+def _render(
+    width: int, height: int, count: int
+) -> tuple[list[CameraModel], list[list[Frame]], list[np.ndarray]]:
+    """Background frames, then ``count`` frames per camera of a serve, and the marker truth of camera 0."""
+    distractor = DistractorConfig(
+        centre_px=(0.5 * width, 0.45 * height),
+        amplitude_px=(0.1 * width, 0.05 * height),
+        period_s=0.4,
+    )
+    config = default_camera_set(width=width, height=height, distractor=distractor)
+    renderers = renderers_for(config)
+    cameras = [
+        CameraModel.from_foxglove(
+            r.camera.calibration_message(0), r.camera.frame_transform_message(0)
+        )
+        for r in renderers
+    ]
+    rng = np.random.default_rng(0)
+    streams: list[list[Frame]] = [[] for _ in renderers]
+    truth = []
+    for index in range(count):
+        for camera_index, renderer in enumerate(renderers):
+            time_s = renderer.camera.mid_exposure_ns(index) * 1e-9
+            position, velocity = _serve(0.6 * time_s * 200 / count)
+            rendered = renderer.render(index, position, velocity, [], rng)
+            streams[camera_index].append(
+                Frame(
+                    camera_id=renderer.camera.camera_id,
+                    stamp_ns=rendered.stamp_ns,
+                    seq=index,
+                    image=rendered.image,
+                )
+            )
+            if camera_index == 0:
+                truth.append(rendered.marker.centre_px)
+    return cameras, streams, truth
+
+
+def _naive(image: np.ndarray) -> list[tuple[float, float]]:
+    _, mask = cv2.threshold(image, NAIVE_THRESHOLD, 255, cv2.THRESH_BINARY)
+    count, _, stats, centroids = cv2.connectedComponentsWithStats(mask)
+    return [tuple(centroids[i]) for i in range(1, count) if 3 <= stats[i, cv2.CC_STAT_AREA] <= 5000]
+
+
+def _learned(camera: CameraModel, background: list[Frame]) -> MarkerDetector:
+    detector = MarkerDetector(width=camera.width, height=camera.height)
+    for frame in background:
+        detector.detect(frame.image)
+    return detector
+
+
+def _rate(run_once, frames: int, rounds: int) -> float:
+    """Median frames/s over ``rounds`` timed passes."""
+    rates = []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        run_once()
+        rates.append(frames / (time.perf_counter() - start))
+    return float(np.median(rates))
+
+
+def _errors(found: list[list[tuple[float, float]]], truth: list[np.ndarray]) -> dict[str, float]:
+    errors = []
+    for candidates, centre in zip(found, truth, strict=True):
+        if candidates:
+            errors.append(min(np.hypot(u - centre[0], v - centre[1]) for u, v in candidates))
+    errors = np.array(errors)
+    return {
+        "found_fraction": round(float(len(errors) / len(truth)), 3),
+        "p50_px": round(float(np.median(errors)), 4) if len(errors) else None,
+        "p95_px": round(float(np.percentile(errors, 95)), 4) if len(errors) else None,
+    }
+
+
+def _measure(width: int, height: int, *, count: int, rounds: int) -> dict[str, object]:
+    cameras, streams, truth = _render(width, height, count + 9)
+    background = [stream[:9] for stream in streams]
+    frames = [stream[9:] for stream in streams]
+    truth = truth[9:]
+    images = [f.image for f in frames[0]]
+    detector = _learned(cameras[0], background[0])
+    windows = [SearchWindow(float(c[0]), float(c[1]), 40.0, 40.0) for c in truth]
+
+    def naive() -> None:
+        for image in images:
+            _naive(image)
+
+    def full() -> None:
+        for image in images:
+            detector.detect(image)
+
+    def windowed() -> None:
+        for image, window in zip(images, windows, strict=True):
+            detector.detect(image, window)
+
+    tracker = TrackerPipeline(cameras)
+    for background_pair in zip(*background, strict=True):
+        for frame in background_pair:
+            tracker.process(frame)
+    passes = iter(range(1, 10**6))
+
+    def pipeline() -> None:
+        shift = next(passes) * len(images)
+        for pair in zip(*frames, strict=True):
+            for frame in pair:
+                tracker.process(
+                    Frame(
+                        camera_id=frame.camera_id,
+                        stamp_ns=frame.stamp_ns + shift * 5_000_000,
+                        seq=frame.seq + shift,
+                        image=frame.image,
+                    )
+                )
+
+    rates = {"naive": [], "detector_full": [], "detector_window": [], "pipeline": []}
+    for _ in range(rounds):
+        rates["naive"].append(_rate(naive, len(images), 1))
+        rates["detector_full"].append(_rate(full, len(images), 1))
+        rates["detector_window"].append(_rate(windowed, len(images), 1))
+        rates["pipeline"].append(_rate(pipeline, 2 * len(images), 1))
+    medians = {name: round(float(np.median(values)), 1) for name, values in rates.items()}
+    ours = [[(c.u, c.v) for c in detector.detect(image).candidates] for image in images]
+    return {
+        "frames_per_s": medians,
+        "speedup_full_vs_naive": round(medians["detector_full"] / medians["naive"], 2),
+        "centroid_error": {
+            "detector": _errors(ours, truth),
+            "naive": _errors([_naive(image) for image in images], truth),
+        },
+    }
+
+
+def run(*, quick: bool) -> dict:
+    """Frames/s of the detector and the naive peer at 640×480 and 1280×1024, one core."""
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        count, rounds = (60, 3) if quick else (300, 7)
+        return {
+            "threads": 1,
+            "frames": count,
+            "rounds": rounds,
+            "640x480": _measure(640, 480, count=count, rounds=rounds),
+            "1280x1024": _measure(1280, 1024, count=count, rounds=rounds),
+            "goal_frames_per_s": {"640x480": 1500, "1280x1024": 400},
+        }
+    finally:
+        cv2.setNumThreads(threads)
