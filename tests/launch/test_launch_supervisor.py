@@ -11,12 +11,15 @@ from __future__ import annotations
 import os
 import re
 import signal
+import subprocess
 import time
 from pathlib import Path
 
 import pytest
 
+from tests.conftest import kill_group
 from tests.launch.launch_testkit import (
+    birdie_argv,
     fake_node,
     find,
     launch_text,
@@ -220,3 +223,26 @@ def test_second_stop_request_skips_to_sigkill(tmp_path: Path) -> None:
         assert time.monotonic() - began < 3.0
     assert "stone: still running; sending SIGKILL" in output_of(path)
     assert all(pid_gone(e.pid) for e in read_events(ev))
+
+
+def test_external_router_is_used_not_hosted(tmp_path: Path) -> None:
+    """With host_router = false the launcher connects to the router already on `router`
+    (here `birdie router`, which holds the port, so hosting there would fail) and readiness
+    works through it."""
+    ev = tmp_path / "events"
+    endpoint = router_endpoint()
+    path = tmp_path / "graph.toml"
+    path.write_text(launch_text([fake_node("n", ev)], name="t", router=endpoint, host_router=False))
+    router = subprocess.Popen(
+        birdie_argv("router", "--listen", endpoint),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        with running_launcher(path, "--duration", "3", events=ev) as proc:
+            assert proc.wait(timeout=30) == 0, output_of(path)
+        assert f"router {endpoint} (external)" in output_of(path)
+        assert "n: ready after" in output_of(path)
+    finally:
+        kill_group(router)
