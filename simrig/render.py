@@ -1,7 +1,7 @@
 """Marker rendering: what a rig camera sees of the shuttle, frame by frame.
 
-Each frame starts from a static procedural background (made once per camera from its
-``background_seed``), draws the optional distractor blob, then the shuttle as a bright
+Each frame starts from a static background (the hall, court lines and net seen by the
+camera, with procedural texture made once from its ``background_seed``), draws the optional distractor blob, then the shuttle as a bright
 sphere at its apparent size, smeared along its image motion during the exposure, with
 the arm and racket capsules drawn dark where they lie in its region (in front of the
 shuttle they hide it: a per-pixel depth test of the viewing ray against each capsule).
@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
-from birdie.bus.frames import camera_frame
+from birdie.bus.frames import NET_HEIGHT_POSTS, NET_X, camera_frame
 from birdie.simrig.camera_config import CameraError, CameraSetConfig
 from birdie.simrig.cameras import (
     NEAR_DEPTH,
@@ -38,6 +38,15 @@ from birdie.simrig.cameras import (
 #: A capsule occluder in the world frame: (p0 (3,) [m], p1 (3,) [m], radius [m]).
 Occluder = tuple[np.ndarray, np.ndarray, float]
 
+#: The hall around the court, an axis-aligned box (floor at z = 0) [m].
+_HALL_MIN = (-6.0, -7.0, 0.0)
+_HALL_MAX = (13.0, 7.0, 6.0)
+#: Grey levels of the hall: moderate contrast (a hall lit for high-speed cameras), all far
+#: below the marker so a threshold separates them, and low enough in contrast that edge
+#: pixels of the marker (mixed with what is behind) shift its centroid little.
+_GREY_FLOOR, _GREY_CEILING, _GREY_WALL, _GREY_LINE, _GREY_NET = 70.0, 112.0, 98.0, 122.0, 50.0
+_GREY_SEAM_DEPTH, _NET_OPACITY, _TEXTURE_AMPLITUDE = 12.0, 0.3, 8.0
+_GREY_RANGE = (30.0, 140.0)
 _NOISE_MARGIN = 64
 _ROI_PAD = 2
 _MAX_BLUR_SAMPLES = 64
@@ -80,26 +89,131 @@ class RenderedFrame:
     marker: MarkerTruth
 
 
-def procedural_background(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
-    """A static textured lab-wall background (height, width) uint8 with grey levels in [15, 165].
-
-    Smooth multi-octave value noise, a light vertical gradient and soft-edged panels;
-    the bright marker (≈ 250) stays well above it.
-    """
-    rows = np.linspace(0.0, 1.0, height, dtype=np.float32)[:, None]
-    image = np.full((height, width), 75.0, np.float32) + 25.0 * (1.0 - rows)
-    for cells, amplitude in ((4, 16.0), (16, 8.0), (64, 4.0)):
-        grid = rng.standard_normal((max(2, cells * height // width) + 2, cells + 2)).astype(
-            np.float32
+def _smooth_noise(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
+    """Multi-octave value noise (height, width), zero mean, about unit amplitude."""
+    image = np.zeros((height, width), np.float32)
+    for cells, amplitude in ((4, 0.6), (16, 0.3), (64, 0.15)):
+        grid = rng.standard_normal((max(2, cells * height // width) + 2, cells + 2))
+        image += amplitude * cv2.resize(
+            grid.astype(np.float32), (width, height), interpolation=cv2.INTER_CUBIC
         )
-        image += amplitude * cv2.resize(grid, (width, height), interpolation=cv2.INTER_CUBIC)
-    panels = np.zeros_like(image)
-    for _ in range(14):
-        x0, x1 = np.sort(rng.integers(0, width, 2))
-        y0, y1 = np.sort(rng.integers(0, height, 2))
-        panels[y0:y1, x0:x1] += rng.uniform(-22.0, 22.0)
-    image += cv2.GaussianBlur(panels, (0, 0), 0.8 * max(1.0, width / 640))
-    return np.clip(image, 15.0, 165.0).round().astype(np.uint8)
+    return image
+
+
+def _line_coverage(distance: np.ndarray, half_width: float, footprint: np.ndarray) -> np.ndarray:
+    """Anti-aliased coverage of a painted line: distance and footprint (pixel size there) [m]."""
+    return np.clip((half_width - distance) / footprint + 0.5, 0.0, 1.0)
+
+
+def _world_rays(camera: Camera, step: int = 8) -> np.ndarray:
+    """Unit viewing rays (height, width, 3) of every pixel in world coordinates, float32.
+
+    Undistorted on a grid every ``step`` px and bilinearly interpolated (the distortion
+    is smooth, so the interpolation error is far below a pixel).
+    """
+    width, height = camera.width, camera.height
+    us, vs = np.arange(0, width + step, step), np.arange(0, height + step, step)
+    grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2).astype(float)
+    coarse = camera.normalized_rays(grid)[:, :2].reshape(len(vs), len(us), 2).astype(np.float32)
+    map_u = np.broadcast_to(np.arange(width, dtype=np.float32) / step, (height, width))
+    map_v = np.broadcast_to(np.arange(height, dtype=np.float32)[:, None] / step, (height, width))
+    flat = cv2.remap(
+        coarse, np.ascontiguousarray(map_u), np.ascontiguousarray(map_v), cv2.INTER_LINEAR
+    )
+    rotation = camera.rotation_world_camera.astype(np.float32)
+    rays = flat[..., 0:1] * rotation[:, 0] + flat[..., 1:2] * rotation[:, 1] + rotation[:, 2]
+    return rays / np.linalg.norm(rays, axis=2, keepdims=True)
+
+
+def scene_background(camera: Camera, rng: np.random.Generator) -> np.ndarray:
+    """The camera's static view of the hall (height, width) uint8, grey levels in [30, 140].
+
+    Each pixel's ray is traced to the hall's floor, walls or ceiling (a box around the
+    court) and through the net: the floor carries the court lines (anti-aliased), the
+    walls panel seams, the net a dark mesh band under its white tape; smooth value noise
+    and lens vignetting are added. Lines stay darker than the bright marker (≈ 250).
+    """
+    width, height = camera.width, camera.height
+    rays = _world_rays(camera)
+    origin = camera.position_world.astype(np.float32)
+    exits = []
+    for axis in range(3):
+        direction = rays[..., axis]
+        bound = np.where(direction > 0, _HALL_MAX[axis], _HALL_MIN[axis]).astype(np.float32)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            exits.append(
+                np.where(np.abs(direction) > 1e-9, (bound - origin[axis]) / direction, np.inf)
+            )
+    exits = np.stack(exits, axis=2)
+    surface = np.argmin(exits, axis=2)
+    distance = np.min(exits, axis=2)
+    hit = origin + distance[..., None] * rays
+    incidence = np.abs(np.take_along_axis(rays, surface[..., None], axis=2)[..., 0])
+    footprint = distance / (camera.K[0, 0] * np.maximum(incidence, 0.15))
+    image = np.where(
+        surface == 2, np.where(rays[..., 2] < 0, _GREY_FLOOR, _GREY_CEILING), _GREY_WALL
+    ).astype(np.float32)
+    floor = (surface == 2) & (rays[..., 2] < 0)
+    x, y = hit[..., 0] - NET_X, hit[..., 1]
+    court = np.zeros_like(image)
+    for line_x in (-6.7, -5.94, -1.98, 1.98, 5.94, 6.7):
+        court = np.maximum(
+            court, _line_coverage(np.abs(x - line_x), 0.02, footprint) * (np.abs(y) <= 3.07)
+        )
+    for line_y in (-3.05, -2.59, 2.59, 3.05):
+        court = np.maximum(
+            court, _line_coverage(np.abs(y - line_y), 0.02, footprint) * (np.abs(x) <= 6.72)
+        )
+    centre_span = (np.abs(x) >= 1.98) & (np.abs(x) <= 6.72)
+    court = np.maximum(court, _line_coverage(np.abs(y), 0.02, footprint) * centre_span)
+    image += floor * court * (_GREY_LINE - image)
+    along_wall = np.where(surface == 0, hit[..., 1], hit[..., 0])
+    seam = np.abs((along_wall + 0.625) % 1.25 - 0.625)
+    image -= (surface != 2) * _GREY_SEAM_DEPTH * _line_coverage(seam, 0.02, footprint)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_net = (NET_X - origin[0]) / rays[..., 0]
+        net_hit = origin + to_net[..., None] * rays
+    net = (to_net > 0) & (to_net < distance) & (np.abs(net_hit[..., 1]) <= 3.05)
+    net &= (net_hit[..., 2] <= NET_HEIGHT_POSTS) & (net_hit[..., 2] >= NET_HEIGHT_POSTS - 0.76)
+    tape = net & (net_hit[..., 2] >= NET_HEIGHT_POSTS - 0.075)
+    image = np.where(net & ~tape, image + _NET_OPACITY * (_GREY_NET - image), image)
+    image = np.where(tape, _GREY_LINE, image)
+    image += _TEXTURE_AMPLITUDE * _smooth_noise(width, height, rng)
+    radius2 = ((np.arange(width) - camera.K[0, 2]) / width) ** 2 + (
+        (np.arange(height)[:, None] - camera.K[1, 2]) / width
+    ) ** 2
+    image *= 1.0 - 0.5 * radius2
+    return np.clip(image, *_GREY_RANGE).round().astype(np.uint8)
+
+
+_BACKGROUNDS: dict[tuple, np.ndarray] = {}
+_BACKGROUNDS_KEPT = 16
+
+
+def _cached_background(camera: Camera) -> np.ndarray:
+    """scene_background of the camera's seed, computed once per geometry and seed (read-only)."""
+    c = camera.config
+    key = (
+        c.width,
+        c.height,
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        c.distortion,
+        c.position,
+        c.look_at,
+        c.up,
+        c.background_seed,
+    )
+    image = _BACKGROUNDS.get(key)
+    if image is None:
+        image = scene_background(camera, np.random.default_rng(c.background_seed))
+        image.flags.writeable = False
+        if len(_BACKGROUNDS) >= _BACKGROUNDS_KEPT:
+            _BACKGROUNDS.pop(next(iter(_BACKGROUNDS)))
+        _BACKGROUNDS[key] = image
+    return image
 
 
 class _NoiseTiles:
@@ -162,11 +276,14 @@ class CameraRenderer:
         self.marker_intensity = float(marker_intensity)
         self.occluder_intensity = float(occluder_intensity)
         config = camera.config
-        setup = np.random.default_rng(config.background_seed)
-        self.background = procedural_background(camera.width, camera.height, setup)
-        self.background.flags.writeable = False
+        self.background = _cached_background(camera)
         self._noise = (
-            _NoiseTiles(camera.width, camera.height, config.noise_sigma, setup)
+            _NoiseTiles(
+                camera.width,
+                camera.height,
+                config.noise_sigma,
+                np.random.default_rng((config.background_seed, 1)),
+            )
             if config.noise_sigma > 0.0
             else None
         )

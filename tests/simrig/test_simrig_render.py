@@ -28,9 +28,13 @@ def _camera_set(
     return replace(config, cameras=tuple(replace(c, **camera_overrides) for c in config.cameras))
 
 
-def _blob_centroid(renderer: CameraRenderer, frame: RenderedFrame, reach: int = 0) -> np.ndarray:
+def _blob_centroid(
+    renderer: CameraRenderer, frame: RenderedFrame, reach: int = 0, *, coverage: bool = False
+) -> np.ndarray:
     """Intensity centroid (u, v) [px] of what was drawn over the background.
 
+    coverage: weight each pixel by the share of it the blob covers, (I - bg) / (M - bg),
+    i.e. the blob's own intensity whatever lies behind it; otherwise by I - bg.
     reach: if > 0, only a window of this half-size around the true centre is examined
     (at zero noise everything else is background; this only saves time).
     """
@@ -40,7 +44,10 @@ def _blob_centroid(renderer: CameraRenderer, frame: RenderedFrame, reach: int = 
         u, v = np.round(frame.marker.centre_px).astype(int)
         u0, v0 = max(0, u - reach), max(0, v - reach)
         window = (slice(v0, v + reach + 1), slice(u0, u + reach + 1))
-    added = np.maximum(frame.image[window].astype(float) - renderer.background[window], 0.0)
+    behind = renderer.background[window].astype(float)
+    added = np.maximum(frame.image[window].astype(float) - behind, 0.0)
+    if coverage:
+        added /= renderer.marker_intensity - behind
     rows, cols = np.nonzero(added)
     weights = added[rows, cols]
     return np.array([cols @ weights, rows @ weights]) / weights.sum() + [u0, v0]
@@ -49,23 +56,35 @@ def _blob_centroid(renderer: CameraRenderer, frame: RenderedFrame, reach: int = 
 @pytest.mark.parametrize(("width", "height"), [(640, 480), (1280, 1024)])
 @pytest.mark.parametrize("moving", [False, True])
 def test_blob_centroid_matches_projection(width: int, height: int, moving: bool) -> None:
-    """At zero noise the blob's centroid is within 0.3 px of the projected centre (random sub-pixel positions)."""
+    """At zero noise the blob's centroid is within 0.3 px of the projected centre (random sub-pixel positions).
+
+    Everywhere for the blob's own intensity (coverage-weighted); for the plain image
+    intensity above the background wherever the background behind the blob is even
+    (over a high-contrast edge, such as the net tape, the pixels the marker's rim only
+    partly covers mix with what is behind them, as in a real camera).
+    """
     renderers = renderers_for(
         _camera_set(width=width, height=height, noise_sigma=0.0, exposure_s=0.002)
     )
     rng = np.random.default_rng(11)
-    errors = []
+    own, plain = [], []
     for index in range(150):
         position = rng.uniform(VOLUME_LOW, VOLUME_HIGH)
         velocity = rng.normal(0.0, 15.0, 3) if moving else np.zeros(3)
         for renderer in renderers:
             frame = renderer.render(index, position, velocity, [], rng)
-            if frame.marker.in_image:
-                errors.append(
-                    np.linalg.norm(_blob_centroid(renderer, frame, 30) - frame.marker.centre_px)
-                )
-    assert len(errors) > 250
-    assert max(errors) < 0.3
+            if not frame.marker.in_image:
+                continue
+            truth = frame.marker.centre_px
+            own.append(np.linalg.norm(_blob_centroid(renderer, frame, 30, coverage=True) - truth))
+            u, v = np.round(truth).astype(int)
+            behind = renderer.background[max(0, v - 12) : v + 13, max(0, u - 12) : u + 13]
+            if int(behind.max()) - int(behind.min()) <= 15:
+                plain.append(np.linalg.norm(_blob_centroid(renderer, frame, 30) - truth))
+    assert len(own) > 250
+    assert len(plain) > 100
+    assert max(own) < 0.3
+    assert max(plain) < 0.3
     fractional = np.array(
         [
             renderers[0].render(0, p, np.zeros(3), [], rng).marker.centre_px % 1.0
