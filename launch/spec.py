@@ -50,18 +50,19 @@ import math
 import os
 import re
 import shutil
-import string
 import sys
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 from birdie.bus import keys
 from birdie.bus.node import NAME_ENV, PARAMS_ENV
 from birdie.bus.session import ROUTER_ENV, router_endpoint
+from birdie.launch import order
 from birdie.launch.errors import LaunchError, LaunchFileError
+from birdie.launch.fields import TomlTable
 
 READY_MODES = ("liveliness", "started")
 RESTART_POLICIES = ("never", "on-failure", "always")
@@ -236,9 +237,9 @@ def parse_launch(
         raise LaunchFileError(f"{source}: not valid TOML: {exc}") from exc
     base = base_dir or Path.cwd()
     variables = {**os.environ, "PYTHON": sys.executable, "LAUNCH_DIR": str(base)}
-    top = _Table(document, source, "top level", variables)
+    top = TomlTable(document, source, "top level", variables)
     top.check_fields(("launch", "node"))
-    launch = _Table(top.table("launch"), source, "[launch]", variables)
+    launch = TomlTable(top.table("launch"), source, "[launch]", variables)
     launch.check_fields(LAUNCH_FIELDS)
     name = launch.string("name", stem)
     if not _LAUNCH_NAME.match(name):
@@ -258,22 +259,22 @@ def parse_launch(
         label = f"[[node]] #{index}"
         if isinstance(raw.get("name"), str):
             label += f" {raw['name']!r}"
-        node = _parse_node(_Table(raw, source, label, variables), defaults, base)
+        node = _parse_node(TomlTable(raw, source, label, variables), defaults, base)
         if any(other.name == node.name for other in nodes):
-            _Table(raw, source, label, variables).fail(
+            TomlTable(raw, source, label, variables).fail(
                 "name", "duplicates the name of an earlier node; node names must be unique"
             )
         nodes.append(node)
     if not nodes:
         top.fail("node", "the launch file has no [[node]] tables")
-    ordered = _start_order(nodes, source)
+    ordered = order.start_order(nodes, source)
     host_router = launch.boolean("host_router", True)
     return LaunchSpec(
         name=name, source=source, router=router, host_router=host_router, nodes=ordered
     )
 
 
-def _parse_node(node: _Table, defaults: Mapping[str, float], base: Path) -> NodeSpec:
+def _parse_node(node: TomlTable, defaults: Mapping[str, float], base: Path) -> NodeSpec:
     node.check_fields(NODE_FIELDS)
     name = node.string("name")
     programs = [f for f in PROGRAM_FIELDS if f in node.raw]
@@ -329,7 +330,7 @@ def _parse_node(node: _Table, defaults: Mapping[str, float], base: Path) -> Node
         raise LaunchFileError(f"{node.source}: {node.label}: {exc}") from exc
 
 
-def _check_module(node: _Table, field_name: str, module: str) -> None:
+def _check_module(node: TomlTable, field_name: str, module: str) -> None:
     try:
         found = importlib.util.find_spec(module) is not None
     except (ImportError, ValueError):
@@ -338,7 +339,7 @@ def _check_module(node: _Table, field_name: str, module: str) -> None:
         node.fail(field_name, f"module {module!r} cannot be found by {sys.executable}")
 
 
-def _check_birdie_command(node: _Table, command: str) -> None:
+def _check_birdie_command(node: TomlTable, command: str) -> None:
     from birdie.launch.cli import COMMANDS
 
     by_name = {c.name: c for c in COMMANDS}
@@ -349,7 +350,7 @@ def _check_birdie_command(node: _Table, command: str) -> None:
     _check_module(node, "birdie", by_name[command].module)
 
 
-def _resolve_program(node: _Table, program: str, base: Path) -> str:
+def _resolve_program(node: TomlTable, program: str, base: Path) -> str:
     if "/" in program:
         path = Path(program) if Path(program).is_absolute() else base / program
         if not (path.is_file() and os.access(path, os.X_OK)):
@@ -359,113 +360,3 @@ def _resolve_program(node: _Table, program: str, base: Path) -> str:
     if found is None:
         node.fail("command", f"program {program!r} is not on PATH")
     return found
-
-
-def _start_order(nodes: Sequence[NodeSpec], source: str) -> tuple[NodeSpec, ...]:
-    """Kahn's algorithm, always taking the earliest node in file order that can start."""
-    by_name = {n.name: n for n in nodes}
-    for node in nodes:
-        for dep in node.after:
-            if dep not in by_name:
-                close = difflib.get_close_matches(dep, list(by_name), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise LaunchFileError(
-                    f"{source}: [[node]] {node.name!r}: `after` names unknown node {dep!r}{hint}"
-                )
-    placed: list[NodeSpec] = []
-    done: set[str] = set()
-    while len(placed) < len(nodes):
-        ready = next(
-            (n for n in nodes if n.name not in done and all(d in done for d in n.after)), None
-        )
-        if ready is None:
-            cycle = _find_cycle([n for n in nodes if n.name not in done])
-            raise LaunchFileError(
-                f"{source}: [[node]] {cycle[0]!r}: `after` forms a dependency cycle: "
-                + " -> ".join(cycle)
-            )
-        placed.append(ready)
-        done.add(ready.name)
-    return tuple(placed)
-
-
-def _find_cycle(blocked: Sequence[NodeSpec]) -> list[str]:
-    """A cycle among nodes none of which can start (each waits on another blocked node)."""
-    by_name = {n.name: n for n in blocked}
-    path: list[str] = []
-    current = blocked[0].name
-    while current not in path:
-        path.append(current)
-        current = next(d for d in by_name[current].after if d in by_name)
-    return [*path[path.index(current) :], current]
-
-
-class _Table:
-    """A TOML table being validated, with errors that name the file, the table and the field."""
-
-    def __init__(self, raw: Any, source: str, label: str, variables: Mapping[str, str]) -> None:
-        self.raw: dict[str, Any] = raw
-        self.source = source
-        self.label = label
-        self.variables = variables
-
-    def fail(self, field_name: str, message: str) -> NoReturn:
-        raise LaunchFileError(f"{self.source}: {self.label}: `{field_name}` {message}")
-
-    def check_fields(self, allowed: Sequence[str]) -> None:
-        for key in self.raw:
-            if key not in allowed:
-                close = difflib.get_close_matches(key, allowed, n=1)
-                hint = f"did you mean `{close[0]}`? " if close else ""
-                self.fail(key, f"is not a known field; {hint}allowed: {', '.join(allowed)}")
-
-    def _get(self, name: str, default: Any, kinds: tuple[type, ...], what: str) -> Any:
-        if name not in self.raw:
-            if default is _REQUIRED:
-                self.fail(name, "is required")
-            return default
-        value = self.raw[name]
-        if isinstance(value, bool) and bool not in kinds:
-            self.fail(name, f"must be {what}, got {value!r}")
-        if not isinstance(value, kinds):
-            self.fail(name, f"must be {what}, got {type(value).__name__} {value!r}")
-        return value
-
-    def table(self, name: str) -> dict[str, Any]:
-        return self._get(name, {}, (dict,), "a table")
-
-    def string(self, name: str, default: Any = None) -> str:
-        return self._get(name, _REQUIRED if default is None else default, (str,), "a string")
-
-    def number(self, name: str, default: float) -> float:
-        return float(self._get(name, default, (int, float), "a number"))
-
-    def integer(self, name: str, default: int) -> int:
-        return self._get(name, default, (int,), "an integer")
-
-    def boolean(self, name: str, default: bool) -> bool:
-        return self._get(name, default, (bool,), "true or false")
-
-    def string_list(self, name: str, default: Any = None) -> list[str]:
-        value = self._get(name, _REQUIRED if default is None else default, (list,), "a list")
-        if not all(isinstance(item, str) for item in value):
-            self.fail(name, f"must be a list of strings, got {value!r}")
-        return value
-
-    def string_table(self, name: str) -> dict[str, str]:
-        value = self._get(name, {}, (dict,), "a table of strings")
-        for key, item in value.items():
-            if not isinstance(item, str):
-                self.fail(name, f"value of {key} must be a string (quote it), got {item!r}")
-        return value
-
-    def substituted(self, name: str, text: str) -> str:
-        try:
-            return string.Template(text).substitute(self.variables)
-        except KeyError as exc:
-            self.fail(name, f"uses ${{{exc.args[0]}}}, which is not set in the environment")
-        except ValueError:
-            self.fail(name, f"has a bad substitution in {text!r}; write $$ for a literal $")
-
-
-_REQUIRED = object()
