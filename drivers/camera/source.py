@@ -38,12 +38,15 @@ class Frame:
     stamp_ns: mid-exposure time [ns] on the producer's clock.
     seq: per-camera sequence number (gaps are dropped frames, repeats are duplicates).
     image: (H, W) uint8 grey levels; may be a read-only view.
+    received_ns: wall-clock time the frame reached the tracker [ns] (0: not known), for
+        latency measurements across processes.
     """
 
     camera_id: str
     stamp_ns: int
     seq: int
     image: np.ndarray
+    received_ns: int = 0
 
     def __post_init__(self) -> None:
         image = self.image
@@ -62,6 +65,7 @@ def frame_from_raw_image(
     seq: int,
     camera_id: str | None = None,
     stamp_ns: int | None = None,
+    received_ns: int = 0,
 ) -> Frame:
     """Decode a ``foxglove.RawImage`` (mono8) into a :class:`Frame` without copying.
 
@@ -69,6 +73,7 @@ def frame_from_raw_image(
     seq: the put's sequence number (from the bus attachment).
     camera_id: defaults to the id in ``frame_id`` (``camera_{id}``).
     stamp_ns: defaults to the message's ``timestamp`` [ns].
+    received_ns: wall-clock arrival time [ns], carried for latency measurements.
     Raises FrameFormatError on an encoding other than mono8, or a data length that does
     not match width, height and step.
     """
@@ -101,7 +106,13 @@ def frame_from_raw_image(
     image = np.frombuffer(data, dtype=np.uint8).reshape(height, step)[:, :width]
     if stamp_ns is None:
         stamp_ns = int(message.timestamp.seconds) * 1_000_000_000 + int(message.timestamp.nanos)
-    return Frame(camera_id=camera_id, stamp_ns=int(stamp_ns), seq=int(seq), image=image)
+    return Frame(
+        camera_id=camera_id,
+        stamp_ns=int(stamp_ns),
+        seq=int(seq),
+        image=image,
+        received_ns=int(received_ns),
+    )
 
 
 class FrameSource(abc.ABC):
@@ -293,7 +304,11 @@ class VideoCaptureSource(FrameSource):
             return None
         stamp_ns = self._clock()
         frame = Frame(
-            camera_id=self._camera_id, stamp_ns=stamp_ns, seq=self._seq, image=to_mono8(image)
+            camera_id=self._camera_id,
+            stamp_ns=stamp_ns,
+            seq=self._seq,
+            image=to_mono8(image),
+            received_ns=time.time_ns(),
         )
         self._seq += 1
         return frame

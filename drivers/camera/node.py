@@ -1,0 +1,407 @@
+"""``birdie tracker``: the camera tracker driver node.
+
+Subscribes every camera's ``RawImage`` (``birdie/camera/*/image``), the cameras'
+``CameraCalibration`` and the ``FrameTransforms`` on ``birdie/tf``; runs
+:class:`~birdie.drivers.camera.pipeline.TrackerPipeline` on each frame and publishes
+``BallDetections`` per camera frame (``birdie/tracker/{id}/detections``), triangulated
+``BallObservation`` (``birdie/tracker/ball``) and a ``DriverStatus``
+(``birdie/tracker/status``).
+
+Frames go from Zenoh's thread into a bounded :class:`QueueSource`: when the tracker falls
+behind, the oldest frame is dropped and counted, never queued without bound. Bad input
+(an image of the wrong size or encoding, a missing or malformed calibration, a camera that
+stops) becomes a fault in the status message; the node keeps running.
+
+Lockstep (``lockstep: true``): the node acknowledges tick T of the rig's clock once it has
+processed (or dropped) every frame that reached it before the tick's Clock message, so the
+rig must publish a tick's images before its Clock, at the same priority.
+
+Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, default
+["0", "1"]), ``lockstep``, ``participant``, ``queue_frames``, ``status_hz``,
+``stale_after_s``, ``fault_hold_s``, and pipeline settings ``threshold``, ``gate_px``,
+``search_window_px``, ``sync_tolerance_ms``, ``background_frames``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import threading
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+
+from birdie.bus import keys
+from birdie.bus.clock import LockstepParticipant, SimClock
+from birdie.bus.frames import camera_frame
+from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
+from birdie.bus.pubsub import Publisher, Received
+from birdie.bus.schemas.birdie_pb2 import (
+    BallDetections,
+    BallObservation,
+    Counter,
+    Detection2D,
+    DriverState,
+    DriverStatus,
+)
+from birdie.drivers.camera.calibration import CameraModel
+from birdie.drivers.camera.detect import DetectorConfig
+from birdie.drivers.camera.errors import CameraConfigError, CameraError
+from birdie.drivers.camera.pipeline import FrameOutcome, PipelineConfig, TrackerPipeline
+from birdie.drivers.camera.source import Frame, QueueSource, frame_from_raw_image
+from birdie.drivers.camera.triangulate import Observation3D, TriangulationConfig
+
+_PIPELINE_PARAMS = (
+    "threshold",
+    "gate_px",
+    "search_window_px",
+    "sync_tolerance_ms",
+    "background_frames",
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackerNodeConfig:
+    """Tracker node settings.
+
+    cameras: ids of the cameras to track with (>= 2). lockstep: acknowledge rig ticks.
+    participant: lockstep participant name. queue_frames: frame queue capacity (>= 1).
+    status_hz: status rate [Hz] (> 0). stale_after_s: a camera silent this long while
+    another delivers is reported stopped [s] (> 0). fault_hold_s: a fault stays in the
+    status this long after it last happened [s] (> 0). pipeline: processing settings.
+    """
+
+    cameras: tuple[str, ...] = ("0", "1")
+    lockstep: bool = False
+    participant: str = "tracker"
+    queue_frames: int = 8
+    status_hz: float = 2.0
+    stale_after_s: float = 1.0
+    fault_hold_s: float = 2.0
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+
+    def __post_init__(self) -> None:
+        if len(set(self.cameras)) != len(self.cameras) or len(self.cameras) < 2:
+            raise CameraConfigError(
+                f"`cameras` must list >= 2 distinct ids, got {list(self.cameras)}"
+            )
+        for camera_id in self.cameras:
+            try:
+                keys.camera_image(camera_id)
+            except ValueError as exc:
+                raise CameraConfigError(f"`cameras`: {exc}") from exc
+        checks = [
+            ("queue_frames", self.queue_frames >= 1, ">= 1"),
+            ("status_hz", self.status_hz > 0, "> 0"),
+            ("stale_after_s", self.stale_after_s > 0, "> 0"),
+            ("fault_hold_s", self.fault_hold_s > 0, "> 0"),
+        ]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise CameraConfigError(f"`{name}` = {getattr(self, name)!r} must be {allowed}")
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> TrackerNodeConfig:
+        """Settings from node parameters; unknown names raise CameraConfigError listing the known ones."""
+        own = {f.name for f in dataclasses.fields(cls)} - {"pipeline"}
+        unknown = sorted(set(params) - own - set(_PIPELINE_PARAMS))
+        if unknown:
+            raise CameraConfigError(
+                f"unknown tracker parameter(s) {unknown}; known: {sorted(own | set(_PIPELINE_PARAMS))}"
+            )
+        values = {name: params[name] for name in own if name in params}
+        if "cameras" in values:
+            values["cameras"] = tuple(str(c) for c in values["cameras"])
+        detector = DetectorConfig(
+            **{k: params[k] for k in ("threshold", "background_frames") if k in params}
+        )
+        triangulation = TriangulationConfig(
+            **({"gate_px": params["gate_px"]} if "gate_px" in params else {})
+        )
+        pipeline: dict[str, Any] = {"detector": detector, "triangulation": triangulation}
+        if "search_window_px" in params:
+            pipeline["search_window_px"] = params["search_window_px"]
+        if "sync_tolerance_ms" in params:
+            pipeline["sync_tolerance_ns"] = round(float(params["sync_tolerance_ms"]) * 1e6)
+        return cls(**values, pipeline=PipelineConfig(**pipeline))
+
+
+def detections_message(outcome: FrameOutcome) -> BallDetections:
+    """The ``BallDetections`` of one processed frame."""
+    candidates = outcome.detections.candidates if outcome.detections is not None else ()
+    return BallDetections(
+        camera_id=outcome.camera_id,
+        stamp_ns=outcome.stamp_ns,
+        frame_seq=max(0, outcome.seq),
+        detections=[
+            Detection2D(u=c.u, v=c.v, area_px=c.area_px, circularity=c.circularity, score=c.score)
+            for c in candidates
+        ],
+        processing_ns=float(outcome.processing_ns),
+    )
+
+
+def observation_message(observation: Observation3D, *, source_stamp_ns: int) -> BallObservation:
+    """The ``BallObservation`` of a triangulated point; source_stamp_ns: frame arrival [ns]."""
+    message = BallObservation(
+        stamp_ns=observation.stamp_ns,
+        covariance=observation.covariance.ravel().tolist(),
+        reprojection_error_px=observation.reprojection_error_px,
+        camera_ids=list(observation.camera_ids),
+        source_stamp_ns=source_stamp_ns,
+    )
+    message.position.x, message.position.y, message.position.z = observation.position.tolist()
+    return message
+
+
+class TrackerNode(Node):
+    """The camera tracker node (see the module docstring)."""
+
+    def __init__(self, config: TrackerNodeConfig) -> None:
+        self.config = config
+        self.queue = QueueSource(capacity=config.queue_frames)
+        self.pipeline: TrackerPipeline | None = None
+        self._lock = threading.Lock()
+        self._calibrations: dict[str, CameraCalibration] = {}
+        self._transforms: dict[str, Any] = {}
+        self._dirty = False
+        self._faults: dict[str, tuple[str, float]] = {}
+        self._last_frame: dict[str, float] = {}
+        self._first_frame: float | None = None
+        self.name = "tracker"
+        self._ticks: deque[tuple[int, int]] = deque()
+        self._taken = 0
+        self.counts = {
+            "bad_images": 0,
+            "unknown_camera_images": 0,
+            "frames_without_calibration": 0,
+            "calibration_errors": 0,
+            "pipeline_errors": 0,
+            "published_observations": 0,
+        }
+        self._frame_ids = {camera_frame(c): c for c in config.cameras}
+
+    # --- configure ---
+    def configure(self, runtime: NodeRuntime) -> None:
+        """Declare subscriptions and publishers; open the frame queue."""
+        self.name = runtime.name
+        self.queue.open()
+        self.detections_pub: dict[str, Publisher[BallDetections]] = {
+            c: runtime.publisher(keys.tracker_detections(c), BallDetections)
+            for c in self.config.cameras
+        }
+        self.ball_pub = runtime.publisher(keys.TRACKER_BALL, BallObservation, express=True)
+        self.status_pub = runtime.publisher(keys.TRACKER_STATUS, DriverStatus)
+        runtime.subscriber(keys.CAMERA_CALIBRATIONS, CameraCalibration, self._on_calibration)
+        runtime.subscriber(keys.TF, FrameTransforms, self._on_transforms)
+        runtime.subscriber(keys.CAMERA_IMAGES, RawImage, self._on_image)
+        runtime.add_counters(self.counters)
+        self.participant = None
+        if self.config.lockstep:
+            session = runtime.session
+            self.participant = runtime.close_later(
+                LockstepParticipant(session, self.config.participant)
+            )
+            runtime.close_later(SimClock(session, on_tick=self._on_tick))
+
+    def _on_calibration(self, received: Received[CameraCalibration]) -> None:
+        camera_id = self._frame_ids.get(received.message.frame_id)
+        if camera_id is None:
+            return
+        with self._lock:
+            previous = self._calibrations.get(camera_id)
+            if (
+                previous is None
+                or previous.SerializeToString() != received.message.SerializeToString()
+            ):
+                self._calibrations[camera_id] = received.message
+                self._dirty = True
+
+    def _on_transforms(self, received: Received[FrameTransforms]) -> None:
+        with self._lock:
+            for transform in received.message.transforms:
+                camera_id = self._frame_ids.get(transform.child_frame_id)
+                if camera_id is None:
+                    continue
+                previous = self._transforms.get(camera_id)
+                if (
+                    previous is None
+                    or previous.SerializeToString() != transform.SerializeToString()
+                ):
+                    self._transforms[camera_id] = transform
+                    self._dirty = True
+
+    def _on_image(self, received: Received[RawImage]) -> None:
+        camera_id = received.key.split("/")[2]
+        if camera_id not in self.config.cameras:
+            with self._lock:
+                self.counts["unknown_camera_images"] += 1
+            return
+        try:
+            frame = frame_from_raw_image(
+                received.message,
+                seq=received.seq,
+                camera_id=camera_id,
+                received_ns=received.recv_ns,
+            )
+        except CameraError as exc:
+            with self._lock:
+                self.counts["bad_images"] += 1
+            self._fault(f"image {camera_id}", str(exc))
+            return
+        self.queue.put(frame)
+
+    def _on_tick(self, clock: Any) -> None:
+        with self._lock:
+            self._ticks.append((clock.tick, self.queue.received))
+
+    # --- run ---
+    def run(self, runtime: NodeRuntime) -> None:
+        """Process frames until stopped; publish status at ``status_hz``."""
+        period = 1.0 / self.config.status_hz
+        next_status = time.monotonic()
+        while not runtime.stopping.is_set():
+            frame = self.queue.read(0.01)
+            if frame is not None:
+                self._taken += 1
+                self._process(frame)
+            self._acknowledge()
+            now = time.monotonic()
+            if now >= next_status:
+                self.status_pub.put(self.status_message())
+                next_status = now + period
+            runtime.loop_iterations += 1
+        self.queue.close()
+
+    def _process(self, frame: Frame) -> None:
+        now = time.monotonic()
+        self._last_frame[frame.camera_id] = now
+        if self._first_frame is None:
+            self._first_frame = now
+        pipeline = self._current_pipeline()
+        if pipeline is None:
+            self.counts["frames_without_calibration"] += 1
+            return
+        try:
+            outcome = pipeline.process(frame)
+        except CameraError as exc:
+            self.counts["pipeline_errors"] += 1
+            self._fault(f"frame {frame.camera_id}", str(exc))
+            return
+        if outcome.status != "ok":
+            return
+        self.detections_pub[frame.camera_id].put(
+            detections_message(outcome), stamp_ns=frame.stamp_ns
+        )
+        for observation in outcome.observations:
+            message = observation_message(observation, source_stamp_ns=frame.received_ns)
+            self.ball_pub.put(message, stamp_ns=observation.stamp_ns)
+            self.counts["published_observations"] += 1
+
+    def _current_pipeline(self) -> TrackerPipeline | None:
+        with self._lock:
+            if not self._dirty:
+                return self.pipeline
+            self._dirty = False
+            pairs = {
+                c: (self._calibrations[c], self._transforms[c])
+                for c in self.config.cameras
+                if c in self._calibrations and c in self._transforms
+            }
+        models = []
+        for camera_id, (calibration, transform) in pairs.items():
+            try:
+                models.append(CameraModel.from_foxglove(calibration, transform))
+            except CameraError as exc:
+                self.counts["calibration_errors"] += 1
+                self._fault(f"calibration {camera_id}", str(exc))
+        if self.pipeline is None:
+            if len(models) == len(self.config.cameras):
+                self.pipeline = TrackerPipeline(models, config=self.config.pipeline)
+        else:
+            for model in models:
+                self.pipeline.set_camera(model)
+        return self.pipeline
+
+    def _acknowledge(self) -> None:
+        if self.participant is None:
+            return
+        done = self._taken + self.queue.dropped
+        latest = None
+        with self._lock:
+            while self._ticks and self._ticks[0][1] <= done:
+                latest = self._ticks.popleft()[0]
+        if latest is not None:
+            self.participant.ack(latest)
+
+    # --- status ---
+    def _fault(self, source: str, text: str) -> None:
+        with self._lock:
+            self._faults[source] = (text, time.monotonic())
+
+    def counters(self) -> dict[str, int]:
+        """Node and pipeline counters by name."""
+        values = dict(self.counts)
+        values["queue_received"] = self.queue.received
+        values["queue_dropped"] = self.queue.dropped
+        if self.pipeline is not None:
+            values.update(self.pipeline.counters.as_dict())
+        return values
+
+    def status_message(self) -> DriverStatus:
+        """The tracker's current DriverStatus."""
+        now = time.monotonic()
+        with self._lock:
+            faults = [
+                (when, f"{source}: {text}")
+                for source, (text, when) in self._faults.items()
+                if now - when <= self.config.fault_hold_s
+            ]
+            missing = [
+                c
+                for c in self.config.cameras
+                if c not in self._calibrations or c not in self._transforms
+            ]
+        if self._first_frame is not None and now - self._first_frame > self.config.stale_after_s:
+            for camera_id in self.config.cameras:
+                silent = now - self._last_frame.get(camera_id, self._first_frame)
+                if silent > self.config.stale_after_s:
+                    faults.append((now, f"camera {camera_id}: no frame for {silent:.1f} s"))
+        faults.sort()
+        if self.pipeline is None:
+            state, summary = (
+                DriverState.DRIVER_DISABLED,
+                f"waiting for calibration and transform of cameras {missing}",
+            )
+        elif faults:
+            state, summary = DriverState.DRIVER_FAULT, f"{len(faults)} fault(s); tracking continues"
+        else:
+            state, summary = DriverState.DRIVER_RUNNING, "tracking"
+        return DriverStatus(
+            stamp_ns=time.time_ns(),
+            node=self.name,
+            state=state,
+            faults=[text for _, text in faults],
+            counters=[
+                Counter(name=k, value=max(0, int(v))) for k, v in sorted(self.counters().items())
+            ],
+            last_rejection_reason=faults[-1][1] if faults else "",
+            message=summary,
+        )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The node's flags: name, parameters and Zenoh session."""
+    add_node_arguments(parser, "tracker")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the tracker node until SIGINT/SIGTERM."""
+    options = node_options_from_args(args)
+    return run_node(TrackerNode(TrackerNodeConfig.from_params(options.params)), options)
