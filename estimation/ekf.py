@@ -175,6 +175,33 @@ class ShuttleEkf:
                 self._filter.predict()
         self._stamp_ns = int(stamp_ns)
 
+    @property
+    def position(self) -> np.ndarray:
+        """(3,) estimated position [m] at stamp_ns (a copy)."""
+        return self._filter.x[0:3, 0].copy()
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(3,) estimated velocity [m/s] at stamp_ns (a copy)."""
+        return self._filter.x[3:6, 0].copy()
+
+    def distance2(self, observation: Observation, *, bound: float = math.inf) -> float:
+        """Squared Mahalanobis distance of an observation at the current stamp.
+
+        Returns inf without solving when |r|² > bound · tr S, which implies rᵀS⁻¹r > bound
+        (λ_max(S) ≤ tr S): the cheap exit for distractors far from the track.
+        """
+        residual = observation.position - self._filter.x[0:3, 0]
+        covariance = self._filter.P[0:3, 0:3] + observation.covariance
+        squared = float(residual @ residual)
+        if squared > bound * float(np.trace(covariance)):
+            return math.inf
+        return float(residual @ np.linalg.solve(covariance, residual))
+
+    def within_gate(self, observation: Observation, gate: float) -> bool:
+        """Whether the observation's squared Mahalanobis distance is at most gate."""
+        return self.distance2(observation, bound=gate) <= gate
+
     def innovation(self, observation: Observation) -> Innovation:
         """Compare an observation at the current stamp with the predicted position."""
         residual = observation.position - self._filter.x[0:3, 0]

@@ -1,11 +1,13 @@
 """Shuttle track life cycle: tentative → confirmed → lost → dropped, with Mahalanobis gating.
 
 One served shuttle at a time is tracked. Observations that the track's χ² gate (3 dof)
-rejects never touch its estimate. New tracks grow from candidates: two observations close
+rejects never touch its estimate. New tracks grow in three stages: two observations close
 enough in time whose difference is a plausible serve (speed in range, flying towards the
-robot, vx < 0) start a tentative EKF, which must then absorb `confirm_updates` further
-observations inside its gate before it becomes a track — a burst of unrelated blobs does
-not line up into a flight, so it creates no track.
+robot, vx < 0) form a pair (seeds.py); a third observation on the pair's extrapolation
+turns it into a tentative EKF candidate; the candidate must absorb `confirm_updates`
+observations in its χ² gate (counting the third) and still look like a serve before it
+becomes the track. A burst of unrelated blobs does not line up into a flight, so it
+creates no track.
 
 A track is dropped when
 - it was hit: observations keep arriving close to it but outside its gate, at
@@ -25,78 +27,10 @@ from scipy.stats import chi2
 
 from birdie.bus.schemas import birdie_pb2
 from birdie.estimation.ekf import EkfConfig, ShuttleEkf
-from birdie.estimation.errors import ConfigError
 from birdie.estimation.flight import DRAG, FlightModel
 from birdie.estimation.observation import Observation
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrackConfig:
-    """Gating and life-cycle rules of the tracker.
-
-    gate_probability: probability mass of the χ²(3) gate, in (0.5, 1).
-    confirm_updates: in-gate observations a candidate needs after its first two, in [1, 100].
-    pair_window_s: longest gap between two observations that start (or feed) a candidate [s],
-        in (0, 1].
-    min_speed, max_speed: plausible shuttle speeds [m/s], 0 <= min < max <= 200.
-    min_approach_speed: a serve has vx <= −this [m/s], >= 0 (the robot is at −x).
-    lost_after_s: a track with no observation in its gate this long is LOST [s], > 0.
-    drop_after_s: ... and dropped after this long [s], >= lost_after_s.
-    hit_rejections: observations near the track but outside its gate, at distinct stamps in
-        a row, that mean it was hit, in [1, 100].
-    hit_radius_m: how near a rejected observation must be to count as hit evidence [m], > 0.
-    max_candidates, max_pending: bounds on candidates and unpaired observations, >= 1.
-    """
-
-    gate_probability: float = 0.9973
-    confirm_updates: int = 5
-    pair_window_s: float = 0.04
-    min_speed: float = 2.0
-    max_speed: float = 80.0
-    min_approach_speed: float = 0.5
-    lost_after_s: float = 0.05
-    drop_after_s: float = 0.3
-    hit_rejections: int = 3
-    hit_radius_m: float = 0.5
-    max_candidates: int = 16
-    max_pending: int = 64
-
-    def __post_init__(self) -> None:
-        if not 0.5 < self.gate_probability < 1.0:
-            raise ConfigError(
-                f"TrackConfig.gate_probability must be in (0.5, 1), got {self.gate_probability}"
-            )
-        for name, low, high in (("confirm_updates", 1, 100), ("hit_rejections", 1, 100)):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and low <= value <= high):
-                raise ConfigError(
-                    f"TrackConfig.{name} must be an integer in [{low}, {high}], got {value!r}"
-                )
-        for name in ("max_candidates", "max_pending"):
-            value = getattr(self, name)
-            if not (isinstance(value, int) and value >= 1):
-                raise ConfigError(f"TrackConfig.{name} must be an integer >= 1, got {value!r}")
-        if not (math.isfinite(self.pair_window_s) and 0.0 < self.pair_window_s <= 1.0):
-            raise ConfigError(
-                f"TrackConfig.pair_window_s must be in (0, 1] s, got {self.pair_window_s}"
-            )
-        if not (0.0 <= self.min_speed < self.max_speed <= 200.0):
-            raise ConfigError(
-                "TrackConfig.min_speed and max_speed must satisfy 0 <= min_speed < max_speed <= 200 m/s, "
-                f"got {self.min_speed}, {self.max_speed}"
-            )
-        if not (math.isfinite(self.min_approach_speed) and self.min_approach_speed >= 0.0):
-            raise ConfigError(
-                f"TrackConfig.min_approach_speed must be >= 0 m/s, got {self.min_approach_speed}"
-            )
-        if not (math.isfinite(self.lost_after_s) and self.lost_after_s > 0.0):
-            raise ConfigError(f"TrackConfig.lost_after_s must be > 0 s, got {self.lost_after_s}")
-        if not (math.isfinite(self.drop_after_s) and self.drop_after_s >= self.lost_after_s):
-            raise ConfigError(
-                f"TrackConfig.drop_after_s must be >= lost_after_s ({self.lost_after_s} s), got {self.drop_after_s}"
-            )
-        if not (math.isfinite(self.hit_radius_m) and self.hit_radius_m > 0.0):
-            raise ConfigError(f"TrackConfig.hit_radius_m must be > 0 m, got {self.hit_radius_m}")
+from birdie.estimation.seeds import SeedPool, plausible_velocities
+from birdie.estimation.track_config import TrackConfig
 
 
 class TrackState(enum.IntEnum):
@@ -114,7 +48,7 @@ class Association(enum.Enum):
     TRACK_UPDATED = "track_updated"
     TRACK_REJECTED = "track_rejected"  #: outside the track's gate (and no candidate took it)
     CANDIDATE_UPDATED = "candidate_updated"
-    CANDIDATE_STARTED = "candidate_started"
+    PAIRED = "paired"  #: started pairs with earlier unpaired observations (seeds)
     TRACK_CONFIRMED = "track_confirmed"  #: a candidate became the new track
     PENDING = "pending"  #: kept to pair with a later observation
     OUT_OF_ORDER = "out_of_order"  #: older than the track's estimate: ignored
@@ -177,6 +111,7 @@ class _Track:
     source_stamp_ns: int = 0
     rejection_streak: int = 0
     last_rejection_ns: int = -1
+    pair_dt_s: float = 0.0
 
     def snapshot(self) -> TrackEstimate:
         return TrackEstimate(
@@ -199,6 +134,7 @@ class TrackerCounters:
     accepted: int = 0
     rejected: int = 0
     out_of_order: int = 0
+    pairs_started: int = 0
     candidates_started: int = 0
     tracks_confirmed: int = 0
     dropped_hit: int = 0
@@ -225,7 +161,7 @@ class Tracker:
         self._gate = float(chi2.ppf(config.gate_probability, df=3))
         self._track: _Track | None = None
         self._candidates: list[_Track] = []
-        self._pending: list[Observation] = []
+        self._seeds = SeedPool(model=model, config=config, gate=self._gate)
         self._next_id = 1
 
     @property
@@ -238,7 +174,7 @@ class Tracker:
         if self._track is not None:
             return self._track.snapshot()
         if self._candidates:
-            return max(self._candidates, key=lambda c: c.n_updates).snapshot()
+            return max(self._candidates, key=_quality).snapshot()
         return None
 
     def advance(self, stamp_ns: int) -> None:
@@ -253,7 +189,7 @@ class Tracker:
                 track.state = TrackState.LOST
         horizon = stamp_ns - round(cfg.pair_window_s * 1e9)
         self._candidates = [c for c in self._candidates if c.last_update_ns >= horizon]
-        self._pending = [p for p in self._pending if p.stamp_ns >= horizon]
+        self._seeds.expire(stamp_ns)
 
     def observe(self, observation: Observation) -> Association:
         """Fuse, reject or keep one observation; returns what was done with it."""
@@ -273,16 +209,18 @@ class Tracker:
             track.n_rejected += 1
             self.counters.rejected += 1
             self._count_hit_evidence(track, observation)
-        association = self._offer_to_candidates(observation)
+        association = self._offer_to_candidates(observation) or self._offer_to_seeds(observation)
         if association is None:
-            association = self._pair(observation)
-        if association is Association.PENDING and track is not None:
-            return Association.TRACK_REJECTED
+            started = self._seeds.add(observation)
+            self.counters.pairs_started += started
+            association = Association.PAIRED if started else Association.PENDING
+            if track is not None:
+                association = Association.TRACK_REJECTED
         return association
 
     def _try_update(self, track: _Track, observation: Observation) -> bool:
         track.ekf.predict_to(observation.stamp_ns)
-        if track.ekf.innovation(observation).distance2 > self._gate:
+        if not track.ekf.within_gate(observation, self._gate):
             return False
         track.ekf.update(observation)
         track.n_updates += 1
@@ -293,7 +231,7 @@ class Tracker:
 
     def _count_hit_evidence(self, track: _Track, observation: Observation) -> None:
         """Rejected but close to the track at a new stamp: the shuttle may have been hit."""
-        distance = np.linalg.norm(observation.position - track.ekf.mean[0:3])
+        distance = np.linalg.norm(observation.position - track.ekf.position)
         if distance > self.config.hit_radius_m or observation.stamp_ns == track.last_rejection_ns:
             return
         track.last_rejection_ns = observation.stamp_ns
@@ -310,53 +248,41 @@ class Tracker:
             if observation.stamp_ns < candidate.ekf.stamp_ns:
                 continue
             candidate.ekf.predict_to(observation.stamp_ns)
-            distance = candidate.ekf.innovation(observation).distance2
+            distance = candidate.ekf.distance2(observation, bound=best_distance)
             if distance <= best_distance:
                 best, best_distance = candidate, distance
         if best is None:
             return None
         self._try_update(best, observation)
-        if not self._plausible(best.ekf.mean):
-            self._candidates.remove(best)
+        return self._review(best)
+
+    def _offer_to_seeds(self, observation: Observation) -> Association | None:
+        pair = self._seeds.match(observation)
+        if pair is None:
+            return None
+        ekf = ShuttleEkf.from_observations(*pair, model=self.model, config=self.ekf_config)
+        candidate = _Track(ekf=ekf, pair_dt_s=(pair[1].stamp_ns - pair[0].stamp_ns) * 1e-9)
+        candidate.ekf.predict_to(observation.stamp_ns)
+        if not self._try_update(candidate, observation):
+            return None
+        self.counters.candidates_started += 1
+        self._candidates.append(candidate)
+        self._candidates.sort(key=_quality, reverse=True)
+        del self._candidates[self.config.max_candidates :]
+        return self._review(candidate)
+
+    def _review(self, candidate: _Track) -> Association:
+        """Drop an implausible candidate; promote one with enough updates if the slot is free."""
+        if not plausible_velocities(candidate.ekf.velocity[None, :], self.config)[0]:
+            if candidate in self._candidates:
+                self._candidates.remove(candidate)
             return Association.CANDIDATE_UPDATED
-        if best.n_updates - 2 >= self.config.confirm_updates and (
+        if candidate.n_updates - 2 >= self.config.confirm_updates and (
             self._track is None or self._track.state is TrackState.LOST
         ):
-            self._promote(best)
+            self._promote(candidate)
             return Association.TRACK_CONFIRMED
         return Association.CANDIDATE_UPDATED
-
-    def _pair(self, observation: Observation) -> Association:
-        started = False
-        for first in self._pending:
-            dt = (observation.stamp_ns - first.stamp_ns) * 1e-9
-            if dt <= 0.0:
-                continue
-            velocity = (observation.position - first.position) / dt
-            if not self._plausible(np.concatenate((observation.position, velocity))):
-                continue
-            ekf = ShuttleEkf.from_observations(
-                first, observation, model=self.model, config=self.ekf_config
-            )
-            self._candidates.append(
-                _Track(
-                    ekf=ekf,
-                    last_update_ns=observation.stamp_ns,
-                    source_stamp_ns=observation.source_stamp_ns,
-                )
-            )
-            self.counters.candidates_started += 1
-            started = True
-        del self._candidates[: max(0, len(self._candidates) - self.config.max_candidates)]
-        self._pending.append(observation)
-        del self._pending[: max(0, len(self._pending) - self.config.max_pending)]
-        return Association.CANDIDATE_STARTED if started else Association.PENDING
-
-    def _plausible(self, state: np.ndarray) -> bool:
-        """A serve towards the robot: speed in range and vx <= −min_approach_speed."""
-        cfg = self.config
-        speed = float(np.linalg.norm(state[3:6]))
-        return cfg.min_speed <= speed <= cfg.max_speed and state[3] <= -cfg.min_approach_speed
 
     def _promote(self, candidate: _Track) -> None:
         if self._track is not None:
@@ -366,7 +292,7 @@ class Tracker:
         self._next_id += 1
         self._track = candidate
         self._candidates.clear()
-        self._pending.clear()
+        self._seeds.clear()
         self.counters.tracks_confirmed += 1
 
     def _drop(self, reason: str, kind: str) -> None:
@@ -375,3 +301,8 @@ class Tracker:
         counter = f"dropped_{kind}"
         setattr(self.counters, counter, getattr(self.counters, counter) + 1)
         self._track = None
+
+
+def _quality(candidate: _Track) -> tuple[int, float, int]:
+    """Candidates rank by updates, then by a tighter start (shorter pair gap), then recency."""
+    return (candidate.n_updates, -candidate.pair_dt_s, candidate.last_update_ns)

@@ -46,6 +46,12 @@ def plane_crossing(
     return float(result.t_events[0][0]), result.y_events[0][0]
 
 
+def free_flight(state: np.ndarray, dt: float) -> np.ndarray:
+    """State (6,) dt [s] after state (6,) in free flight."""
+    result = solve_ivp(flight_rhs, (0.0, dt), state[0:6], method="DOP853", rtol=1e-12, atol=1e-12)
+    return result.y[:, -1]
+
+
 @dataclass
 class Serve:
     """One simulated serve: dense truth, and the crossing of the hitting plane."""

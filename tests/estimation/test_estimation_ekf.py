@@ -86,6 +86,25 @@ def test_innovation_distance_is_the_mahalanobis_distance():
     )
 
 
+def test_an_observation_at_the_gate_edge_moves_the_estimate_less_than_the_gate():
+    """Fusing an observation on the 99.73 % χ²(3) gate boundary shifts the position by less
+    than the gate radius in the innovation metric (the shift is P_pp S⁻¹ r, P_pp < S)."""
+    gate = 14.16
+    ekf = _filter()
+    ekf.predict_to(5_000_000)
+    probe = _observation(5_000_000, ekf.mean[0:3])
+    s = ekf.innovation(probe).covariance
+    for direction in np.eye(3):
+        ekf_copy = _filter()
+        ekf_copy.predict_to(5_000_000)
+        prior = ekf_copy.mean[0:3]
+        edge = prior + np.linalg.cholesky(s) @ direction * np.sqrt(gate)
+        assert ekf_copy.innovation(_observation(5_000_000, edge)).distance2 == pytest.approx(gate)
+        ekf_copy.update(_observation(5_000_000, edge))
+        shift = ekf_copy.mean[0:3] - prior
+        assert 0.1 * gate < shift @ np.linalg.solve(s, shift) < gate
+
+
 def test_filter_is_consistent_on_a_simulated_flight():
     """With q = 0 on exact-model data, the mean normalised innovation is ≈ 3 (χ², 3 dof) and
     the final state error is consistent with the covariance (NEES over serves ≈ 7)."""
