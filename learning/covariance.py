@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg import cho_solve, solve_triangular
 
 from birdie.learning.errors import InvalidParameterError, NotPositiveDefiniteError, ShapeError
 
@@ -120,7 +120,16 @@ def cholesky_from(params: np.ndarray, dim: int, covariance_type: str) -> np.ndar
 
 def whiten(cholesky: np.ndarray, deviations: np.ndarray) -> np.ndarray:
     """z = L⁻¹ (θ − μ) for deviations (n, d); returns (n, d)."""
+    if not np.any(np.tril(cholesky, -1)):
+        return deviations / np.diag(cholesky)
     return solve_triangular(cholesky, deviations.T, lower=True).T
+
+
+def precision_times(cholesky: np.ndarray, deviations: np.ndarray) -> np.ndarray:
+    """Σ⁻¹ (θ − μ) for deviations (n, d) and Σ = L Lᵀ; returns (n, d)."""
+    if not np.any(np.tril(cholesky, -1)):
+        return deviations / np.diag(cholesky) ** 2
+    return cho_solve((cholesky, True), deviations.T).T
 
 
 def covariance_score(cholesky: np.ndarray, white: np.ndarray, covariance_type: str) -> np.ndarray:

@@ -105,7 +105,10 @@ class Gaussian:
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """n samples θ ~ N(μ, Σ), (n, d)."""
-        return self.mean + rng.standard_normal((n, self.dim)) @ self.cholesky.T
+        noise = rng.standard_normal((n, self.dim))
+        if self.covariance_type == "diagonal":
+            return self.mean + noise * np.diag(self.cholesky)
+        return self.mean + noise @ self.cholesky.T
 
     def log_prob(self, theta: np.ndarray) -> np.ndarray:
         """log N(θ_i | μ, Σ) for θ (n, d); returns (n,)."""
@@ -117,7 +120,7 @@ class Gaussian:
         """∇_ω log N(θ_i | ω) for θ (n, d); returns (n, n_params)."""
         deviations = check_theta(theta, self.dim) - self.mean
         white = cov.whiten(self.cholesky, deviations)
-        mean_score = cho_solve((self.cholesky, True), deviations.T).T
+        mean_score = cov.precision_times(self.cholesky, deviations)
         return np.hstack(
             [mean_score, cov.covariance_score(self.cholesky, white, self.covariance_type)]
         )

@@ -71,7 +71,13 @@ def entropic_risk(returns: np.ndarray, gamma: float) -> float:
     gamma = check_gamma(gamma)
     if gamma == 0.0:
         return float(values.mean())
-    log_mean = logsumexp(-gamma * values) - math.log(values.size)
+    return _entropic_risk(values, gamma)
+
+
+def _entropic_risk(values: np.ndarray, gamma: float) -> float:
+    exponents = -gamma * values
+    peak = exponents.max()
+    log_mean = peak + math.log(np.exp(exponents - peak).mean())
     return float(-log_mean / gamma)
 
 
@@ -85,9 +91,7 @@ def risk_weights(returns: np.ndarray, gamma: float) -> np.ndarray:
     gamma = check_gamma(gamma)
     if gamma == 0.0:
         return np.ones_like(values)
-    log_w = -gamma * values
-    log_w -= logsumexp(log_w) - math.log(values.size)
-    return np.exp(log_w)
+    return np.exp(-gamma * (values - _entropic_risk(values, gamma)))
 
 
 def gradient_weights(returns: np.ndarray, gamma: float, *, baseline: float = 0.0) -> np.ndarray:
@@ -104,7 +108,7 @@ def gradient_weights(returns: np.ndarray, gamma: float, *, baseline: float = 0.0
         raise InvalidParameterError(f"`baseline` must be finite, got {baseline}")
     if gamma == 0.0:
         return values - values.mean() - baseline
-    psi = entropic_risk(values, gamma)
+    psi = _entropic_risk(values, gamma)
     x = -gamma * (values - psi)
     small = np.abs(x) < _SERIES_THRESHOLD
     safe_x = np.where(small, 1.0, x)

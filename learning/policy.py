@@ -166,7 +166,7 @@ class ContextualGaussianPolicy:
         """∇_ω log π(θ_i | s_i), (n, n_params); ∂/∂M_fj = φ_f(s) (Σ⁻¹(θ − μ(s)))_j."""
         phi = self.features(self._contexts(contexts, np.asarray(theta).shape[0]))
         deviations = self._deviations(theta, contexts)
-        precision_dev = cho_solve((self.cholesky, True), deviations.T).T
+        precision_dev = cov.precision_times(self.cholesky, deviations)
         mean_score = (phi[:, :, None] * precision_dev[:, None, :]).reshape(phi.shape[0], -1)
         white = cov.whiten(self.cholesky, deviations)
         return np.hstack(
