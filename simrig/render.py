@@ -106,7 +106,7 @@ def _line_coverage(distance: np.ndarray, half_width: float, footprint: np.ndarra
 
 
 def _world_rays(camera: Camera, step: int = 8) -> np.ndarray:
-    """Unit viewing rays (height, width, 3) of every pixel in world coordinates, float32.
+    """Unit viewing rays (3, height * width) of every pixel (row-major) in world coordinates, float32.
 
     Undistorted on a grid every ``step`` px and bilinearly interpolated (the distortion
     is smooth, so the interpolation error is far below a pixel).
@@ -119,10 +119,16 @@ def _world_rays(camera: Camera, step: int = 8) -> np.ndarray:
     map_v = np.broadcast_to(np.arange(height, dtype=np.float32)[:, None] / step, (height, width))
     flat = cv2.remap(
         coarse, np.ascontiguousarray(map_u), np.ascontiguousarray(map_v), cv2.INTER_LINEAR
+    ).reshape(-1, 2)
+    rays = camera.rotation_world_camera.astype(np.float32) @ np.vstack(
+        [flat.T, np.ones((1, len(flat)), np.float32)]
     )
-    rotation = camera.rotation_world_camera.astype(np.float32)
-    rays = flat[..., 0:1] * rotation[:, 0] + flat[..., 1:2] * rotation[:, 1] + rotation[:, 2]
-    return rays / np.linalg.norm(rays, axis=2, keepdims=True)
+    return rays / np.sqrt(np.sum(rays * rays, axis=0))
+
+
+def _painted_lines(distances: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """Coverage of 4 cm wide lines at the smallest of several distances (k, n) [m]."""
+    return _line_coverage(np.min(distances, axis=0), 0.02, footprint)
 
 
 def scene_background(camera: Camera, rng: np.random.Generator) -> np.ndarray:
@@ -136,53 +142,55 @@ def scene_background(camera: Camera, rng: np.random.Generator) -> np.ndarray:
     width, height = camera.width, camera.height
     rays = _world_rays(camera)
     origin = camera.position_world.astype(np.float32)
-    exits = []
-    for axis in range(3):
-        direction = rays[..., axis]
-        bound = np.where(direction > 0, _HALL_MAX[axis], _HALL_MIN[axis]).astype(np.float32)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            exits.append(
-                np.where(np.abs(direction) > 1e-9, (bound - origin[axis]) / direction, np.inf)
-            )
-    exits = np.stack(exits, axis=2)
-    surface = np.argmin(exits, axis=2)
-    distance = np.min(exits, axis=2)
-    hit = origin + distance[..., None] * rays
-    incidence = np.abs(np.take_along_axis(rays, surface[..., None], axis=2)[..., 0])
-    footprint = distance / (camera.K[0, 0] * np.maximum(incidence, 0.15))
-    image = np.where(
-        surface == 2, np.where(rays[..., 2] < 0, _GREY_FLOOR, _GREY_CEILING), _GREY_WALL
-    ).astype(np.float32)
-    floor = (surface == 2) & (rays[..., 2] < 0)
-    x, y = hit[..., 0] - NET_X, hit[..., 1]
-    court = np.zeros_like(image)
-    for line_x in (-6.7, -5.94, -1.98, 1.98, 5.94, 6.7):
-        court = np.maximum(
-            court, _line_coverage(np.abs(x - line_x), 0.02, footprint) * (np.abs(y) <= 3.07)
-        )
-    for line_y in (-3.05, -2.59, 2.59, 3.05):
-        court = np.maximum(
-            court, _line_coverage(np.abs(y - line_y), 0.02, footprint) * (np.abs(x) <= 6.72)
-        )
-    centre_span = (np.abs(x) >= 1.98) & (np.abs(x) <= 6.72)
-    court = np.maximum(court, _line_coverage(np.abs(y), 0.02, footprint) * centre_span)
-    image += floor * court * (_GREY_LINE - image)
-    along_wall = np.where(surface == 0, hit[..., 1], hit[..., 0])
-    seam = np.abs((along_wall + 0.625) % 1.25 - 0.625)
-    image -= (surface != 2) * _GREY_SEAM_DEPTH * _line_coverage(seam, 0.02, footprint)
     with np.errstate(divide="ignore", invalid="ignore"):
-        to_net = (NET_X - origin[0]) / rays[..., 0]
-        net_hit = origin + to_net[..., None] * rays
-    net = (to_net > 0) & (to_net < distance) & (np.abs(net_hit[..., 1]) <= 3.05)
-    net &= (net_hit[..., 2] <= NET_HEIGHT_POSTS) & (net_hit[..., 2] >= NET_HEIGHT_POSTS - 0.76)
-    tape = net & (net_hit[..., 2] >= NET_HEIGHT_POSTS - 0.075)
-    image = np.where(net & ~tape, image + _NET_OPACITY * (_GREY_NET - image), image)
-    image = np.where(tape, _GREY_LINE, image)
-    image += _TEXTURE_AMPLITUDE * _smooth_noise(width, height, rng)
+        exits = np.stack(
+            [
+                (np.where(rays[a] > 0, _HALL_MAX[a], _HALL_MIN[a]) - origin[a]) / rays[a]
+                for a in range(3)
+            ]
+        )
+    exits = np.where(np.isfinite(exits) & (exits > 0), exits, np.inf).astype(np.float32)
+    surface = np.argmin(exits, axis=0)
+    distance = np.min(exits, axis=0)
+    incidence = np.abs(np.take_along_axis(rays, surface[None], axis=0)[0])
+    footprint = distance / (camera.K[0, 0] * np.maximum(incidence, 0.15))
+    floor = (surface == 2) & (rays[2] < 0)
+    image = np.where(surface == 2, np.where(floor, _GREY_FLOOR, _GREY_CEILING), _GREY_WALL)
+    image = image.astype(np.float32)
+    on = np.nonzero(floor)[0]
+    x = origin[0] + distance[on] * rays[0, on] - NET_X
+    y = origin[1] + distance[on] * rays[1, on]
+    ax, ay = np.abs(x), np.abs(y)
+    across = np.abs(ax[None] - np.array([1.98, 5.94, 6.7], np.float32)[:, None])
+    along = np.abs(ay[None] - np.array([0.0, 2.59, 3.05], np.float32)[:, None])
+    along[0] = np.where((ax >= 1.98) & (ax <= 6.72), along[0], np.inf)
+    court = np.maximum(
+        _painted_lines(across, footprint[on]) * (ay <= 3.07),
+        _painted_lines(along, footprint[on]) * (ax <= 6.72),
+    )
+    image[on] += court * (_GREY_LINE - image[on])
+    on = np.nonzero(surface != 2)[0]
+    wall_axis = np.where(surface[on] == 0, 1, 0)
+    along_wall = origin[wall_axis] + distance[on] * rays[wall_axis, on]
+    seam = np.abs((along_wall + 0.625) % 1.25 - 0.625)
+    image[on] -= _GREY_SEAM_DEPTH * _line_coverage(seam, 0.02, footprint[on])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        to_net = (NET_X - origin[0]) / rays[0]
+    on = np.nonzero((to_net > 0) & (to_net < distance))[0]
+    net_y = origin[1] + to_net[on] * rays[1, on]
+    net_z = origin[2] + to_net[on] * rays[2, on]
+    in_net = (
+        (np.abs(net_y) <= 3.05) & (net_z <= NET_HEIGHT_POSTS) & (net_z >= NET_HEIGHT_POSTS - 0.76)
+    )
+    tape = in_net & (net_z >= NET_HEIGHT_POSTS - 0.075)
+    mesh = on[in_net & ~tape]
+    image[mesh] += _NET_OPACITY * (_GREY_NET - image[mesh])
+    image[on[tape]] = _GREY_LINE
+    image = image.reshape(height, width) + _TEXTURE_AMPLITUDE * _smooth_noise(width, height, rng)
     radius2 = ((np.arange(width) - camera.K[0, 2]) / width) ** 2 + (
         (np.arange(height)[:, None] - camera.K[1, 2]) / width
     ) ** 2
-    image *= 1.0 - 0.5 * radius2
+    image *= (1.0 - 0.5 * radius2).astype(np.float32)
     return np.clip(image, *_GREY_RANGE).round().astype(np.uint8)
 
 

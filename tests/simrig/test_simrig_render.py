@@ -328,3 +328,34 @@ def test_views_command_writes_strip_showing_the_serves(tmp_path) -> None:
     for row in range(3):
         trail = strip[row * 240 + 20 : (row + 1) * 240, :320]
         assert np.count_nonzero(trail >= 230) > 50
+
+
+@pytest.mark.parametrize(("width", "height"), [(640, 480), (1280, 1024)])
+def test_background_court_lines_and_net_tape_where_the_calibration_puts_them(
+    width: int, height: int
+) -> None:
+    """Court lines and net tape in the background lie where the published calibration projects them."""
+    config = default_camera_set(width=width, height=height)
+    y = np.linspace(-2.4, 2.4, 25)
+    x = np.linspace(4.0, 9.0, 25)
+    features = {
+        "far baseline": (np.column_stack([np.full(25, 9.7), y, np.zeros(25)]), [0.3, 0.0, 0.0]),
+        "near short service line": (
+            np.column_stack([np.full(25, 1.02), y, np.zeros(25)]),
+            [0.3, 0.0, 0.0],
+        ),
+        "left sideline": (np.column_stack([x, np.full(25, 3.05), np.zeros(25)]), [0.0, -0.3, 0.0]),
+        "net tape": (np.column_stack([np.full(25, 3.0), y, np.full(25, 1.51)]), [0.0, 0.0, -0.3]),
+    }
+    for renderer in renderers_for(config):
+        for name, (on_line, offset) in features.items():
+            on = renderer.camera.project(on_line)
+            off = renderer.camera.project(on_line + offset)
+            seen = on.in_image & off.in_image
+            assert seen.sum() >= 10, name
+            u_on, v_on = np.round(on.pixels[seen]).astype(int).T
+            u_off, v_off = np.round(off.pixels[seen]).astype(int).T
+            contrast = (
+                renderer.background[v_on, u_on].astype(float) - renderer.background[v_off, u_off]
+            )
+            assert np.median(contrast) > 20.0, (renderer.camera.camera_id, name)
