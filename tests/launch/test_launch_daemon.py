@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -17,10 +18,12 @@ from tests.launch.launch_testkit import (
     fake_node,
     find,
     launch_text,
+    output_of,
     pid_gone,
     read_events,
     router_endpoint,
     running_launcher,
+    wait_for,
 )
 
 pytestmark = pytest.mark.integration
@@ -117,11 +120,12 @@ def test_example_graph_records_with_the_recorder_first_and_last(tmp_path: Path) 
     out = tmp_path / "example.mcap"
     path = tmp_path / "example.toml"
     path.write_text((FILES / "example.toml").read_text())
-    with running_launcher(
-        path, "--router", router_endpoint(), "--record", str(out), "--duration", "3"
-    ) as proc:
-        assert proc.wait(timeout=60) == 0, path.with_suffix(".out").read_text()
-    text = path.with_suffix(".out").read_text()
+    with running_launcher(path, "--router", router_endpoint(), "--record", str(out)) as proc:
+        wait_for(lambda: "all nodes started" in output_of(path), 30, "every node ready")
+        time.sleep(0.5)
+        os.kill(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=60) == 0, output_of(path)
+    text = output_of(path)
     assert "start order record, talker, listener, uptime" in text
     assert "stopped in order uptime, listener, talker, record; exit 0" in text
     assert out.stat().st_size > 0

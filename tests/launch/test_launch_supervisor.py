@@ -56,7 +56,9 @@ def test_start_waits_for_readiness_and_stop_is_reverse_order_with_escalation(
         fake_node("stone", ev, "--ignore-sigint", "--ignore-sigterm", stop_signal_timeout_s=0.5),
     ]
     path = _write(tmp_path, nodes)
-    with running_launcher(path, "--duration", "5", events=ev) as proc:
+    with running_launcher(path, events=ev) as proc:
+        wait_for(lambda: "all nodes started" in output_of(path), 30, "every node ready")
+        os.kill(proc.pid, signal.SIGINT)
         assert proc.wait(timeout=30) == 0, output_of(path)
     events = read_events(ev)
     text = output_of(path)
@@ -98,7 +100,9 @@ def test_failing_node_is_restarted_with_backoff_until_max_restarts(tmp_path: Pat
         ),
     ]
     path = _write(tmp_path, nodes)
-    with running_launcher(path, "--duration", "6", events=ev) as proc:
+    with running_launcher(path, events=ev) as proc:
+        wait_for(lambda: "no restarts left" in output_of(path), 30, "the last failure")
+        os.kill(proc.pid, signal.SIGINT)
         assert proc.wait(timeout=30) == 0, output_of(path)
     events = read_events(ev)
     starts = find(events, "crashy", "start")
@@ -125,7 +129,11 @@ def test_sigkilled_node_is_restarted_and_sigint_leaves_no_process(tmp_path: Path
     ]
     path = _write(tmp_path, nodes)
     with running_launcher(path, events=ev) as proc:
-        wait_for(lambda: find(read_events(ev), "parent", "token"), 20, "parent's token")
+        wait_for(
+            lambda: "victim: ready" in output_of(path) and "parent: ready" in output_of(path),
+            20,
+            "both nodes ready",
+        )
         (first,) = find(read_events(ev), "victim", "start")
         os.kill(first.pid, signal.SIGKILL)
         tokens = wait_for(
@@ -140,6 +148,7 @@ def test_sigkilled_node_is_restarted_and_sigint_leaves_no_process(tmp_path: Path
     pids = {e.pid for e in read_events(ev)} | {grandchild}
     assert wait_for(lambda: all(pid_gone(p) for p in pids), 3, "every process gone")
     assert "victim: killed by SIGKILL" in output_of(path)
+    assert "victim: restart 1/3 in 0.20 s" in output_of(path)
 
 
 def test_sigkilled_launcher_leaves_no_orphan(tmp_path: Path) -> None:
@@ -148,7 +157,7 @@ def test_sigkilled_launcher_leaves_no_orphan(tmp_path: Path) -> None:
     ev = tmp_path / "events"
     path = _write(tmp_path, [fake_node("one", ev), fake_node("two", ev)])
     with running_launcher(path, events=ev) as proc:
-        wait_for(lambda: find(read_events(ev), "two", "token"), 20, "both nodes up")
+        wait_for(lambda: "all nodes started" in output_of(path), 20, "both nodes up")
         pids = [e.pid for e in read_events(ev) if e.what == "start"]
         assert len(pids) == 2 and not any(pid_gone(p) for p in pids)
         os.kill(proc.pid, signal.SIGKILL)
@@ -227,8 +236,8 @@ def test_second_stop_request_skips_to_sigkill(tmp_path: Path) -> None:
 
 def test_external_router_is_used_not_hosted(tmp_path: Path) -> None:
     """With host_router = false the launcher connects to the router already on `router`
-    (here `birdie router`, which holds the port, so hosting there would fail) and readiness
-    works through it."""
+    (here `birdie router`, which holds the port, so hosting there would fail), readiness
+    works through it, and --duration ends the launch with exit 0."""
     ev = tmp_path / "events"
     endpoint = router_endpoint()
     path = tmp_path / "graph.toml"
@@ -240,7 +249,7 @@ def test_external_router_is_used_not_hosted(tmp_path: Path) -> None:
         start_new_session=True,
     )
     try:
-        with running_launcher(path, "--duration", "3", events=ev) as proc:
+        with running_launcher(path, "--duration", "4", events=ev) as proc:
             assert proc.wait(timeout=30) == 0, output_of(path)
         assert f"router {endpoint} (external)" in output_of(path)
         assert "n: ready after" in output_of(path)
