@@ -182,6 +182,8 @@ class CameraRenderer:
         rng: draws the drop decision and the noise offset (the same draws whether or not
             the frame is dropped, so a drop never changes later frames).
         """
+        if not isinstance(frame_index, int | np.integer) or frame_index < 0:
+            raise CameraError(f"frame_index must be an integer >= 0, got {frame_index!r}")
         position = np.asarray(shuttle_position, dtype=float).reshape(3)
         velocity = np.asarray(shuttle_velocity, dtype=float).reshape(3)
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):

@@ -291,9 +291,11 @@ def test_raw_image_message() -> None:
 
 
 def test_bad_render_input_is_rejected() -> None:
-    """A non-finite shuttle state or a degenerate occluder raises CameraError."""
+    """A negative frame index, a non-finite shuttle state or a degenerate occluder raises CameraError."""
     renderer = renderers_for(_camera_set())[0]
     rng = np.random.default_rng(0)
+    with pytest.raises(CameraError, match="frame_index"):
+        renderer.render(-1, np.array([2.0, 0.0, 1.5]), np.zeros(3), [], rng)
     with pytest.raises(CameraError, match="finite"):
         renderer.render(0, np.array([np.nan, 0.0, 1.0]), np.zeros(3), [], rng)
     with pytest.raises(CameraError, match="occluder"):
