@@ -1,0 +1,330 @@
+"""Cartesian keep-out zones for the WAM and its racket, checked on forward kinematics.
+
+Zones (world frame, ``birdie.bus.frames``):
+
+- ``floor``: z below ``floor_margin`` (each link point is a sphere of its own radius);
+- ``net``: the region ``|x − net_x| ≤ net_half_thickness, z ≤ net_height`` (unbounded in y,
+  which is conservative), inflated by ``net_margin``;
+- ``base_column``: the stand under the WAM, a vertical cylinder of ``column_radius`` around
+  the base axis from the floor up to ``column_top``, inflated by ``column_margin``;
+- ``self_shoulder`` and ``self_upper_arm``: the racket head (its five points) against the
+  shoulder housing (a sphere at frame 0) and the upper-arm capsule (shoulder to
+  ``upper_arm_end``), with ``self_margin``.
+
+A *clearance* is the distance left before a zone's margin is touched [m]; negative inside.
+Between two configurations a point moves at most ``Σ_j L_j |Δq_j|`` where ``L_j`` bounds the
+distance from joint j's axis to anything distal (:meth:`KeepOut.lever_arms`), so one
+configuration with clearance ``c`` certifies every configuration within that weighted L1
+distance (half of it for self-collision, where both bodies move).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from birdie.bus import frames as world
+from birdie.drivers.wam import kinematics as kin
+from birdie.drivers.wam.errors import KeepOutError
+
+ZONES = ("floor", "net", "base_column", "self_shoulder", "self_upper_arm")
+
+#: Default sphere radius of each of :data:`kinematics.LINK_POINTS` [m]: the WAM's link
+#: housings at the elbow (≈ 0.08), wrist (≈ 0.06) and tool plate, and the racket frame.
+DEFAULT_POINT_RADII = (0.12, 0.08, 0.08, 0.08, 0.06, 0.05, 0.02, 0.02, 0.02, 0.02, 0.02)
+
+_RACKET = slice(kin.POINT_INDEX["racket_throat"], kin.POINT_INDEX["racket_right"] + 1)
+_SHOULDER = kin.POINT_INDEX["shoulder"]
+_UPPER_ARM_END = kin.POINT_INDEX["upper_arm_end"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class KeepOutConfig:
+    """Geometry of the keep-out zones [m]; every margin and radius >= 0.
+
+    base_position: world position of the WAM base frame 0.
+    point_radii: sphere radius of each link point, (11,) in :data:`kinematics.LINK_POINTS` order.
+    racket: racket head geometry on the tool plate.
+    """
+
+    base_position: tuple[float, float, float] = kin.DEFAULT_BASE
+    racket: kin.RacketGeometry = field(default_factory=kin.RacketGeometry)
+    point_radii: tuple[float, ...] = DEFAULT_POINT_RADII
+    floor_margin: float = 0.10
+    net_x: float = world.NET_X
+    net_height: float = world.NET_HEIGHT_POSTS
+    net_half_thickness: float = 0.02
+    net_margin: float = 0.20
+    column_radius: float = 0.15
+    column_top: float = world.WAM_BASE_HEIGHT - 0.15
+    column_margin: float = 0.05
+    shoulder_radius: float = 0.15
+    upper_arm_radius: float = 0.07
+    self_margin: float = 0.05
+
+    def __post_init__(self) -> None:
+        if len(self.point_radii) != len(kin.LINK_POINTS):
+            raise KeepOutError(
+                f"`point_radii` must have {len(kin.LINK_POINTS)} entries, got {len(self.point_radii)}"
+            )
+        if not all(math.isfinite(r) and r >= 0.0 for r in self.point_radii):
+            raise KeepOutError(f"`point_radii` must be finite and >= 0 [m], got {self.point_radii}")
+        if len(self.base_position) != 3 or not all(math.isfinite(v) for v in self.base_position):
+            raise KeepOutError(
+                f"`base_position` must be 3 finite numbers [m], got {self.base_position}"
+            )
+        for name in (
+            "floor_margin",
+            "net_half_thickness",
+            "net_margin",
+            "column_radius",
+            "column_margin",
+            "shoulder_radius",
+            "upper_arm_radius",
+            "self_margin",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise KeepOutError(f"`{name}` must be finite and >= 0 [m], got {value}")
+        for name in ("net_x", "net_height", "column_top"):
+            if not math.isfinite(getattr(self, name)):
+                raise KeepOutError(f"`{name}` must be finite [m], got {getattr(self, name)}")
+
+
+class Violation(NamedTuple):
+    """The first keep-out violation found: ``zone`` (one of :data:`ZONES`), ``link`` (a name
+    from :data:`kinematics.LINK_POINTS`), the ``sample`` index and its clearance [m] (< 0)."""
+
+    zone: str
+    link: str
+    sample: int
+    clearance: float
+
+
+class Clearance(NamedTuple):
+    """Per-configuration clearances [m], each (n,): to world zones and to the robot itself."""
+
+    world: np.ndarray
+    self: np.ndarray
+
+
+class KeepOut:
+    """Keep-out checks for batches of WAM configurations.
+
+    config: zone geometry.
+    """
+
+    def __init__(self, config: KeepOutConfig = KeepOutConfig()) -> None:
+        self.config = config
+        self._radii = np.array(config.point_radii)
+        self._head = config.racket.head_points()
+        self._column_xy = np.array(config.base_position[:2])
+        self._lever = self.lever_arms(config.racket)
+
+    @staticmethod
+    def lever_arms(racket: kin.RacketGeometry) -> np.ndarray:
+        """L_j: an upper bound on the distance from joint j's axis to any point distal to it,
+        (7,) [m] — the sum of the distal DH lengths plus the racket's reach."""
+        reach = racket.bed_offset + racket.head_semi_z + racket.head_semi_y
+        lengths = np.abs(np.array(kin.DH_A)) + np.abs(np.array(kin.DH_D))
+        return np.cumsum(lengths[::-1])[::-1] + reach
+
+    @property
+    def lever(self) -> np.ndarray:
+        """:meth:`lever_arms` for this configuration's racket, (7,) [m]."""
+        return self._lever
+
+    def points(self, q: np.ndarray) -> np.ndarray:
+        """World link points for joint positions (n, 7): (n, 11, 3) [m]."""
+        batch = np.asarray(q, dtype=float).reshape(-1, kin.N_JOINTS)
+        frames = kin._frames_joint_major(batch, self.config.base_position)
+        return kin._points_joint_major(frames, self._head).transpose(1, 0, 2)
+
+    def zone_clearances(self, points: np.ndarray) -> np.ndarray:
+        """Clearance of every point to every zone, (len(ZONES), n, 11) [m]; ``inf`` where a
+        zone does not apply to a point (the shoulder is not checked against the column, only
+        racket points are checked against the robot itself)."""
+        cfg = self.config
+        x, y, z = points[..., 0], points[..., 1], points[..., 2]
+        out = np.full((len(ZONES), *x.shape), np.inf)
+        out[0] = z - self._radii - cfg.floor_margin
+
+        out[1] = _box_distance(np.abs(x - cfg.net_x) - cfg.net_half_thickness, z - cfg.net_height)
+        out[1] -= self._radii + cfg.net_margin
+
+        radial = np.hypot(x - self._column_xy[0], y - self._column_xy[1])
+        out[2] = _box_distance(radial - cfg.column_radius, z - cfg.column_top)
+        out[2] -= self._radii + cfg.column_margin
+        out[2][..., _SHOULDER] = np.inf
+
+        racket = points[..., _RACKET, :]
+        racket_radii = self._radii[_RACKET]
+        shoulder = points[..., _SHOULDER : _SHOULDER + 1, :]
+        elbow = points[..., _UPPER_ARM_END : _UPPER_ARM_END + 1, :]
+        out[3][..., _RACKET] = (
+            np.linalg.norm(racket - shoulder, axis=-1)
+            - racket_radii
+            - cfg.shoulder_radius
+            - cfg.self_margin
+        )
+        out[4][..., _RACKET] = (
+            _segment_distance(racket, shoulder, elbow)
+            - racket_radii
+            - cfg.upper_arm_radius
+            - cfg.self_margin
+        )
+        return out
+
+    def clearance(self, q: np.ndarray) -> Clearance:
+        """World and self clearances of configurations (n, 7), each (n,) [m]."""
+        zones = self.zone_clearances(self.points(q))
+        return Clearance(world=zones[:3].min(axis=(0, 2)), self=zones[3:].min(axis=(0, 2)))
+
+    def certified_radius(self, q: np.ndarray) -> float:
+        """Weighted L1 radius ``r`` such that every configuration q' with
+        ``Σ_j L_j |q'_j − q_j| ≤ r`` is outside every zone; < 0 if q itself is inside one.
+
+        q: joint positions [rad], (7,).
+        """
+        c = self.clearance(np.asarray(q, dtype=float)[None, :])
+        return float(min(c.world[0], 0.5 * c.self[0]))
+
+    def first_violation(self, q: np.ndarray) -> Violation | None:
+        """The first sample (in order) of configurations (n, 7) that is inside a zone, or None."""
+        zones = self.zone_clearances(self.points(q))
+        bad = zones < 0.0
+        if not bad.any():
+            return None
+        samples = np.nonzero(bad.any(axis=(0, 2)))[0]
+        sample = int(samples[0])
+        zone, link = np.unravel_index(np.argmin(zones[:, sample, :]), zones[:, sample, :].shape)
+        return Violation(
+            zone=ZONES[zone],
+            link=kin.LINK_POINTS[link],
+            sample=sample,
+            clearance=float(zones[zone, sample, link]),
+        )
+
+
+def _box_distance(outside_a: np.ndarray, outside_b: np.ndarray) -> np.ndarray:
+    """Signed distance to a 2-D region {a ≤ 0, b ≤ 0} given the signed excesses a and b."""
+    outer = np.hypot(np.maximum(outside_a, 0.0), np.maximum(outside_b, 0.0))
+    inner = np.minimum(np.maximum(outside_a, outside_b), 0.0)
+    return outer + inner
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p (..., k, 3) to segments a→b (..., 1, 3), (..., k)."""
+    ab = b - a
+    t = np.clip(
+        np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0.0, 1.0
+    )
+    return np.linalg.norm(p - a - t[..., None] * ab, axis=-1)
+
+
+class PlanGuard:
+    """Keep-out check of a safety-filter plan: a chain of Ruckig trajectories (the approach to
+    a target and the brake after it) whose per-joint extrema are known.
+
+    Fast path: the last full check left a *certificate*, a configuration q_c with clearance
+    r, so every q with ``Σ_j L_j |q_j − q_c,j| ≤ r`` is clear; a plan whose joint box (the
+    per-joint extrema of all its segments, which contain the whole path) fits in that ball
+    passes without forward kinematics. That is the common case at low speed and while holding.
+
+    Full check: each segment of duration T is sampled at the midpoints of ``ceil(T /
+    check_interval)`` equal intervals; a sample at time t_i with joint velocity v_i covers its
+    interval (half-width τ) when its clearance is at least ``Σ_j L_j (|v_ij| τ + a_j τ² / 2)``
+    (a_j: acceleration bound) — a bound on how far any point of the robot can move in τ.
+    The joint box's centre is evaluated in the same batch and becomes the next certificate.
+
+    keepout: the zones.
+    acceleration_bound: joint acceleration bound [rad/s²], (7,).
+    check_interval: longest sampling interval along a segment [s], > 0.
+    """
+
+    def __init__(
+        self, keepout: KeepOut, *, acceleration_bound: np.ndarray, check_interval: float
+    ) -> None:
+        if not (math.isfinite(check_interval) and check_interval > 0.0):
+            raise KeepOutError(f"`check_interval` must be > 0 [s], got {check_interval}")
+        self.keepout = keepout
+        self._lever = keepout.lever
+        self._lever_acc = float(self._lever @ np.asarray(acceleration_bound, dtype=float))
+        self._check_interval = check_interval
+        self._centre = np.zeros(kin.N_JOINTS)
+        self._radius = -1.0
+        self.full_checks = 0
+        self.certificate_hits = 0
+
+    def forget(self) -> None:
+        """Drop the certificate: the next plan gets a full check."""
+        self._radius = -1.0
+
+    def check(self, segments: tuple, low: np.ndarray, high: np.ndarray) -> Violation | None:
+        """None when the plan stays out of every zone, else the first violation found.
+
+        segments: ``ruckig.Trajectory`` objects executed one after the other.
+        low, high: per-joint minimum and maximum over all segments [rad], (7,).
+        """
+        if self._radius > 0.0:
+            reach = float(
+                self._lever @ np.maximum(np.abs(low - self._centre), np.abs(high - self._centre))
+            )
+            if reach <= self._radius:
+                self.certificate_hits += 1
+                return None
+        return self._full_check(segments, low, high)
+
+    def _full_check(self, segments: tuple, low: np.ndarray, high: np.ndarray) -> Violation | None:
+        self.full_checks += 1
+        counts = [max(1, math.ceil(seg.duration / self._check_interval)) for seg in segments]
+        n = sum(counts)
+        q = np.empty((n + 1, kin.N_JOINTS))
+        speed = np.empty(n)
+        half = np.empty(n)
+        i = 0
+        for seg, count in zip(segments, counts, strict=True):
+            tau = 0.5 * seg.duration / count
+            for k in range(count):
+                position, velocity, _ = seg.at_time((2 * k + 1) * tau)
+                q[i] = position
+                speed[i] = self._lever @ np.abs(velocity)
+                half[i] = tau
+                i += 1
+        centre = 0.5 * (low + high)
+        q[n] = centre
+        zones = self.keepout.zone_clearances(self.keepout.points(q))
+        clear = np.minimum(zones[:3].min(axis=(0, 2)), 0.5 * zones[3:].min(axis=(0, 2)))
+        margin = clear[:n] - (speed * half + 0.5 * self._lever_acc * half * half)
+        worst = int(np.argmin(margin))
+        if margin[worst] < 0.0:
+            self._radius = -1.0
+            zone, link = np.unravel_index(np.argmin(zones[:, worst, :]), zones[:, worst, :].shape)
+            return Violation(
+                zone=ZONES[zone],
+                link=kin.LINK_POINTS[link],
+                sample=worst,
+                clearance=float(margin[worst]),
+            )
+        self._centre = centre
+        self._radius = float(clear[n])
+        return None
+
+
+def _box_distance(outside_a: np.ndarray, outside_b: np.ndarray) -> np.ndarray:
+    """Signed distance to a 2-D region {a ≤ 0, b ≤ 0} given the signed excesses a and b."""
+    outer = np.hypot(np.maximum(outside_a, 0.0), np.maximum(outside_b, 0.0))
+    inner = np.minimum(np.maximum(outside_a, outside_b), 0.0)
+    return outer + inner
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points p (..., k, 3) to segments a→b (..., 1, 3), (..., k)."""
+    ab = b - a
+    t = np.clip(
+        np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0.0, 1.0
+    )
+    return np.linalg.norm(p - a - t[..., None] * ab, axis=-1)
