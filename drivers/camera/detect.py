@@ -140,6 +140,23 @@ class DetectionResult(NamedTuple):
     foreground_px: int
 
 
+def per_pixel_median(frames: list[np.ndarray]) -> np.ndarray:
+    """Per-pixel median (H, W) uint8 of frames (H, W) uint8 (upper median for an even count).
+
+    Odd-even transposition sort with ``cv2.min``/``cv2.max``: n passes of SIMD
+    compare-exchanges, a few ms for 9 frames at 640×480 where ``np.median`` takes ~80 ms
+    (a pause that would drop a dozen 200 Hz frames).
+    """
+    rows = [frame.copy() for frame in frames]
+    spare = np.empty_like(rows[0])
+    for sweep in range(len(rows)):
+        for i in range(sweep % 2, len(rows) - 1, 2):
+            cv2.min(rows[i], rows[i + 1], dst=spare)
+            cv2.max(rows[i], rows[i + 1], dst=rows[i + 1])
+            rows[i], spare = spare, rows[i]
+    return rows[len(rows) // 2]
+
+
 class MarkerDetector:
     """Finds bright disc markers in the frames of one camera of size ``width`` × ``height``."""
 
@@ -212,13 +229,12 @@ class MarkerDetector:
         self._learning.append(image.copy())
         if len(self._learning) < self.config.background_frames:
             return
-        stack = np.stack(self._learning)
-        self._learning.clear()
-        median = np.median(stack, axis=0)
-        self._background_f32 = median.astype(np.float32)
-        self._background = np.rint(median).astype(np.uint8)
-        if self.config.noise_sigma is None and len(stack) > 1:
-            residual = stack[:, ::4, ::4].astype(np.float32) - self._background_f32[::4, ::4]
+        frames, self._learning = self._learning, []
+        self._background = per_pixel_median(frames)
+        self._background_f32 = self._background.astype(np.float32)
+        if self.config.noise_sigma is None and len(frames) > 1:
+            stack = np.stack([frame[::4, ::4] for frame in frames]).astype(np.float32)
+            residual = stack - self._background_f32[::4, ::4]
             mad = float(np.median(np.abs(residual)))
             # Median of an odd number of frames has zero residual in one frame per pixel.
             correction = len(stack) / (len(stack) - 1) if len(stack) % 2 else 1.0

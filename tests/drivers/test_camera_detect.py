@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 from camera_synth import compose, textured_background
 
-from birdie.drivers.camera.detect import DetectorConfig, MarkerDetector, SearchWindow
+from birdie.drivers.camera.detect import (
+    DetectorConfig,
+    MarkerDetector,
+    SearchWindow,
+    per_pixel_median,
+)
 from birdie.drivers.camera.errors import CameraConfigError, FrameFormatError
 
 WIDTH, HEIGHT = 640, 480
@@ -199,3 +204,15 @@ def test_static_bright_spot_fades_into_background() -> None:
     assert (500, 100) in found[0]
     assert all((500, 100) not in seen for seen in found[20:])
     assert all((100 + 5 * index, 300) in seen for index, seen in enumerate(found))
+
+
+@pytest.mark.parametrize("count", [1, 2, 5, 9])
+def test_per_pixel_median_matches_numpy(count: int) -> None:
+    """The sorting-network median equals numpy's (upper middle of the sorted values) and
+    leaves its input frames untouched."""
+    rng = np.random.default_rng(count)
+    frames = list(rng.integers(0, 256, (count, 48, 64), dtype=np.uint8))
+    copies = [frame.copy() for frame in frames]
+    expected = np.sort(np.stack(frames), axis=0)[count // 2]
+    assert np.array_equal(per_pixel_median(frames), expected)
+    assert all(np.array_equal(a, b) for a, b in zip(frames, copies, strict=True))
