@@ -1,0 +1,259 @@
+"""``birdie estimator``: the shuttle estimator node.
+
+Subscribes the tracker's ``BallObservation`` (``birdie/tracker/ball``); for every
+observation publishes the ``BallEstimate`` (``birdie/estimator/ball``) and the predicted
+hitting-plane ``Intercept`` (``birdie/estimator/intercept``, valid=False with a reason when
+there is no confirmed track or the shuttle will not reach the plane), both stamped with the
+estimate's time and carrying the observation's ``source_stamp_ns`` for latency. A
+``DriverStatus`` goes to ``birdie/estimator/status``. A malformed observation is counted,
+reported in the status and dropped; the node keeps running.
+
+Observations wait in a bounded queue (the oldest is dropped and counted when full).
+
+Time rules (a track turns LOST, then is dropped) run on the observations' clock: in
+lockstep on each rig tick's stamp, otherwise on the last observation's stamp plus the
+wall time elapsed since it arrived. A change of track state is published at once.
+
+Lockstep (``lockstep: true``): tick T is acknowledged once the upstream participant (the
+tracker, ``upstream``) has acknowledged T and every observation that arrived before that
+acknowledgement has been processed; with ``upstream: ""`` the rig's Clock message plays
+that role. The upstream must publish its observations before its acknowledgement, at the
+same priority, for the barrier to be exact.
+
+Parameters: ``lockstep``, ``participant``, ``upstream``, ``status_hz``,
+``queue_observations``, and the estimator's own sections ``flight``, ``noise``, ``ekf``,
+``track``, ``intercept``, ``observation_std_m`` (see EstimatorConfig.from_params).
+"""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from birdie.bus import keys
+from birdie.bus.clock import LockstepParticipant, SimClock
+from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
+from birdie.bus.pubsub import Received
+from birdie.bus.schemas.birdie_pb2 import (
+    BallEstimate,
+    BallObservation,
+    Clock,
+    Counter,
+    DriverState,
+    DriverStatus,
+    Intercept,
+    LockstepAck,
+)
+from birdie.estimation.errors import ConfigError
+from birdie.estimation.estimator import Estimator, EstimatorConfig, EstimatorOutput
+
+#: A malformed observation stays in the status this long [s].
+_FAULT_HOLD_S = 2.0
+_NODE_PARAMS = ("lockstep", "participant", "upstream", "status_hz", "queue_observations")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstimatorNodeConfig:
+    """Estimator node settings.
+
+    estimator: the estimator's configuration. lockstep: acknowledge rig ticks.
+    participant: this node's lockstep name. upstream: the participant whose
+    acknowledgement closes a tick's observations ("" for the rig's Clock).
+    status_hz: status rate [Hz] (> 0). queue_observations: queue capacity (>= 1).
+    """
+
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    lockstep: bool = False
+    participant: str = "estimator"
+    upstream: str = "tracker"
+    status_hz: float = 2.0
+    queue_observations: int = 256
+
+    def __post_init__(self) -> None:
+        if not self.status_hz > 0:
+            raise ConfigError(f"`status_hz` must be > 0 Hz, got {self.status_hz}")
+        if not (isinstance(self.queue_observations, int) and self.queue_observations >= 1):
+            raise ConfigError(
+                f"`queue_observations` must be an integer >= 1, got {self.queue_observations!r}"
+            )
+        for name in ("participant", "upstream"):
+            value = getattr(self, name)
+            if value or name == "participant":
+                try:
+                    keys.lockstep_ack(value)
+                except ValueError as exc:
+                    raise ConfigError(f"`{name}`: {exc}") from exc
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> EstimatorNodeConfig:
+        """Node settings and estimator sections from one parameter table."""
+        own = {k: params[k] for k in _NODE_PARAMS if k in params}
+        rest = {k: v for k, v in params.items() if k not in _NODE_PARAMS}
+        return cls(estimator=EstimatorConfig.from_params(rest), **own)
+
+
+class EstimatorNode(Node):
+    """The estimator node (see the module docstring)."""
+
+    def __init__(self, config: EstimatorNodeConfig) -> None:
+        self.config = config
+        self.estimator = Estimator(config.estimator)
+        self.name = "estimator"
+        self._cond = threading.Condition()
+        self._queue: deque[Received[BallObservation]] = deque()
+        self._received = 0
+        self._processed = 0
+        self._queue_drops = 0
+        self._closing: deque[tuple[int, int]] = deque()  # (tick, observations received by then)
+        self._tick_stamps: dict[int, int] = {}
+        self._last_stamp_ns: int | None = None
+        self._last_arrival = 0.0
+        self._fault_at = -float("inf")
+        self.participant: LockstepParticipant | None = None
+
+    # --- configure ---
+    def configure(self, runtime: NodeRuntime) -> None:
+        """Declare the observation subscription, the publishers and the lockstep hooks."""
+        self.name = runtime.name
+        fast = {"express": True, "priority": zenoh.Priority.REAL_TIME}
+        self.ball_pub = runtime.publisher(keys.ESTIMATOR_BALL, BallEstimate, **fast)
+        self.intercept_pub = runtime.publisher(keys.ESTIMATOR_INTERCEPT, Intercept, **fast)
+        self.status_pub = runtime.publisher(keys.ESTIMATOR_STATUS, DriverStatus)
+        runtime.subscriber(keys.TRACKER_BALL, BallObservation, self._on_observation)
+        runtime.add_counters(self.counters)
+        if self.config.lockstep:
+            session = runtime.session
+            self.participant = runtime.close_later(
+                LockstepParticipant(session, self.config.participant)
+            )
+            runtime.close_later(SimClock(session, on_tick=self._on_clock))
+            if self.config.upstream:
+                runtime.subscriber(
+                    keys.lockstep_ack(self.config.upstream), LockstepAck, self._on_upstream_ack
+                )
+
+    def _on_observation(self, received: Received[BallObservation]) -> None:
+        with self._cond:
+            if len(self._queue) >= self.config.queue_observations:
+                self._queue.popleft()
+                self._queue_drops += 1
+                self._processed += 1
+            self._queue.append(received)
+            self._received += 1
+            self._cond.notify()
+
+    def _on_clock(self, clock: Clock) -> None:
+        with self._cond:
+            self._tick_stamps[clock.tick] = clock.stamp_ns
+            if not self.config.upstream:
+                self._closing.append((clock.tick, self._received))
+            self._cond.notify()
+
+    def _on_upstream_ack(self, received: Received[LockstepAck]) -> None:
+        with self._cond:
+            self._closing.append((received.message.tick, self._received))
+            self._cond.notify()
+
+    # --- run ---
+    def run(self, runtime: NodeRuntime) -> None:
+        """Process observations until stopped; acknowledge ticks; publish status."""
+        period = 1.0 / self.config.status_hz
+        next_status = time.monotonic()
+        while not runtime.stopping.is_set():
+            with self._cond:
+                if not self._queue and not self._closing:
+                    self._cond.wait(0.01)
+                item = self._queue.popleft() if self._queue else None
+            if item is not None:
+                self._process(item)
+            if self.participant is not None:
+                self._acknowledge()
+            now = time.monotonic()
+            if not self.config.lockstep and self._last_stamp_ns is not None:
+                elapsed_ns = round((now - self._last_arrival) * 1e9)
+                self._publish(self.estimator.advance(self._last_stamp_ns + elapsed_ns))
+            if now >= next_status:
+                self.status_pub.put(self.status_message())
+                next_status = now + period
+            runtime.loop_iterations += 1
+
+    def _process(self, received: Received[BallObservation]) -> None:
+        output = self.estimator.observe(received.message)
+        with self._cond:
+            self._processed += 1
+        if output is None:
+            self._fault_at = time.monotonic()
+            return
+        self._last_stamp_ns = received.message.stamp_ns
+        self._last_arrival = time.monotonic()
+        self._publish(output)
+
+    def _publish(self, output: EstimatorOutput | None) -> None:
+        """Publish estimate and intercept (None: a time step that changed nothing)."""
+        if output is None:
+            return
+        self.ball_pub.put(output.estimate, stamp_ns=output.estimate.stamp_ns)
+        self.intercept_pub.put(output.intercept, stamp_ns=output.intercept.stamp_ns)
+
+    def _acknowledge(self) -> None:
+        assert self.participant is not None
+        latest = None
+        with self._cond:
+            while self._closing and self._closing[0][1] <= self._processed:
+                latest = self._closing.popleft()[0]
+            stamp = self._tick_stamps.get(latest) if latest is not None else None
+            for tick in [t for t in self._tick_stamps if latest is not None and t <= latest]:
+                del self._tick_stamps[tick]
+        if latest is None:
+            return
+        if stamp is not None:
+            self._publish(self.estimator.advance(stamp))
+        self.participant.ack(latest)
+
+    # --- status ---
+    def counters(self) -> dict[str, int]:
+        """Estimator and queue counters by name."""
+        values = self.estimator.counters()
+        with self._cond:
+            values["queue_received"] = self._received
+            values["queue_dropped"] = self._queue_drops
+        return values
+
+    def status_message(self) -> DriverStatus:
+        """The estimator's current DriverStatus."""
+        current = self.estimator.tracker.current()
+        if current is None:
+            summary = "no track"
+        else:
+            summary = f"track {current.track_id} {current.state.name.lower()}"
+        recent = time.monotonic() - self._fault_at <= _FAULT_HOLD_S
+        faults = [self.estimator.last_error] if recent else []
+        return DriverStatus(
+            stamp_ns=time.time_ns(),
+            node=self.name,
+            state=DriverState.DRIVER_FAULT if faults else DriverState.DRIVER_RUNNING,
+            faults=faults,
+            counters=[
+                Counter(name=k, value=max(0, int(v))) for k, v in sorted(self.counters().items())
+            ],
+            last_rejection_reason=self.estimator.tracker.last_drop_reason,
+            message=summary,
+        )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The node's flags: name, parameters and Zenoh session."""
+    add_node_arguments(parser, "estimator")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the estimator node until SIGINT/SIGTERM."""
+    options = node_options_from_args(args)
+    return run_node(EstimatorNode(EstimatorNodeConfig.from_params(options.params)), options)
