@@ -1,0 +1,451 @@
+"""The shuttle's flight and what it meets: string bed, net and floor.
+
+The shuttle is a point mass under gravity and quadratic drag, a = −g e_z − |v| v / L,
+integrated here with one classical RK4 step per control tick (not by MuJoCo: its RK4 costs
+four model evaluations per step, and a per-step Python drag force would cost the real-time
+factor). Contacts are swept over each tick, so nothing tunnels at any speed:
+
+- string bed: the segment of the shuttle's centre, expressed in the string bed's frame at
+  the tick's start and end, is tested against the slab |x| <= radius inside the head
+  ellipse; a hit applies an impulse with normal restitution and Coulomb friction, against
+  the racket's effective mass at the contact point (the arm feels the reaction);
+- net: a crossing of x = net_x below the tape and above the net's bottom stops the shuttle,
+  which then drops to the floor; any other crossing is recorded (over or under the net);
+- floor: the shuttle stops where it reaches z = 0; the serve's outcome is decided there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from birdie.bus import frames
+from birdie.simrig.config import RigConfig
+
+#: Gap kept between the shuttle's surface and the strings after a hit [m].
+SEPARATION = 1e-4
+
+
+def flight_step(
+    state: tuple[float, ...], h: float, gravity: float, inv_length: float
+) -> tuple[float, ...]:
+    """One RK4 step of the drag ODE.
+
+    state: (px, py, pz, vx, vy, vz) [m, m/s]; h: step [s]; gravity: g [m/s²];
+    inv_length: 1 / L [1/m]. Returns the state after h.
+    """
+    px, py, pz, vx, vy, vz = state
+    half = 0.5 * h
+    s = inv_length * math.sqrt(vx * vx + vy * vy + vz * vz)
+    a1x, a1y, a1z = -s * vx, -s * vy, -gravity - s * vz
+    v2x, v2y, v2z = vx + half * a1x, vy + half * a1y, vz + half * a1z
+    s = inv_length * math.sqrt(v2x * v2x + v2y * v2y + v2z * v2z)
+    a2x, a2y, a2z = -s * v2x, -s * v2y, -gravity - s * v2z
+    v3x, v3y, v3z = vx + half * a2x, vy + half * a2y, vz + half * a2z
+    s = inv_length * math.sqrt(v3x * v3x + v3y * v3y + v3z * v3z)
+    a3x, a3y, a3z = -s * v3x, -s * v3y, -gravity - s * v3z
+    v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
+    s = inv_length * math.sqrt(v4x * v4x + v4y * v4y + v4z * v4z)
+    a4x, a4y, a4z = -s * v4x, -s * v4y, -gravity - s * v4z
+    w = h / 6.0
+    return (
+        px + w * (vx + 2.0 * (v2x + v3x) + v4x),
+        py + w * (vy + 2.0 * (v2y + v3y) + v4y),
+        pz + w * (vz + 2.0 * (v2z + v3z) + v4z),
+        vx + w * (a1x + 2.0 * (a2x + a3x) + a4x),
+        vy + w * (a1y + 2.0 * (a2y + a3y) + a4y),
+        vz + w * (a1z + 2.0 * (a2z + a3z) + a4z),
+    )
+
+
+class BedCrossing(NamedTuple):
+    """Where, within a tick, the shuttle reached the string bed.
+
+    fraction: share of the tick elapsed at contact, in [0, 1]; side: +1 or −1, the side of
+    the bed (along its normal) the shuttle came from; local_y, local_z: contact point in the
+    bed's plane [m].
+    """
+
+    fraction: float
+    side: float
+    local_y: float
+    local_z: float
+
+
+def _to_local(p: tuple[float, ...], bed: tuple[float, ...]) -> tuple[float, float, float]:
+    """p in the bed frame; bed = (centre (3), row-major rotation (9)) with columns n, y, z."""
+    dx, dy, dz = p[0] - bed[0], p[1] - bed[1], p[2] - bed[2]
+    r = bed
+    return (
+        r[3] * dx + r[6] * dy + r[9] * dz,
+        r[4] * dx + r[7] * dy + r[10] * dz,
+        r[5] * dx + r[8] * dy + r[11] * dz,
+    )
+
+
+def sweep_string_bed(
+    p0: tuple[float, ...],
+    p1: tuple[float, ...],
+    bed0: tuple[float, ...],
+    bed1: tuple[float, ...],
+    radius: float,
+    semi_y: float,
+    semi_z: float,
+) -> BedCrossing | None:
+    """First contact of the shuttle's sphere with the string bed during one tick, if any.
+
+    p0, p1: shuttle centre at the tick's start and end, world [m]; bed0, bed1: bed pose at
+    the same instants as (centre (3), row-major rotation (9)), rotation columns = (normal,
+    head y axis, shaft z axis); radius: shuttle contact radius [m]; semi_y, semi_z: head
+    ellipse semi-axes [m]. The relative motion is taken linear in the bed's frame.
+    """
+    l0 = _to_local(p0, bed0)
+    l1 = _to_local(p1, bed1)
+    side = 1.0 if l0[0] >= 0.0 else -1.0
+    a0, a1 = side * l0[0], side * l1[0]
+    if a0 >= radius:
+        if a1 >= radius:
+            return None
+        fraction = (a0 - radius) / (a0 - a1)
+    elif a1 < a0:
+        fraction = 0.0
+    else:
+        return None
+    ly = l0[1] + fraction * (l1[1] - l0[1])
+    lz = l0[2] + fraction * (l1[2] - l0[2])
+    if (ly / semi_y) ** 2 + (lz / semi_z) ** 2 > 1.0:
+        return None
+    return BedCrossing(fraction, side, ly, lz)
+
+
+class Impulse(NamedTuple):
+    """Result of the impact law: impulse on the shuttle [N s], (3,), and its new velocity [m/s], (3,)."""
+
+    impulse: np.ndarray
+    velocity: np.ndarray
+
+
+def string_bed_impulse(
+    shuttle_velocity: np.ndarray,
+    bed_velocity: np.ndarray,
+    normal: np.ndarray,
+    racket_compliance: np.ndarray,
+    mass: float,
+    restitution: float,
+    friction: float,
+) -> Impulse | None:
+    """Impact of the shuttle on the strings, or None if the two are already separating.
+
+    shuttle_velocity, bed_velocity: of the shuttle and of the string-bed point it touches
+    [m/s], (3,); normal: unit bed normal pointing to the shuttle's side, (3,);
+    racket_compliance: J M⁻¹ Jᵀ of the contact point [1/kg], (3, 3); mass: shuttle [kg].
+    Normal impulse j_n = −(1 + e) v_n / (1/m + nᵀKn); tangential impulse opposes the sliding
+    velocity, capped by friction · j_n (Coulomb) and by what stops the sliding.
+    """
+    relative = shuttle_velocity - bed_velocity
+    v_n = float(relative @ normal)
+    if v_n >= 0.0:
+        return None
+    inv_mass = 1.0 / mass
+    j_n = -(1.0 + restitution) * v_n / (inv_mass + float(normal @ racket_compliance @ normal))
+    impulse = j_n * normal
+    sliding = relative - v_n * normal
+    speed_t = float(np.linalg.norm(sliding))
+    if speed_t > 1e-12:
+        tangent = sliding / speed_t
+        stick = speed_t / (inv_mass + float(tangent @ racket_compliance @ tangent))
+        impulse = impulse - min(friction * j_n, stick) * tangent
+    return Impulse(impulse, shuttle_velocity + impulse * inv_mass)
+
+
+class Outcome(StrEnum):
+    """What became of a serve."""
+
+    IN_FLIGHT = "in_flight"
+    MISSED = "missed"
+    HIT_NOT_RETURNED = "hit_not_returned"
+    RETURNED = "returned"
+    TARGET = "target"
+
+
+@dataclass(frozen=True)
+class HitEvent:
+    """A contact of the shuttle with the string bed.
+
+    time [s]; position: contact point, world [m] (3,); velocity_in, velocity_out: shuttle
+    velocity before and after [m/s] (3,); racket_velocity: of the bed point hit [m/s] (3,);
+    normal: bed normal towards the shuttle's side (3,); impulse: on the shuttle [N s] (3,).
+    """
+
+    time: float
+    position: np.ndarray
+    velocity_in: np.ndarray
+    velocity_out: np.ndarray
+    racket_velocity: np.ndarray
+    normal: np.ndarray
+    impulse: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlaneCrossing:
+    """The shuttle passing a vertical plane: time [s], position [m] (3,), velocity [m/s] (3,)."""
+
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
+
+
+@dataclass(frozen=True)
+class NetCrossing:
+    """The shuttle reaching the net's plane x = net_x.
+
+    time [s]; position [m] (3,); velocity [m/s] (3,); over: it passed above the tape;
+    caught: it hit the net and dropped.
+    """
+
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
+    over: bool
+    caught: bool
+
+
+@dataclass(frozen=True)
+class Landing:
+    """Where the shuttle reached the floor: time [s], position [m] (3,) with z = 0, in_court
+    (inside the far half's doubles lines), in_target (inside the target rectangle)."""
+
+    time: float
+    position: np.ndarray
+    in_court: bool
+    in_target: bool
+
+
+@dataclass(frozen=True)
+class ClosestApproach:
+    """Smallest shuttle–string-bed-centre distance seen at the ticks near the racket.
+
+    time [s]; shuttle, racket: shuttle and bed-centre positions then [m] (3,); distance [m].
+    """
+
+    time: float
+    shuttle: np.ndarray
+    racket: np.ndarray
+    distance: float
+
+
+class RacketContact(Protocol):
+    """What the flight needs from the arm to resolve a hit (implemented by the rig's scene)."""
+
+    def contact_response(self, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity of the racket's material point at ``point`` [m/s] (3,) and J M⁻¹ Jᵀ (3, 3)."""
+        ...
+
+    def apply_impulse(self, point: np.ndarray, impulse: np.ndarray) -> None:
+        """Apply ``impulse`` [N s] (3,) to the racket at ``point``: change the arm's joint velocities."""
+        ...
+
+
+def _lerp(a: tuple[float, ...], b: tuple[float, ...], f: float) -> np.ndarray:
+    return np.array([a[i] + f * (b[i] - a[i]) for i in range(len(a))])
+
+
+class ShuttleFlight:
+    """One serve's flight from launch to the floor, with its events and outcome.
+
+    config: the rig's configuration (court, net, target, shuttle, gravity, control period);
+    time: launch time [s]; position, velocity: launch state, world [m, m/s] (3,);
+    shoulder: world position of the WAM's frame 0 [m] (3,); reach: largest distance of any
+    string-bed point from it [m]. Call :meth:`advance` once per control tick.
+    """
+
+    def __init__(
+        self,
+        config: RigConfig,
+        *,
+        time: float,
+        position: tuple[float, float, float],
+        velocity: tuple[float, float, float],
+        shoulder: tuple[float, float, float],
+        reach: float,
+    ) -> None:
+        self._config = config
+        self._h = config.control_period
+        self._g = config.gravity
+        self._inv_length = 1.0 / config.shuttle.aero_length
+        self._state = (*map(float, position), *map(float, velocity))
+        self._time = float(time)
+        self._shoulder = shoulder
+        # A tick moves shuttle and racket relative to each other by well under 0.4 m (200 m/s).
+        self._near_radius_sq = (reach + config.shuttle.radius + 0.4) ** 2
+        self._bed_prev: tuple[float, ...] | None = None
+        self.active = True
+        self.hits: list[HitEvent] = []
+        self.crossing: PlaneCrossing | None = None
+        self.net_crossings: list[NetCrossing] = []
+        self.landing: Landing | None = None
+        self.closest: ClosestApproach | None = None
+
+    @property
+    def state(self) -> tuple[float, ...]:
+        """(px, py, pz, vx, vy, vz) now [m, m/s]."""
+        return self._state
+
+    @property
+    def time(self) -> float:
+        """Time of :attr:`state` [s]."""
+        return self._time
+
+    def near_racket(self) -> bool:
+        """Whether the shuttle could meet the string bed within the next tick."""
+        s, o = self._state, self._shoulder
+        dx, dy, dz = s[0] - o[0], s[1] - o[1], s[2] - o[2]
+        return dx * dx + dy * dy + dz * dz < self._near_radius_sq
+
+    def advance(self, bed: tuple[float, ...] | None, racket: RacketContact | None) -> None:
+        """Fly one control tick; ``bed`` is the string-bed pose at the tick's end (see
+        :func:`sweep_string_bed`), given whenever :meth:`near_racket` held at its start."""
+        if not self.active:
+            return
+        t0, h = self._time, self._h
+        s0 = self._state
+        s1 = flight_step(s0, h, self._g, self._inv_length)
+        start, start_time, pre_end, pre_fraction = s0, t0, s1, 1.0
+        if bed is not None:
+            if self._bed_prev is not None and racket is not None:
+                hit = self._hit(s0, s1, self._bed_prev, bed, racket)
+                if hit is not None:
+                    pre_fraction, contact_state, s1 = hit
+                    pre_end, start, start_time = contact_state, contact_state, t0 + pre_fraction * h
+            self._bed_prev = bed
+            self._track_closest(s1, bed, t0 + h)
+        else:
+            self._bed_prev = None
+        if self.crossing is None:
+            self._check_hitting_plane(s0, pre_end, t0, pre_fraction * h)
+        self._time = t0 + h
+        self._state = s1
+        self._check_net(start, start_time)
+        self._check_floor(start, start_time)
+
+    def _hit(
+        self,
+        s0: tuple[float, ...],
+        s1: tuple[float, ...],
+        bed0: tuple[float, ...],
+        bed1: tuple[float, ...],
+        racket: RacketContact,
+    ) -> tuple[float, tuple[float, ...], tuple[float, ...]] | None:
+        radius = self._config.shuttle.radius
+        crossing = sweep_string_bed(
+            s0, s1, bed0, bed1, radius, frames.RACKET_HEAD_SEMI_Y, frames.RACKET_HEAD_SEMI_Z
+        )
+        if crossing is None:
+            return None
+        f = crossing.fraction
+        contact = _lerp(s0, s1, f)
+        normal0, normal1 = np.array(bed0[3:12:3]), np.array(bed1[3:12:3])
+        normal = normal0 + f * (normal1 - normal0)
+        normal *= crossing.side / np.linalg.norm(normal)
+        rotation1 = np.array(bed1[3:]).reshape(3, 3)
+        point = np.array(bed1[:3]) + rotation1 @ np.array([0.0, crossing.local_y, crossing.local_z])
+        bed_velocity, compliance = racket.contact_response(point)
+        shuttle = self._config.shuttle
+        result = string_bed_impulse(
+            contact[3:],
+            bed_velocity,
+            normal,
+            compliance,
+            shuttle.mass,
+            shuttle.restitution,
+            shuttle.friction,
+        )
+        if result is None:
+            return None
+        racket.apply_impulse(point, -result.impulse)
+        time = self._time + f * self._h
+        self.hits.append(
+            HitEvent(
+                time,
+                contact[:3].copy(),
+                contact[3:].copy(),
+                result.velocity,
+                bed_velocity,
+                normal,
+                result.impulse,
+            )
+        )
+        contact_state = (*contact[:3].tolist(), *result.velocity.tolist())
+        after = flight_step(contact_state, (1.0 - f) * self._h, self._g, self._inv_length)
+        local_x = _to_local(after, bed1)[0]
+        gap = radius + SEPARATION - crossing.side * local_x
+        if gap > 0.0:
+            push = crossing.side * gap * normal1
+            after = (after[0] + push[0], after[1] + push[1], after[2] + push[2], *after[3:])
+        return f, contact_state, after
+
+    def _track_closest(self, s: tuple[float, ...], bed: tuple[float, ...], time: float) -> None:
+        distance = math.dist(s[:3], bed[:3])
+        if self.closest is None or distance < self.closest.distance:
+            self.closest = ClosestApproach(time, np.array(s[:3]), np.array(bed[:3]), distance)
+
+    def _check_hitting_plane(
+        self, s0: tuple[float, ...], s1: tuple[float, ...], t0: float, span: float
+    ) -> None:
+        x_hit = self._config.x_hit
+        if s0[0] > x_hit >= s1[0]:
+            f = (s0[0] - x_hit) / (s0[0] - s1[0])
+            state = _lerp(s0, s1, f)
+            self.crossing = PlaneCrossing(t0 + f * span, state[:3], state[3:])
+
+    def _check_net(self, s0: tuple[float, ...], t0: float) -> None:
+        config, s1 = self._config, self._state
+        net_x = config.net_x
+        if (s0[0] - net_x) * (s1[0] - net_x) >= 0.0:
+            return
+        f = (s0[0] - net_x) / (s0[0] - s1[0])
+        state = _lerp(s0, s1, f)
+        y, z = state[1], state[2]
+        top = config.net_height(y)
+        caught = abs(y) <= config.court_width / 2 and top - config.net_depth <= z <= top
+        time = t0 + f * (self._time - t0)
+        self.net_crossings.append(NetCrossing(time, state[:3], state[3:], bool(z > top), caught))
+        if caught:
+            back = math.copysign(config.shuttle.radius, s0[0] - net_x)
+            self._state = (net_x + back, y, z, 0.0, 0.0, 0.0)
+
+    def _check_floor(self, s0: tuple[float, ...], t0: float) -> None:
+        s1 = self._state
+        if s1[2] > 0.0:
+            return
+        f = s0[2] / (s0[2] - s1[2]) if s0[2] > s1[2] else 1.0
+        position = _lerp(s0[:3], s1[:3], f)
+        position[2] = 0.0
+        config = self._config
+        x, y = float(position[0]), float(position[1])
+        in_court = (
+            config.net_x < x <= config.net_x + config.court_half_length
+            and abs(y) <= config.court_width / 2
+        )
+        (tx, ty), (lx, ly) = config.target_centre, config.target_size
+        in_target = abs(x - tx) <= lx / 2 and abs(y - ty) <= ly / 2
+        self.landing = Landing(t0 + f * (self._time - t0), position, in_court, in_target)
+        self._state = (x, y, 0.0, 0.0, 0.0, 0.0)
+        self.active = False
+
+    @property
+    def outcome(self) -> Outcome:
+        """The serve's outcome so far; decided when the shuttle lands."""
+        if self.landing is None:
+            return Outcome.IN_FLIGHT
+        if not self.hits:
+            return Outcome.MISSED
+        last_hit = self.hits[-1].time
+        over = any(c.over and c.velocity[0] > 0.0 and c.time > last_hit for c in self.net_crossings)
+        if over and self.landing.position[0] > self._config.net_x:
+            return Outcome.TARGET if self.landing.in_target else Outcome.RETURNED
+        return Outcome.HIT_NOT_RETURNED
