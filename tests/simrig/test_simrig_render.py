@@ -7,6 +7,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from birdie.simrig.camera_config import (
     CameraError,
@@ -361,3 +362,32 @@ def test_background_court_lines_and_net_tape_where_the_calibration_puts_them(
                 renderer.background[v_on, u_on].astype(float) - renderer.background[v_off, u_off]
             )
             assert np.median(contrast) > 20.0, (renderer.camera.camera_id, name)
+
+
+def test_tracker_triangulates_rendered_marker_from_published_calibration() -> None:
+    """Threshold-centroid detections in two noisy frames, triangulated with the published calibration, land within 1 cm of truth."""
+    renderers = renderers_for(default_camera_set())
+    rng = np.random.default_rng(21)
+    errors = []
+    for index in range(40):
+        position = rng.uniform([0.8, -1.2, 0.8], [5.0, 1.2, 3.0])
+        normalized, projections = [], []
+        for renderer in renderers:
+            camera = renderer.camera
+            calibration = camera.calibration_message(0)
+            K, D = np.array(calibration.K).reshape(3, 3), np.array(calibration.D)
+            frame = renderer.render(index, position, np.zeros(3), [], rng)
+            bright = np.maximum(frame.image.astype(float) - 200.0, 0.0)
+            rows, cols = np.nonzero(bright)
+            weights = bright[rows, cols]
+            centre = np.array([[cols @ weights, rows @ weights]]) / weights.sum()
+            normalized.append(cv2.undistortPoints(centre.reshape(1, 1, 2), K, D).reshape(2, 1))
+            transform = camera.frame_transform_message(0)
+            q, t = transform.rotation, transform.translation
+            R_wc = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+            projections.append(np.hstack([R_wc.T, -R_wc.T @ np.array([[t.x], [t.y], [t.z]])]))
+        homogeneous = cv2.triangulatePoints(
+            projections[0], projections[1], normalized[0], normalized[1]
+        )
+        errors.append(np.linalg.norm(homogeneous[:3, 0] / homogeneous[3, 0] - position))
+    assert max(errors) < 0.01, max(errors)
