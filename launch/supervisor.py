@@ -15,8 +15,8 @@ failed node are failed too. Restarting a node does not restart its dependents.
 
 Stop (a signal to the launcher, ``--duration``, a required failure, or every node done):
 nodes are stopped one at a time in reverse start order, each with SIGINT, then SIGTERM,
-then SIGKILL to its process group, waiting ``stop_signal_timeout_s`` after each. A second
-stop request skips straight to SIGKILL.
+then SIGKILL to its process group, waiting ``stop_signal_timeout_s`` after each. A stop
+request arriving while the graph is already stopping skips straight to SIGKILL.
 
 Every child is spawned from the thread that calls :meth:`Supervisor.run` (see
 :mod:`birdie.launch.process` for why that matters to the death signal).
@@ -24,8 +24,10 @@ Every child is spawned from the thread that calls :meth:`Supervisor.run` (see
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
+import subprocess
 import threading
 import time
 
@@ -105,12 +107,13 @@ class Supervisor:
         self._failed_required: list[str] = []
         self._phase = "starting"
         self._stopping = False
+        self._requests_before_shutdown = 0
         self._watch: LivelinessWatch | None = None
         self._last_state_write = 0.0
         self._dirty = False
 
     def request_stop(self, reason: str = "stop requested") -> None:
-        """Ask the graph to stop in order; a second request hurries to SIGKILL.
+        """Ask the graph to stop in order; a request while it is stopping hurries to SIGKILL.
 
         Safe to call from a signal handler or another thread.
         """
@@ -251,7 +254,11 @@ class Supervisor:
     def _advance_stop(self, node: _Node, now: float) -> None:
         if node.state != NodeState.STOPPING or node.process is None:
             return
-        hurry = len(self._stop_requests) > 1 and node.stop_phase < len(STOP_SIGNALS) - 1
+        hurry = (
+            self._stopping
+            and len(self._stop_requests) > self._requests_before_shutdown
+            and node.stop_phase < len(STOP_SIGNALS) - 1
+        )
         if now < node.stop_deadline and not hurry:
             return
         node.stop_phase = len(STOP_SIGNALS) - 1 if hurry else node.stop_phase + 1
@@ -260,10 +267,12 @@ class Supervisor:
             self.output.launcher(f"{node.spec.name}: still running; sending {signum.name}")
             node.process.signal_group(signum)
             node.stop_deadline = now + node.spec.stop_signal_timeout_s
-        elif node.stop_phase == len(STOP_SIGNALS):
-            self.output.launcher(
-                f"{node.spec.name}: pid {node.pid} survives SIGKILL (uninterruptible sleep?)"
-            )
+            return
+        # Not even SIGKILL worked (a process in uninterruptible sleep): nothing more to do.
+        reason = f"pid {node.pid} survives SIGKILL (uninterruptible sleep?); abandoned"
+        self.output.launcher(f"{node.spec.name}: {reason}")
+        node.process = None
+        self._finish(node, failed=False, reason=reason, state=NodeState.STOPPED)
 
     def _reap(self, node: _Node, now: float) -> None:
         if node.process is None:
@@ -320,6 +329,7 @@ class Supervisor:
 
     def _shutdown(self) -> None:
         self._stopping = True
+        self._requests_before_shutdown = len(self._stop_requests)
         self._phase = "stopping"
         self._write_state(force=True)
         for name in reversed(self._start_sequence):
@@ -348,7 +358,8 @@ class Supervisor:
         for node in self._order:
             if node.process is not None:
                 node.process.signal_group(signal.SIGKILL)
-                node.process.popen.wait()
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    node.process.popen.wait(timeout=2.0)
                 node.process = None
 
     def _report(self, node: _Node) -> NodeReport:
