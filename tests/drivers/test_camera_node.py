@@ -18,7 +18,14 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from birdie.bus import keys
 from birdie.bus.pubsub import Publisher, Subscriber
-from birdie.bus.schemas.birdie_pb2 import BallDetections, BallObservation, DriverState, DriverStatus
+from birdie.bus.schemas.birdie_pb2 import (
+    BallDetections,
+    BallObservation,
+    Clock,
+    DriverState,
+    DriverStatus,
+    LockstepAck,
+)
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.drivers.camera.errors import CameraConfigError
 from birdie.drivers.camera.node import TrackerNodeConfig
@@ -29,7 +36,59 @@ from tests.conftest import free_tcp_port, kill_group
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
-def _wait_alive(session: zenoh.Session, name: str, timeout: float = 15.0) -> None:
+class RigStandIn:
+    """Publishes what the rig would: calibrations, transforms and rendered frames of a serve."""
+
+    def __init__(self, session: zenoh.Session, seed: int) -> None:
+        self.renderers = renderers_for(default_camera_set())
+        self.rng = np.random.default_rng(seed)
+        self.truth: dict[int, np.ndarray] = {}
+        ids = [r.camera.camera_id for r in self.renderers]
+        self.calibrations = {
+            c: Publisher(session, keys.camera_calibration(c), CameraCalibration) for c in ids
+        }
+        self.images = {c: Publisher(session, keys.camera_image(c), RawImage) for c in ids}
+        self.tf = Publisher(session, keys.TF, FrameTransforms)
+
+    def publish_calibration(self) -> None:
+        for r in self.renderers:
+            self.calibrations[r.camera.camera_id].put(r.camera.calibration_message(0))
+        transforms = [r.camera.frame_transform_message(0) for r in self.renderers]
+        self.tf.put(FrameTransforms(transforms=transforms))
+
+    def publish_frame(self, index: int) -> int:
+        """Render and publish frame ``index`` of every camera; returns its stamp [ns]."""
+        for r in self.renderers:
+            t = r.camera.mid_exposure_ns(index) * 1e-9 - 0.05
+            start, velocity = np.array([6.5, 0.3, 2.2]), np.array([-9.0, -0.4, 2.0])
+            position = start + velocity * t + 0.5 * GRAVITY * t * t
+            if t < 0:
+                position = np.array([50.0, 0.0, -30.0])
+            rendered = r.render(index, position, np.zeros(3), [], self.rng)
+            self.truth[rendered.stamp_ns] = position
+            self.images[r.camera.camera_id].put(to_raw_image(rendered), stamp_ns=rendered.stamp_ns)
+        return rendered.stamp_ns
+
+
+def start_tracker(endpoint: str, params: dict) -> subprocess.Popen:
+    env = {**os.environ, "BIRDIE_ZENOH_ROUTER": endpoint}
+    return subprocess.Popen(
+        [sys.executable, "-m", "birdie.launch.cli", "tracker", "--params-json", json.dumps(params)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def stop(proc: subprocess.Popen) -> None:
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+
+
+def wait_alive(session: zenoh.Session, name: str, timeout: float = 15.0) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         replies = session.liveliness().get(keys.node_liveliness(name), timeout=0.5)
@@ -39,12 +98,7 @@ def _wait_alive(session: zenoh.Session, name: str, timeout: float = 15.0) -> Non
     raise AssertionError(f"node {name} never became alive")
 
 
-def _position(time_s: float) -> np.ndarray:
-    t = time_s - 0.05
-    return np.array([6.5, 0.3, 2.2]) + np.array([-9.0, -0.4, 2.0]) * t + 0.5 * GRAVITY * t * t
-
-
-def _status_with(
+def status_with(
     status: Subscriber[DriverStatus], needles: tuple[str, ...], timeout: float
 ) -> DriverStatus | None:
     """The first status whose faults mention every needle, else the last one seen."""
@@ -54,10 +108,13 @@ def _status_with(
         received = status.recv(timeout=0.1)
         if received is not None:
             latest = received.message
-            text = " | ".join(latest.faults)
-            if all(needle in text for needle in needles):
+            if all(needle in " | ".join(latest.faults) for needle in needles):
                 return latest
     return latest
+
+
+def position_of(message: BallObservation) -> np.ndarray:
+    return np.array([message.position.x, message.position.y, message.position.z])
 
 
 @pytest.mark.integration
@@ -67,103 +124,51 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
     tracking, accounts for every frame it received (processed, dropped or rejected), and
     exits 0 on SIGINT."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    renderers = renderers_for(default_camera_set())
-    rng = np.random.default_rng(3)
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
         balls = Subscriber(session, keys.TRACKER_BALL, BallObservation, queue_size=1000)
         detections = Subscriber(
             session, keys.tracker_detections("0"), BallDetections, queue_size=1000
         )
         status = Subscriber(session, keys.TRACKER_STATUS, DriverStatus, queue_size=100)
-        calibrations = {
-            r.camera.camera_id: Publisher(
-                session, keys.camera_calibration(r.camera.camera_id), CameraCalibration
-            )
-            for r in renderers
-        }
-        images = {
-            r.camera.camera_id: Publisher(session, keys.camera_image(r.camera.camera_id), RawImage)
-            for r in renderers
-        }
-        tf = Publisher(session, keys.TF, FrameTransforms)
-        env = {**os.environ, "BIRDIE_ZENOH_ROUTER": endpoint}
-        params = json.dumps({"cameras": ["0", "1"], "status_hz": 10.0, "queue_frames": 16})
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "birdie.launch.cli", "tracker", "--params-json", params],
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
+        rig = RigStandIn(session, seed=3)
+        proc = start_tracker(endpoint, {"status_hz": 10.0, "queue_frames": 16})
         try:
-            _wait_alive(session, "tracker")
+            wait_alive(session, "tracker")
             for _ in range(3):
-                for r in renderers:
-                    calibrations[r.camera.camera_id].put(r.camera.calibration_message(0))
-                tf.put(
-                    FrameTransforms(
-                        transforms=[r.camera.frame_transform_message(0) for r in renderers]
-                    )
-                )
+                rig.publish_calibration()
                 time.sleep(0.1)
-            truth = {}
-
-            def publish(first: int, last: int) -> None:
-                for index in range(first, last):
-                    for r in renderers:
-                        time_s = r.camera.mid_exposure_ns(index) * 1e-9
-                        position = (
-                            _position(time_s) if time_s > 0.05 else np.array([50.0, 0.0, -30.0])
-                        )
-                        rendered = r.render(index, position, np.zeros(3), [], rng)
-                        truth[rendered.stamp_ns] = position
-                        images[r.camera.camera_id].put(
-                            to_raw_image(rendered), stamp_ns=rendered.stamp_ns
-                        )
-                    time.sleep(0.004)
-
-            publish(0, 60)
+            for index in range(60):
+                rig.publish_frame(index)
+                time.sleep(0.004)
             wrong_size = RawImage(
-                frame_id="camera_0",
-                width=320,
-                height=240,
-                encoding="mono8",
-                step=320,
-                data=bytes(320 * 240),
+                frame_id="camera_0", width=320, height=240, encoding="mono8", step=320
             )
-            images["0"].put(wrong_size, stamp_ns=10**12)
+            wrong_size.data = bytes(320 * 240)
+            rig.images["0"].put(wrong_size, stamp_ns=10**12)
             wrong_encoding = RawImage(
                 frame_id="camera_1", width=2, height=2, encoding="rgb8", step=6, data=bytes(12)
             )
-            images["1"].put(wrong_encoding)
-            report = _status_with(status, ("(240, 320)", "rgb8"), 3.0)
-            publish(60, 110)
+            rig.images["1"].put(wrong_encoding)
+            report = status_with(status, ("(240, 320)", "rgb8"), 3.0)
+            resumed = rig.renderers[0].camera.mid_exposure_ns(70)
+            for index in range(60, 110):
+                rig.publish_frame(index)
+                time.sleep(0.004)
             time.sleep(0.5)
-            received = balls.drain()
+            received = [m.message for m in balls.drain()]
             counted = detections.drain()
             final = status.drain()[-1].message
-            proc.send_signal(signal.SIGINT)
-            _, err = proc.communicate(timeout=10)
-            assert proc.returncode == 0, err
+            stop(proc)
         finally:
             kill_group(proc)
     assert report is not None and report.state == DriverState.DRIVER_FAULT
     text = " | ".join(report.faults)
     assert "(240, 320)" in text and "rgb8" in text, text
-    errors_mm = [
-        1e3
-        * np.linalg.norm(
-            np.array([m.message.position.x, m.message.position.y, m.message.position.z])
-            - truth[m.message.stamp_ns]
-        )
-        for m in received
-    ]
+    errors_mm = [1e3 * np.linalg.norm(position_of(m) - rig.truth[m.stamp_ns]) for m in received]
     assert len(errors_mm) > 40
     assert np.median(errors_mm) <= 5.0
-    after = [m for m in received if m.message.stamp_ns > renderers[0].camera.mid_exposure_ns(70)]
-    assert after, "tracking did not continue after the bad images"
-    assert all(len(m.message.covariance) == 9 and m.message.source_stamp_ns > 0 for m in received)
+    assert any(m.stamp_ns > resumed for m in received), "tracking did not resume"
+    assert all(len(m.covariance) == 9 and m.source_stamp_ns > 0 for m in received)
     counters = {c.name: c.value for c in final.counters}
     assert counters["queue_received"] == 2 * 110 + 1
     accounted = ("queue_dropped", "frames", "duplicate_frames", "stale_frames", "bad_frames")
@@ -171,6 +176,55 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
     assert sum(counters[name] for name in accounted) == counters["queue_received"], counters
     assert counters["bad_frames"] == 1 and counters["bad_images"] == 1
     assert len(counted) >= 55, len(counted)
+
+
+def run_lockstep(seed: int, ticks: int) -> tuple[list[BallObservation], list[int], dict]:
+    """Drive a lockstep tracker tick by tick, waiting for each acknowledgement like the rig."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+        balls = Subscriber(session, keys.TRACKER_BALL, BallObservation, queue_size=1000)
+        acks = Subscriber(session, keys.lockstep_ack("tracker"), LockstepAck, queue_size=1000)
+        status = Subscriber(session, keys.TRACKER_STATUS, DriverStatus, queue_size=100)
+        clock = Publisher(session, keys.SIMRIG_CLOCK, Clock)
+        rig = RigStandIn(session, seed=seed)
+        proc = start_tracker(endpoint, {"lockstep": True, "queue_frames": 4, "status_hz": 20.0})
+        acknowledged = []
+        try:
+            wait_alive(session, "tracker")
+            for _ in range(3):
+                rig.publish_calibration()
+                time.sleep(0.1)
+            for tick in range(ticks):
+                stamp = rig.publish_frame(tick)
+                clock.put(Clock(tick=tick, stamp_ns=stamp, period_ns=5_000_000, lockstep=True))
+                deadline = time.monotonic() + 5.0
+                while not acknowledged or acknowledged[-1] < tick:
+                    ack = acks.recv(timeout=max(0.0, deadline - time.monotonic()))
+                    assert ack is not None, f"tick {tick} was not acknowledged"
+                    acknowledged.append(ack.message.tick)
+            time.sleep(0.3)
+            observations = [m.message for m in balls.drain()]
+            counters = {c.name: c.value for c in status.drain()[-1].message.counters}
+            stop(proc)
+        finally:
+            kill_group(proc)
+    for observation in observations:
+        assert np.linalg.norm(position_of(observation) - rig.truth[observation.stamp_ns]) < 0.02
+    return observations, acknowledged, counters
+
+
+@pytest.mark.integration
+def test_lockstep_acknowledges_every_tick_and_is_deterministic() -> None:
+    """In lockstep the node acknowledges each tick after its frames, drops nothing, and two
+    runs on the same frames publish identical observations (apart from arrival times)."""
+    first, acked, counters = run_lockstep(seed=5, ticks=50)
+    second, _, _ = run_lockstep(seed=5, ticks=50)
+    assert acked[-1] == 49 and acked == sorted(acked)
+    assert counters["queue_dropped"] == 0 and counters["frames"] == 100
+    assert len(first) > 20
+    for message in (*first, *second):
+        message.source_stamp_ns = 0  # wall-clock arrival time differs between runs
+    assert [m.SerializeToString() for m in first] == [m.SerializeToString() for m in second]
 
 
 def test_node_parameters_are_validated() -> None:
@@ -183,7 +237,5 @@ def test_node_parameters_are_validated() -> None:
         {"cameras": ["a", "b", "c"], "gate_px": 3.0, "sync_tolerance_ms": 0.5}
     )
     assert config.cameras == ("a", "b", "c")
-    assert (
-        config.pipeline.triangulation.gate_px == 3.0
-        and config.pipeline.sync_tolerance_ns == 500_000
-    )
+    assert config.pipeline.triangulation.gate_px == 3.0
+    assert config.pipeline.sync_tolerance_ns == 500_000
