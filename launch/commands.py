@@ -60,8 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--run-dir",
         metavar="DIR",
-        help="keep pid, state.json and logs/ here "
-        "(with --detach the default is $BIRDIE_RUN_DIR/<launch name>)",
+        help="keep pid, state.json and logs/ here (with --detach the default is "
+        "$BIRDIE_RUN_DIR/<launch name>; $BIRDIE_RUN_DIR defaults to ~/.local/state/birdie/runs)",
     )
     add_session_arguments(parser)
 
