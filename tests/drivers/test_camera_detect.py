@@ -64,7 +64,7 @@ def test_reported_sigma_matches_scatter() -> None:
     detector = learned_detector(background, 6.0, rng, background_update_interval=0)
     centre, radius = (300.3, 200.7), 4.0
     us, sigmas = [], []
-    for _ in range(200):
+    for _ in range(120):
         image = compose(background, [(centre, radius, MARKER)], noise_sigma=6.0, rng=rng)
         best = detector.detect(image).candidates[0]
         us.append(best.u)

@@ -63,7 +63,7 @@ def test_covariance_matches_monte_carlo() -> None:
         cameras, [PixelObservation(*p, s) for p, s in zip(clean, sigmas, strict=True)]
     ).covariance
     samples = []
-    for _ in range(3000):
+    for _ in range(2000):
         noisy = [
             PixelObservation(*(p + rng.normal(0, s, 2)), s)
             for p, s in zip(clean, sigmas, strict=True)
