@@ -201,16 +201,28 @@ def test_readiness_timeout_fails_the_node_and_its_dependents(tmp_path: Path) -> 
 
 
 def test_started_readiness_for_a_plain_program(tmp_path: Path) -> None:
-    """A non-birdie program with ready="started" needs no token; its output is prefixed and
-    its successful exit leaves it "exited" without failing the launch."""
-    path = _write(
-        tmp_path,
-        [{"name": "hello", "command": ["sh", "-c", "echo hi there"], "ready": "started"}],
+    """A non-birdie program with ready="started" needs no token; it gets its name, the
+    router, its params as JSON, unbuffered Python and its own env; its output (stdout and
+    stderr) is prefixed; its successful exit leaves it "exited" without failing the launch."""
+    script = (
+        'echo "$BIRDIE_NODE_NAME|$BIRDIE_ZENOH_ROUTER|$BIRDIE_NODE_PARAMS|'
+        '$PYTHONUNBUFFERED|$GREETING"; echo oops >&2'
     )
+    node = {
+        "name": "hello",
+        "command": ["sh", "-c", script.replace("$", "$$")],
+        "ready": "started",
+        "env": {"GREETING": "hi"},
+        "params": {"gain": 2.5},
+    }
+    path = tmp_path / "graph.toml"
+    endpoint = router_endpoint()
+    path.write_text(launch_text([node], name="t", router=endpoint))
     with running_launcher(path, "--duration", "20") as proc:
         assert proc.wait(timeout=20) == 0, output_of(path)
     text = output_of(path)
-    assert "[hello] hi there" in text
+    assert f'[hello] hello|{endpoint}|{{"gain": 2.5}}|1|hi' in text
+    assert "[hello] oops" in text
     assert "stopping (every node finished)" in text
 
 
