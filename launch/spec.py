@@ -12,7 +12,7 @@ A launch file is TOML with one ``[launch]`` table and one ``[[node]]`` table per
     [[node]]
     name = "talker"                    # letters, digits, '_' or '-' (it is a Zenoh key part)
     birdie = ["demo-talker"]           # exactly one of `birdie`, `module`, `command`
-    args = ["--rate-hz", "500"]        # appended to the argv
+    args = ["--rate", "500"]           # appended to the argv
     env = { OMP_NUM_THREADS = "1" }    # added to the launcher's environment
     params = { joints = 7 }            # JSON in $BIRDIE_NODE_PARAMS, read by the node runtime
     after = []                         # names of nodes that must be ready first
