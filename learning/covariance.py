@@ -118,16 +118,20 @@ def cholesky_from(params: np.ndarray, dim: int, covariance_type: str) -> np.ndar
     return factor
 
 
-def whiten(cholesky: np.ndarray, deviations: np.ndarray) -> np.ndarray:
+def whiten(
+    cholesky: np.ndarray, deviations: np.ndarray, covariance_type: str = "full"
+) -> np.ndarray:
     """z = L⁻¹ (θ − μ) for deviations (n, d); returns (n, d)."""
-    if not np.any(np.tril(cholesky, -1)):
+    if covariance_type == "diagonal":
         return deviations / np.diag(cholesky)
     return solve_triangular(cholesky, deviations.T, lower=True).T
 
 
-def precision_times(cholesky: np.ndarray, deviations: np.ndarray) -> np.ndarray:
+def precision_times(
+    cholesky: np.ndarray, deviations: np.ndarray, covariance_type: str = "full"
+) -> np.ndarray:
     """Σ⁻¹ (θ − μ) for deviations (n, d) and Σ = L Lᵀ; returns (n, d)."""
-    if not np.any(np.tril(cholesky, -1)):
+    if covariance_type == "diagonal":
         return deviations / np.diag(cholesky) ** 2
     return cho_solve((cholesky, True), deviations.T).T
 

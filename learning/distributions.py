@@ -112,18 +112,19 @@ class Gaussian:
 
     def log_prob(self, theta: np.ndarray) -> np.ndarray:
         """log N(θ_i | μ, Σ) for θ (n, d); returns (n,)."""
-        white = cov.whiten(self.cholesky, check_theta(theta, self.dim) - self.mean)
+        deviations = check_theta(theta, self.dim) - self.mean
+        white = cov.whiten(self.cholesky, deviations, self.covariance_type)
         log_det = 2.0 * np.log(np.diag(self.cholesky)).sum()
         return -0.5 * (np.sum(white * white, axis=1) + log_det + self.dim * math.log(2 * math.pi))
 
     def score(self, theta: np.ndarray) -> np.ndarray:
         """∇_ω log N(θ_i | ω) for θ (n, d); returns (n, n_params)."""
         deviations = check_theta(theta, self.dim) - self.mean
-        white = cov.whiten(self.cholesky, deviations)
-        mean_score = cov.precision_times(self.cholesky, deviations)
-        return np.hstack(
-            [mean_score, cov.covariance_score(self.cholesky, white, self.covariance_type)]
-        )
+        white = cov.whiten(self.cholesky, deviations, self.covariance_type)
+        score = np.empty((deviations.shape[0], self.n_params))
+        score[:, : self.dim] = cov.precision_times(self.cholesky, deviations, self.covariance_type)
+        score[:, self.dim :] = cov.covariance_score(self.cholesky, white, self.covariance_type)
+        return score
 
     def fisher(self) -> np.ndarray:
         """Fisher information E[score scoreᵀ] in closed form, (n_params, n_params).
@@ -169,8 +170,13 @@ class Gaussian:
         """KL(self ‖ other) in nats, in closed form."""
         if other.dim != self.dim:
             raise ShapeError(f"KL between Gaussians of dimension {self.dim} and {other.dim}")
-        ratio = np.linalg.solve(other.cholesky, self.cholesky)
-        shift = np.linalg.solve(other.cholesky, other.mean - self.mean)
+        if self.covariance_type == other.covariance_type == "diagonal":
+            other_std = np.diag(other.cholesky)
+            ratio = np.diag(self.cholesky) / other_std
+            shift = (other.mean - self.mean) / other_std
+        else:
+            ratio = np.linalg.solve(other.cholesky, self.cholesky)
+            shift = np.linalg.solve(other.cholesky, other.mean - self.mean)
         log_det = 2.0 * (
             np.log(np.diag(other.cholesky)).sum() - np.log(np.diag(self.cholesky)).sum()
         )

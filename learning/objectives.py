@@ -75,10 +75,15 @@ def entropic_risk(returns: np.ndarray, gamma: float) -> float:
 
 
 def _entropic_risk(values: np.ndarray, gamma: float) -> float:
-    exponents = -gamma * values
+    center = values.mean()
+    exponents = -gamma * (values - center)
     peak = exponents.max()
-    log_mean = peak + math.log(np.exp(exponents - peak).mean())
-    return float(-log_mean / gamma)
+    if peak - exponents.min() < 1.0:
+        # log1p/expm1 keep the digits that log(mean(exp(x))) loses to cancellation at tiny γ
+        log_mean = math.log1p(np.expm1(exponents).mean())
+    else:
+        log_mean = peak + math.log(np.exp(exponents - peak).mean())
+    return float(center - log_mean / gamma)
 
 
 def risk_weights(returns: np.ndarray, gamma: float) -> np.ndarray:

@@ -156,7 +156,7 @@ class ContextualGaussianPolicy:
     def log_prob(self, theta: np.ndarray, contexts: np.ndarray) -> np.ndarray:
         """log π(θ_i | s_i) for θ (n, theta_dim) and contexts (n, input_dim); returns (n,)."""
         deviations = self._deviations(theta, contexts)
-        white = cov.whiten(self.cholesky, deviations)
+        white = cov.whiten(self.cholesky, deviations, self.covariance_type)
         log_det = 2.0 * np.log(np.diag(self.cholesky)).sum()
         return -0.5 * (
             np.sum(white * white, axis=1) + log_det + self.theta_dim * math.log(2 * math.pi)
@@ -166,9 +166,9 @@ class ContextualGaussianPolicy:
         """∇_ω log π(θ_i | s_i), (n, n_params); ∂/∂M_fj = φ_f(s) (Σ⁻¹(θ − μ(s)))_j."""
         phi = self.features(self._contexts(contexts, np.asarray(theta).shape[0]))
         deviations = self._deviations(theta, contexts)
-        precision_dev = cov.precision_times(self.cholesky, deviations)
+        precision_dev = cov.precision_times(self.cholesky, deviations, self.covariance_type)
         mean_score = (phi[:, :, None] * precision_dev[:, None, :]).reshape(phi.shape[0], -1)
-        white = cov.whiten(self.cholesky, deviations)
+        white = cov.whiten(self.cholesky, deviations, self.covariance_type)
         return np.hstack(
             [mean_score, cov.covariance_score(self.cholesky, white, self.covariance_type)]
         )
@@ -232,7 +232,9 @@ class ContextualGaussianPolicy:
             )
         batch = self._contexts(contexts, None)
         ratio = np.linalg.solve(other.cholesky, self.cholesky)
-        shift = cov.whiten(other.cholesky, other.mean(batch) - self.mean(batch))
+        shift = cov.whiten(
+            other.cholesky, other.mean(batch) - self.mean(batch), other.covariance_type
+        )
         log_det = 2.0 * (
             np.log(np.diag(other.cholesky)).sum() - np.log(np.diag(self.cholesky)).sum()
         )

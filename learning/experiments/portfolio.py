@@ -24,6 +24,11 @@ from birdie.learning.experiments.common import check_count, run_trials, summary,
 GAMMAS = (0.1, 1.0, 5.0, 10.0)
 N_ASSETS = 30
 SAMPLES_PER_ITERATION = 1000
+#: Initial θ ~ N(0, INITIAL_STD² I). A wide start matters: the softmax gradient of an asset's
+#: θ is proportional to its weight, so assets the optimum drops are pushed out at a rate
+#: set by how far exploration reaches (σ₀ = 1 leaves ~3 % of the mass on them after 1000
+#: iterations at γ = 1, σ₀ = 3 about 1.6 %).
+INITIAL_STD = 2.0
 DEFAULT_ITERATIONS = 1000
 
 
@@ -118,7 +123,7 @@ def run_trial(*, gamma: float, method: str, seed: int, iterations: int) -> dict:
     rng = np.random.default_rng(seed)
     risk = RiskConfig(gamma=gamma, separate_exploration=spec.separate)
     learner = LEARNERS[spec.learner](
-        Gaussian.isotropic(np.zeros(N_ASSETS), 1.0), risk=risk, rng=rng, **spec.options
+        Gaussian.isotropic(np.zeros(N_ASSETS), INITIAL_STD), risk=risk, rng=rng, **spec.options
     )
     k = spec.rollouts_per_theta
     n_theta = SAMPLES_PER_ITERATION // k
@@ -178,6 +183,7 @@ def run(
             "iterations": iterations,
             "seeds": seeds,
             "wall_s": wall,
+            "initial_std": INITIAL_STD,
             "methods": {m: _describe(METHODS[m]) for m in methods},
         }
     )
