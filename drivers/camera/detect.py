@@ -58,7 +58,8 @@ class DetectorConfig:
         to have changed (light, camera moved): no candidates, and after
         ``relearn_after_overflow`` such frames in a row the background is learned again.
     max_candidates: at most this many candidates per frame, best score first.
-    window_fallback: search the full frame when a search window holds no candidate.
+    window_fallback: search the full frame when a search window holds no candidate (a blob
+        cut by the window's edge always sends the search to the full frame).
     """
 
     threshold: int = 40
@@ -140,6 +141,21 @@ class DetectionResult(NamedTuple):
     foreground_px: int
 
 
+def _touches(
+    box: tuple[int, int, int, int], shape: tuple[int, int], inner: tuple[bool, bool, bool, bool]
+) -> bool:
+    """Whether a bounding box (x, y, w, h) touches an edge of a window that is not the image's."""
+    x, y, w, h = box
+    height, width = shape
+    left, top, right, bottom = inner
+    return (
+        (left and x == 0)
+        or (top and y == 0)
+        or (right and x + w == width)
+        or (bottom and y + h == height)
+    )
+
+
 def per_pixel_median(frames: list[np.ndarray]) -> np.ndarray:
     """Per-pixel median (H, W) uint8 of frames (H, W) uint8 (upper median for an even count).
 
@@ -218,7 +234,7 @@ class MarkerDetector:
             rect = self._window_rect(window)
             if rect is not None:
                 result = self._search(image, rect, "window")
-                if not result.candidates and self.config.window_fallback:
+                if result is not None and not result.candidates and self.config.window_fallback:
                     result = None
         if result is None:
             result = self._search(image, (0, 0, self.width, self.height), "full")
@@ -278,7 +294,8 @@ class MarkerDetector:
 
     def _search(
         self, image: np.ndarray, rect: tuple[int, int, int, int], mode: str
-    ) -> DetectionResult:
+    ) -> DetectionResult | None:
+        """Candidates in ``rect``; None when a blob touches an inner edge of a window (cut off)."""
         x0, y0, x1, y1 = rect
         region = image[y0:y1, x0:x1]
         background = None if self._background is None else self._background[y0:y1, x0:x1]
@@ -287,11 +304,14 @@ class MarkerDetector:
         count = cv2.countNonZero(mask)
         if count == 0:
             return DetectionResult((), mode, 0)
-        if count > self.config.max_foreground_fraction * mask.size:
+        if count > self.config.max_foreground_fraction * self.width * self.height:
             return DetectionResult((), "overflow", count)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         candidates = []
+        inner = (x0 > 0, y0 > 0, x1 < self.width, y1 < self.height)
         for contour in contours:
+            if mode == "window" and _touches(cv2.boundingRect(contour), mask.shape, inner):
+                return None
             candidate = self._measure(region, background, mask, contour, x0, y0)
             if candidate is not None:
                 candidates.append(candidate)

@@ -216,3 +216,15 @@ def test_per_pixel_median_matches_numpy(count: int) -> None:
     expected = np.sort(np.stack(frames), axis=0)[count // 2]
     assert np.array_equal(per_pixel_median(frames), expected)
     assert all(np.array_equal(a, b) for a, b in zip(frames, copies, strict=True))
+
+
+def test_marker_cut_by_window_edge_is_searched_in_full_frame() -> None:
+    """A marker larger than the search window is measured whole in the full frame, not cut."""
+    rng = np.random.default_rng(12)
+    background = textured_background(WIDTH, HEIGHT, rng)
+    detector = learned_detector(background, 2.0, rng)
+    image = compose(background, [((300.3, 200.6), 15.0, MARKER)], noise_sigma=2.0, rng=rng)
+    result = detector.detect(image, SearchWindow(305.0, 200.0, 10.0, 10.0))
+    assert result.mode == "full"
+    (best,) = result.candidates
+    assert np.hypot(best.u - 300.3, best.v - 200.6) < 0.1
