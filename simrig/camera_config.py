@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from birdie import BirdieError
 from birdie.bus.frames import DEFAULT_X_HIT, NET_X
 from birdie.simrig.cameras import Camera
+from birdie.simrig.errors import SimRigConfigError, SimRigError
 
 _CAMERA_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
 
@@ -31,11 +31,11 @@ _ARC_HALF_ANGLE = math.radians(42.0)
 _HEIGHT = 3.8
 
 
-class CameraError(BirdieError):
+class CameraError(SimRigError):
     """Root of the rig cameras' errors (configuration, rendering input)."""
 
 
-class CameraConfigError(CameraError):
+class CameraConfigError(CameraError, SimRigConfigError):
     """A camera or camera-set configuration is invalid (the message names the field)."""
 
 

@@ -1,72 +1,76 @@
 """``birdie simrig-views``: a PNG strip (and an MP4) of what the rig cameras see of a few serves.
 
-The strip has one row per camera: a trail panel (the brightest value of every frame of
-every serve, so each serve's flight shows as a streak), then snapshots of the first
-serve at evenly spaced instants. The MP4 shows all cameras side by side, frame by frame,
-slowed down to ``--fps``.
-
-The shuttle paths here are drag-free ballistic flights from the far court to the hitting
-plane (no arm in the picture): this command shows the cameras, their framing, blur,
-noise and distractor, not the rig's physics.
+The serves are the rig's own (:class:`~birdie.simrig.rig.Rig`: serve machine, drag,
+contacts), with the arm holding its home pose; its link and racket capsules are the
+occluders. The strip has one row per camera: a trail panel (the brightest value of every
+frame of every serve, so each serve's flight shows as a streak), then snapshots of the
+first serve at evenly spaced instants. The MP4 shows all cameras side by side, frame by
+frame, slowed down to ``--fps``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from birdie.bus.frames import DEFAULT_X_HIT
 from birdie.simrig.camera_config import CameraError, DistractorConfig, default_camera_set
+from birdie.simrig.config import RigConfig
 from birdie.simrig.render import CameraRenderer, renderers_for
+from birdie.simrig.rig import JointCommand, Rig
 
-_GRAVITY = np.array([0.0, 0.0, -9.81])
 _PANEL_WIDTH = 320
+#: Longest a serve is filmed [s] (a served shuttle lands well within it).
+_MAX_FLIGHT_S = 3.0
 
 
-def ballistic_serves(
-    count: int, rng: np.random.Generator
-) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """``count`` drag-free serves: (start (3,) [m], velocity (3,) [m/s], flight time [s]) each.
+def film_serves(
+    rig: Rig, renderers: tuple[CameraRenderer, ...], serves: int, rng: np.random.Generator
+) -> list[list[list[np.ndarray]]]:
+    """Images [serve][camera][frame] of ``serves`` serves (a dropped frame repeats the last image).
 
-    Each starts near (8, 0, 2.5) m and reaches the hitting plane x = DEFAULT_X_HIT inside
-    |y| <= 0.5 m, z in [1.2, 2.2] m after 0.8-1.2 s.
+    Each camera's frames follow its own clock (frame k at ``mid_exposure_ns(k)`` on the rig
+    clock); the shuttle state of the tick just after a frame's mid-exposure instant is
+    moved back to that instant along its velocity (at most one control tick).
     """
-    serves = []
-    for _ in range(count):
-        start = np.array([8.0, rng.uniform(-0.8, 0.8), rng.uniform(2.2, 2.8)])
-        target = np.array([DEFAULT_X_HIT, rng.uniform(-0.5, 0.5), rng.uniform(1.2, 2.2)])
-        flight = rng.uniform(0.8, 1.2)
-        velocity = (target - start - 0.5 * _GRAVITY * flight**2) / flight
-        serves.append((start, velocity, flight))
-    return serves
-
-
-def _render_serve(
-    renderers: tuple[CameraRenderer, ...],
-    serve: tuple[np.ndarray, np.ndarray, float],
-    rng: np.random.Generator,
-) -> list[list[np.ndarray]]:
-    """Frames [camera][frame] (dropped frames repeat the last image) of one serve."""
-    start, velocity, flight = serve
-    camera = renderers[0].camera
-    frames_total = int(flight * camera.config.rate_hz)
-    images: list[list[np.ndarray]] = [[] for _ in renderers]
-    for index in range(frames_total):
-        for images_of, renderer in zip(images, renderers, strict=True):
-            t = renderer.camera.mid_exposure_ns(index) * 1e-9
-            position = start + velocity * t + 0.5 * _GRAVITY * t * t
-            frame = renderer.render(index, position, velocity + _GRAVITY * t, [], rng)
-            if frame.image is not None:
-                images_of.append(frame.image)
-            elif images_of:
-                images_of.append(images_of[-1])
-            else:
-                images_of.append(renderer.background.copy())
-    return images
+    next_index = [0] * len(renderers)
+    filmed = []
+    for _ in range(serves):
+        observation = rig.reset()
+        hold = JointCommand.hold(observation.position)
+        for k, renderer in enumerate(renderers):
+            period = renderer.camera.period_ns * 1e-9
+            next_index[k] = max(next_index[k], math.ceil(rig.time / period))
+        images: list[list[np.ndarray]] = [[] for _ in renderers]
+        end = rig.time + _MAX_FLIGHT_S
+        while not rig.done and rig.time < end:
+            rig.step(hold)
+            due = [
+                r.camera.mid_exposure_ns(i) * 1e-9
+                for r, i in zip(renderers, next_index, strict=True)
+            ]
+            if min(due) > rig.time:
+                continue
+            truth = rig.truth()
+            occluders = rig.occluders()
+            for k, renderer in enumerate(renderers):
+                while renderer.camera.mid_exposure_ns(next_index[k]) * 1e-9 <= truth.time:
+                    lag = renderer.camera.mid_exposure_ns(next_index[k]) * 1e-9 - truth.time
+                    position = truth.shuttle_position + lag * truth.shuttle_velocity
+                    frame = renderer.render(
+                        next_index[k], position, truth.shuttle_velocity, occluders, rng
+                    )
+                    if frame.image is not None:
+                        images[k].append(frame.image)
+                    else:
+                        images[k].append(images[k][-1] if images[k] else renderer.background)
+                    next_index[k] += 1
+        filmed.append(images)
+    return filmed
 
 
 def _panel(image: np.ndarray, label: str) -> np.ndarray:
@@ -112,7 +116,7 @@ def write_video(path: Path, serves_images: list[list[list[np.ndarray]]], fps: fl
         return False
     try:
         for serve in serves_images:
-            for frames in zip(*serve, strict=True):
+            for frames in zip(*serve, strict=False):
                 writer.write(np.hstack(frames))
     finally:
         writer.release()
@@ -161,11 +165,11 @@ def run(args: argparse.Namespace) -> int:
     )
     renderers = renderers_for(config)
     rng = np.random.default_rng(args.seed)
-    serves = ballistic_serves(args.serves, rng)
-    serves_images = [_render_serve(renderers, serve, rng) for serve in serves]
+    rig = Rig(RigConfig(seed=args.seed))
+    serves_images = film_serves(rig, renderers, args.serves, rng)
     output = Path(args.output)
     write_strip(output, serves_images, args.snapshots, config.cameras[0].rate_hz)
-    print(f"wrote {output} ({len(renderers)} cameras, {len(serves)} drag-free ballistic serves)")
+    print(f"wrote {output} ({len(renderers)} cameras, {args.serves} rig serves, arm at home)")
     if args.video:
         if write_video(Path(args.video), serves_images, args.fps):
             print(f"wrote {args.video}")

@@ -20,6 +20,7 @@ from birdie.simrig.camera_config import (
     default_camera_set,
 )
 from birdie.simrig.cameras import Camera, clip_segment_to_front, ray_capsule_coverage
+from birdie.simrig.errors import SimRigConfigError
 
 
 def _quaternion_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
@@ -220,8 +221,9 @@ def test_camera_set_needs_two_distinct_cameras() -> None:
         WatchVolume(minimum=(3.0, 0.0, 0.0), maximum=(1.0, 1.0, 1.0))
 
 
-def test_config_errors_are_birdie_errors() -> None:
-    """Camera configuration errors derive from the project's root exception."""
+def test_config_errors_are_rig_config_errors() -> None:
+    """Camera configuration errors are the rig's configuration errors and the project's."""
+    assert issubclass(CameraConfigError, SimRigConfigError)
     assert issubclass(CameraConfigError, BirdieError)
 
 
