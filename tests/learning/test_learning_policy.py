@@ -177,7 +177,7 @@ def test_malformed_stored_policies_are_refused(tmp_path):
     data = json.loads(path.read_text())
     data["format"] = "something-else"
     path.write_text(json.dumps(data))
-    with pytest.raises(PolicyFormatError, match="not a birdie.Policy"):
+    with pytest.raises(PolicyFormatError, match=r"not a birdie\.Policy"):
         ContextualGaussianPolicy.load(path)
     message = policy.to_proto()
     del message.mean_weights[-1]
