@@ -39,13 +39,26 @@ class CameraConfigError(CameraError, SimRigConfigError):
     """A camera or camera-set configuration is invalid (the message names the field)."""
 
 
-def _vector(name: str, value: tuple[float, ...], size: int) -> None:
-    if len(value) != size or not all(math.isfinite(float(v)) for v in value):
-        raise CameraConfigError(f"`{name}` must be {size} finite numbers, got {value!r}")
+def _vector(owner: object, attribute: str, size: int, name: str | None = None) -> None:
+    """Check that ``owner.attribute`` is ``size`` finite numbers and store it as a float tuple."""
+    value = getattr(owner, attribute)
+    try:
+        numbers = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        numbers = ()
+    if len(numbers) != size or not all(math.isfinite(v) for v in numbers):
+        raise CameraConfigError(
+            f"`{name or attribute}` must be {size} finite numbers, got {value!r}"
+        )
+    object.__setattr__(owner, attribute, numbers)
 
 
 def _in_range(name: str, value: float, low: float, high: float, *, open_low: bool = False) -> None:
-    ok = math.isfinite(value) and (value > low if open_low else value >= low) and value <= high
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    ok = math.isfinite(number) and (number > low if open_low else number >= low) and number <= high
     if not ok:
         bracket = "(" if open_low else "["
         raise CameraConfigError(f"`{name}` must be in {bracket}{low}, {high}], got {value!r}")
@@ -67,8 +80,8 @@ class DistractorConfig:
     period_s: float = 1.0
 
     def __post_init__(self) -> None:
-        _vector("distractor.centre_px", self.centre_px, 2)
-        _vector("distractor.amplitude_px", self.amplitude_px, 2)
+        _vector(self, "centre_px", 2, "distractor.centre_px")
+        _vector(self, "amplitude_px", 2, "distractor.amplitude_px")
         _in_range("distractor.radius_px", self.radius_px, 0.0, 200.0, open_low=True)
         _in_range("distractor.intensity", self.intensity, 0.0, 255.0)
         _in_range("distractor.period_s", self.period_s, 0.0, 3600.0, open_low=True)
@@ -123,10 +136,10 @@ class CameraConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or not 16 <= value <= 8192:
                 raise CameraConfigError(f"`{name}` must be an integer in [16, 8192], got {value!r}")
-        _vector("position", self.position, 3)
-        _vector("look_at", self.look_at, 3)
-        _vector("up", self.up, 3)
-        _vector("distortion", self.distortion, 5)
+        _vector(self, "position", 3)
+        _vector(self, "look_at", 3)
+        _vector(self, "up", 3)
+        _vector(self, "distortion", 5)
         forward = np.subtract(self.look_at, self.position)
         if np.linalg.norm(forward) < 1e-6:
             raise CameraConfigError("`look_at` must differ from `position`")
@@ -192,8 +205,8 @@ class WatchVolume:
     maximum: tuple[float, float, float] = (NET_X, 1.5, 3.0)
 
     def __post_init__(self) -> None:
-        _vector("watch_volume.minimum", self.minimum, 3)
-        _vector("watch_volume.maximum", self.maximum, 3)
+        _vector(self, "minimum", 3, "watch_volume.minimum")
+        _vector(self, "maximum", 3, "watch_volume.maximum")
         if not all(lo < hi for lo, hi in zip(self.minimum, self.maximum, strict=True)):
             raise CameraConfigError(
                 f"`watch_volume.minimum` {self.minimum} must be below `maximum` {self.maximum} on every axis"

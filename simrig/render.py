@@ -163,7 +163,6 @@ class CameraRenderer:
             if config.noise_sigma > 0.0
             else None
         )
-        self._axis_right = camera.rotation_world_camera[:, 0]
         self._focal = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
 
     def render(

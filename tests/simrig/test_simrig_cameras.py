@@ -171,12 +171,23 @@ def _camera(**overrides: object) -> CameraConfig:
         ({"distortion": (0.5, -1.0, 0.0, 0.0, 0.0)}, "distortion"),
         ({"distortion": (-0.9, 0.0, 0.0, 0.0, 0.0)}, "distortion"),
         ({"background_seed": -1}, "background_seed"),
+        ({"fx": "wide"}, "fx"),
+        ({"position": (1.0, 2.0)}, "position"),
+        ({"distortion": 0.1}, "distortion"),
     ],
 )
 def test_invalid_camera_config_names_the_field(overrides: dict, field: str) -> None:
     """An out-of-range camera field is rejected at construction with its name in the message."""
     with pytest.raises(CameraConfigError, match=f"`{field}`"):
         _camera(**overrides)
+
+
+def test_vectors_are_stored_as_float_tuples() -> None:
+    """Lists and arrays given for vectors are stored as tuples of floats (configs stay hashable)."""
+    config = _camera(position=[-3, 4, 3.8], look_at=np.array([3.2, 0.0, 1.9]))
+    assert config.position == (-3.0, 4.0, 3.8)
+    assert isinstance(config.look_at, tuple)
+    assert hash(config) == hash(_camera(position=(-3.0, 4.0, 3.8), look_at=(3.2, 0.0, 1.9)))
 
 
 def test_invalid_distractor_names_the_field() -> None:
