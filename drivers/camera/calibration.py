@@ -58,6 +58,8 @@ class CameraModel:
     width, height: image size [px].
     K: (3, 3) intrinsic matrix [px]. D: (5,) plumb_bob [k1, k2, p1, p2, k3] or (8,).
     R_cw: (3, 3) rotation world -> camera. t_cw: (3,) translation world -> camera [m].
+    Derived: rvec (3,) Rodrigues vector of R_cw; extrinsic (3, 4) [R_cw | t_cw], world
+    points to camera coordinates (the normalized projection matrix).
     """
 
     camera_id: str
@@ -68,6 +70,7 @@ class CameraModel:
     R_cw: np.ndarray
     t_cw: np.ndarray
     rvec: np.ndarray = field(init=False, repr=False)
+    extrinsic: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         name = f"camera {self.camera_id!r}"
@@ -93,7 +96,17 @@ class CameraModel:
             raise CalibrationError(f"{name}: R_cw is not a rotation matrix (orthonormal, det +1)")
         t = _readonly(self.t_cw, (3,), f"{name}: t_cw")
         rvec, _ = cv2.Rodrigues(R)
-        for key, value in (("K", K), ("D", D), ("R_cw", R), ("t_cw", t), ("rvec", rvec.ravel())):
+        extrinsic = np.hstack([R, t[:, None]])
+        extrinsic.setflags(write=False)
+        values = {
+            "K": K,
+            "D": D,
+            "R_cw": R,
+            "t_cw": t,
+            "rvec": rvec.ravel(),
+            "extrinsic": extrinsic,
+        }
+        for key, value in values.items():
             object.__setattr__(self, key, value)
 
     @classmethod
@@ -200,11 +213,6 @@ class CameraModel:
     def center_world(self) -> np.ndarray:
         """Optical centre in the world frame (3,) [m]."""
         return -self.R_cw.T @ self.t_cw
-
-    @property
-    def extrinsic(self) -> np.ndarray:
-        """[R_cw | t_cw] (3, 4): world points to camera coordinates (normalized projection)."""
-        return np.hstack([self.R_cw, self.t_cw[:, None]])
 
     @property
     def projection_matrix(self) -> np.ndarray:

@@ -21,6 +21,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Generic, NamedTuple, TypeVar
 
+import cv2
 import numpy as np
 
 from birdie.drivers.camera.calibration import CameraModel
@@ -120,13 +121,13 @@ class BestTriangulation(NamedTuple):
 
 def dlt(cameras: Sequence[CameraModel], normalized: np.ndarray) -> np.ndarray | None:
     """Linear triangulation (3,) [m] of normalized image points (n, 2), n >= 2; None if degenerate."""
-    rows = []
-    for camera, (x, y) in zip(cameras, normalized, strict=True):
+    rows = np.empty((2 * len(cameras), 4))
+    for index, (camera, (x, y)) in enumerate(zip(cameras, normalized, strict=True)):
         extrinsic = camera.extrinsic
-        rows.append(x * extrinsic[2] - extrinsic[0])
-        rows.append(y * extrinsic[2] - extrinsic[1])
-    _, _, vt = np.linalg.svd(np.asarray(rows))
-    homogeneous = vt[-1]
+        rows[2 * index] = x * extrinsic[2] - extrinsic[0]
+        rows[2 * index + 1] = y * extrinsic[2] - extrinsic[1]
+    _, _, vt = cv2.SVDecomp(rows)
+    homogeneous = vt[3]
     if abs(homogeneous[3]) < 1e-12:
         return None
     return homogeneous[:3] / homogeneous[3]
@@ -137,59 +138,64 @@ def triangulate(
     pixels: Sequence[PixelObservation],
     *,
     iterations: int = 5,
-    normalized: np.ndarray | None = None,
+    initial: np.ndarray | None = None,
 ) -> Triangulation | None:
     """Triangulate one pixel per camera (distorted coordinates) and propagate its σ.
 
     cameras, pixels: n >= 2 of each, in the same order. iterations: Gauss-Newton steps.
-    normalized: (n, 2) undistorted normalized points if already computed.
-    Returns None if the views are degenerate (parallel rays).
+    initial: (3,) starting point [m], e.g. a DLT already computed; default: the DLT of
+    the undistorted pixels. Returns None if the views are degenerate (parallel rays).
     """
-    if normalized is None:
+    position = initial
+    if position is None:
         normalized = np.vstack(
             [c.undistort(np.array([[p.u, p.v]])) for c, p in zip(cameras, pixels, strict=True)]
         )
-    position = dlt(cameras, normalized)
-    if position is None:
-        return None
-    observed = np.array([[p.u, p.v] for p in pixels])
-    weights = 1.0 / np.array([p.sigma_px for p in pixels]) ** 2
+        position = dlt(cameras, normalized)
+        if position is None:
+            return None
+    observed = np.array([(p.u, p.v) for p in pixels]).ravel()
+    scale = np.repeat(1.0 / np.array([p.sigma_px for p in pixels]), 2)
     for _ in range(iterations):
-        projected, jacobians = _project_all(cameras, position)
-        normal = np.einsum("n,nij,nik->jk", weights, jacobians, jacobians)
-        gradient = np.einsum("n,nij,ni->j", weights, jacobians, projected - observed)
+        projected, jacobian = _project_all(cameras, position)
+        weighted = jacobian * scale[:, None]
+        normal = weighted.T @ weighted
+        gradient = weighted.T @ ((projected - observed) * scale)
         try:
             delta = np.linalg.solve(normal, -gradient)
         except np.linalg.LinAlgError:
             return None
         position = position + delta
-        if np.linalg.norm(delta) < 1e-10:
+        if delta @ delta < 1e-20:
             break
-    projected, jacobians = _project_all(cameras, position)
-    residuals = projected - observed
-    normal = np.einsum("n,nij,nik->jk", weights, jacobians, jacobians)
+    projected, jacobian = _project_all(cameras, position)
+    weighted = jacobian * scale[:, None]
     try:
-        covariance = np.linalg.inv(normal)
+        covariance = np.linalg.inv(weighted.T @ weighted)
     except np.linalg.LinAlgError:
         return None
+    residuals = (projected - observed).reshape(-1, 2)
     squared = np.sum(residuals**2, axis=1)
     return Triangulation(
         position=position,
         covariance=0.5 * (covariance + covariance.T),
         residuals_px=residuals,
         rms_px=float(np.sqrt(np.mean(squared))),
-        chi2=float(np.sum(weights * squared)),
+        chi2=float(np.sum(((projected - observed) * scale) ** 2)),
     )
 
 
 def _project_all(
     cameras: Sequence[CameraModel], position: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    projected = np.empty((len(cameras), 2))
-    jacobians = np.empty((len(cameras), 2, 3))
+    """Stacked distorted pixels (2n,) and Jacobians (2n, 3) of one point in n cameras."""
+    projected = np.empty(2 * len(cameras))
+    jacobian = np.empty((2 * len(cameras), 3))
     for index, camera in enumerate(cameras):
-        projected[index], jacobians[index] = camera.project_with_jacobian(position)
-    return projected, jacobians
+        pixel, block = camera.project_with_jacobian(position)
+        projected[2 * index : 2 * index + 2] = pixel
+        jacobian[2 * index : 2 * index + 2] = block
+    return projected, jacobian
 
 
 def triangulate_best(
@@ -222,18 +228,18 @@ def triangulate_best(
             cameras = [usable[i][0] for i in subset]
             for choice in itertools.product(*(range(len(usable[i][1])) for i in subset)):
                 points = np.array([normalized[i][k] for i, k in zip(subset, choice, strict=True)])
-                cost = _dlt_cost(cameras, points, config)
-                if cost is not None:
-                    ranked.append((cost, subset, choice, points))
+                ranking = _dlt_cost(cameras, points, config)
+                if ranking is not None:
+                    ranked.append((*ranking, subset, choice))
         ranked.sort(key=lambda entry: entry[0])
         best: tuple[Triangulation, tuple[str, ...], tuple[int, ...]] | None = None
-        for _, subset, choice, points in ranked[: config.max_refinements]:
+        for _, initial, subset, choice in ranked[: config.max_refinements]:
             cameras = [usable[i][0] for i in subset]
             pixels = [
                 _floored(usable[i][1][k], config) for i, k in zip(subset, choice, strict=True)
             ]
             solution = triangulate(
-                cameras, pixels, iterations=config.refine_iterations, normalized=points
+                cameras, pixels, iterations=config.refine_iterations, initial=initial
             )
             if solution is None or not _passes(cameras, solution, config):
                 continue
@@ -260,8 +266,8 @@ def _floored(candidate: object, config: TriangulationConfig) -> PixelObservation
 
 def _dlt_cost(
     cameras: Sequence[CameraModel], points: np.ndarray, config: TriangulationConfig
-) -> float | None:
-    """Largest undistorted reprojection error [px] of the DLT point, None if it fails the pre-gate."""
+) -> tuple[float, np.ndarray] | None:
+    """The DLT point and its largest undistorted reprojection error [px]; None if it fails the pre-gate."""
     position = dlt(cameras, points)
     if position is None:
         return None
@@ -273,7 +279,7 @@ def _dlt_cost(
         error = np.hypot(p_cam[0] / p_cam[2] - x, p_cam[1] / p_cam[2] - y) * camera.K[0, 0]
         worst = max(worst, float(error))
     # Undistorted and distorted pixel errors differ by the local distortion scale.
-    return worst if worst <= 2.0 * config.gate_px else None
+    return (worst, position) if worst <= 2.0 * config.gate_px else None
 
 
 def _passes(
