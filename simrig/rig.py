@@ -122,7 +122,8 @@ class Rig:
             self._hi.tolist(),
             self._vmax.tolist(),
         )
-        self._kd_over_kp = np.array(arm.kd) / np.array(arm.kp)
+        self._ratio_list = (np.array(arm.kd) / np.array(arm.kp)).tolist()
+        self._period = cfg.control_period
         data = self.scene.data
         self._ctrl = data.ctrl
         self._q = data.qpos
@@ -192,9 +193,7 @@ class Rig:
         flight = self._flight
         if flight is None:
             raise RigStateError("Rig.step called before Rig.reset")
-        position, velocity = self._checked(command)
-        np.multiply(velocity, self._kd_over_kp, out=self._ctrl)
-        self._ctrl += position
+        self._ctrl[:] = self._servo_setpoint(command)
         scene = self.scene
         mujoco.mj_step(scene.model, scene.data, self._substeps)
         self._ticks += 1
@@ -205,13 +204,15 @@ class Rig:
             else:
                 flight.advance(None, None)
         return Observation(
-            self._ticks * self.config.control_period,
-            self._q.copy(),
-            self._qd.copy(),
-            self._tau.copy(),
+            self._ticks * self._period, self._q.copy(), self._qd.copy(), self._tau.copy()
         )
 
-    def _checked(self, command: JointCommand) -> tuple[np.ndarray, np.ndarray]:
+    def _servo_setpoint(self, command: JointCommand) -> list[float]:
+        """The position actuators' control q_d + (kd/kp) q̇_d (7,) of a valid command.
+
+        Scalar loops: cheaper than numpy's per-call overhead on (7,) arrays; NaN fails every
+        comparison, so it is caught with the out-of-range values.
+        """
         try:
             position, velocity = command
             position = np.asarray(position, dtype=float)
@@ -220,23 +221,23 @@ class Rig:
             raise RigCommandError(
                 f"command must be (position (7,), velocity (7,)) numbers: {error}"
             ) from error
-        if (
-            position.shape == (N_JOINTS,)
-            and velocity.shape == (N_JOINTS,)
-            and self._inside(position, velocity)
-        ):
-            return position, velocity
+        if position.shape == (N_JOINTS,) and velocity.shape == (N_JOINTS,):
+            setpoint = []
+            for lo, x, hi, v, limit, ratio in zip(
+                self._lo_list,
+                position.tolist(),
+                self._hi_list,
+                velocity.tolist(),
+                self._vmax_list,
+                self._ratio_list,
+                strict=True,
+            ):
+                if not (lo <= x <= hi and -limit <= v <= limit):
+                    break
+                setpoint.append(x + ratio * v)
+            else:
+                return setpoint
         raise RigCommandError(self._complaint(position, velocity))
-
-    def _inside(self, position: np.ndarray, velocity: np.ndarray) -> bool:
-        # Scalar loops: cheaper than numpy's per-call overhead on (7,) arrays; NaN fails every test.
-        for lo, x, hi in zip(self._lo_list, position.tolist(), self._hi_list, strict=True):
-            if not lo <= x <= hi:
-                return False
-        for v, limit in zip(velocity.tolist(), self._vmax_list, strict=True):
-            if not -limit <= v <= limit:
-                return False
-        return True
 
     def _complaint(self, position: np.ndarray, velocity: np.ndarray) -> str:
         for name, values in (("position", position), ("velocity", velocity)):
@@ -254,7 +255,9 @@ class Rig:
 
     def observation(self) -> Observation:
         """The joint readings now (as :meth:`step` returns them)."""
-        return Observation(self.time, self._q.copy(), self._qd.copy(), self._tau.copy())
+        return Observation(
+            self._ticks * self._period, self._q.copy(), self._qd.copy(), self._tau.copy()
+        )
 
     def serve_result(self) -> ServeResult:
         """The current serve's record so far."""

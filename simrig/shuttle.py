@@ -323,14 +323,17 @@ class ShuttleFlight:
                     pre_end, start, start_time = contact_state, contact_state, t0 + pre_fraction * h
             self._bed_prev = bed
             self._track_closest(s1, bed, t0 + h)
-        else:
+        elif self._bed_prev is not None:
             self._bed_prev = None
-        if self.crossing is None:
+        if self.crossing is None and pre_end[0] <= self._config.x_hit:
             self._check_hitting_plane(s0, pre_end, t0, pre_fraction * h)
         self._time = t0 + h
         self._state = s1
-        self._check_net(start, start_time)
-        self._check_floor(start, start_time)
+        net_x = self._config.net_x
+        if (start[0] - net_x) * (s1[0] - net_x) < 0.0:
+            self._check_net(start, start_time)
+        if self._state[2] <= 0.0:
+            self._check_floor(start, start_time)
 
     def _hit(
         self,
@@ -405,8 +408,6 @@ class ShuttleFlight:
     def _check_net(self, s0: tuple[float, ...], t0: float) -> None:
         config, s1 = self._config, self._state
         net_x = config.net_x
-        if (s0[0] - net_x) * (s1[0] - net_x) >= 0.0:
-            return
         f = (s0[0] - net_x) / (s0[0] - s1[0])
         state = _lerp(s0, s1, f)
         y, z = state[1], state[2]
@@ -420,8 +421,6 @@ class ShuttleFlight:
 
     def _check_floor(self, s0: tuple[float, ...], t0: float) -> None:
         s1 = self._state
-        if s1[2] > 0.0:
-            return
         f = s0[2] / (s0[2] - s1[2]) if s0[2] > s1[2] else 1.0
         position = _lerp(s0[:3], s1[:3], f)
         position[2] = 0.0

@@ -5,6 +5,14 @@ the body's z axis and its child sits at the constant offset ``Trans_z(d_i) Trans
 Rot_x(α_i)``; site ``tool_plate`` is DH frame 7. Link i's inertial parameters are Barrett's
 (WAM inertial specifications, given in DH frame i) moved into body ``link{i}``.
 
+The servo: one ``position`` actuator per joint with kp and kv, driven with the control
+q_d + (kd/kp) q̇_d, gives kp (q_d − q) + kd (q̇_d − q̇), clamped to the PD torque limit;
+``gravcomp`` on every moving body with ``actuatorgravcomp`` adds exact gravity compensation
+to the actuator torque (libbarrett adds its gravity term after its PD limit, as here).
+The ``implicitfast`` integrator at 1 ms treats the servo damping implicitly; MuJoCo's
+contacts are disabled because nothing in the rig uses them: the shuttle is a kinematic
+(mocap) marker whose flight and contacts :mod:`birdie.simrig.shuttle` integrates.
+
 ``python -m birdie.simrig.assets.wam_court`` rewrites ``wam_court.xml`` (the default
 configuration) next to this file; the rig itself compiles :func:`build_mjcf` of its own
 configuration, and a test keeps the shipped file current.

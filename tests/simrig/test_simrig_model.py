@@ -116,3 +116,29 @@ def test_occluders_follow_the_links():
     assert all(
         c.radius > 0 and np.isfinite(c.p0).all() and np.isfinite(c.p1).all() for c in capsules
     )
+
+
+def test_racket_impulse_response_matches_finite_momentum_change():
+    """An impulse J at a racket point changes that point's velocity by K·J, with K = J_c M⁻¹ J_cᵀ
+    from contact_response, and the joint velocities by M⁻¹ J_cᵀ J (checked with M from mj_fullM)."""
+    rig = Rig()
+    rig.reset()
+    scene = rig.scene
+    scene.data.qvel[:] = np.linspace(-0.5, 0.5, 7)
+    scene.refresh()
+    point = rig.racket_state().position + np.array([0.0, 0.03, 0.05])
+    velocity, compliance = scene.contact_response(point)
+    qvel = scene.data.qvel.copy()
+    impulse = np.array([0.02, -0.01, 0.05])
+    scene.apply_impulse(point, impulse)
+    mass = np.zeros((7, 7))
+    mujoco.mj_fullM(scene.model, scene.data, mass)
+    jacp = np.zeros((3, 7))
+    mujoco.mj_jac(scene.model, scene.data, jacp, None, point, scene.racket_body)
+    np.testing.assert_allclose(
+        scene.data.qvel - qvel, np.linalg.solve(mass, jacp.T @ impulse), rtol=1e-9, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        jacp @ scene.data.qvel - velocity, compliance @ impulse, rtol=1e-9, atol=1e-12
+    )
+    np.testing.assert_allclose(velocity, jacp @ qvel, atol=1e-12)
