@@ -12,8 +12,10 @@ Frames come from the rig's renderer (default cameras: textured background, σ = 
   window, synchronisation, triangulation), frames/s counted per camera frame, after the
   background has been learned.
 
-``cv2.setNumThreads(1)`` makes the figures per core. Also reported: the centroid error of
-the detector and of the naive peer against the renderer's truth [px].
+``cv2.setNumThreads(1)`` makes the figures per core; ``frames_per_cpu_s`` divides by this
+process's CPU time, which a loaded machine disturbs less than wall time. Also reported:
+the pipeline's per-frame processing time, and the centroid error of the detector and of
+the naive peer against the renderer's truth [px].
 """
 
 from __future__ import annotations
@@ -91,14 +93,11 @@ def _learned(camera: CameraModel, background: list[Frame]) -> MarkerDetector:
     return detector
 
 
-def _rate(run_once, frames: int, rounds: int) -> float:
-    """Median frames/s over ``rounds`` timed passes."""
-    rates = []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        run_once()
-        rates.append(frames / (time.perf_counter() - start))
-    return float(np.median(rates))
+def _rates(run_once, frames: int) -> tuple[float, float]:
+    """Frames per wall-clock second and per CPU second of this process, for one pass."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    run_once()
+    return frames / (time.perf_counter() - wall), frames / (time.process_time() - cpu)
 
 
 def _errors(found: list[list[tuple[float, float]]], truth: list[np.ndarray]) -> dict[str, float]:
@@ -139,13 +138,15 @@ def _measure(width: int, height: int, *, count: int, rounds: int) -> dict[str, o
     for background_pair in zip(*background, strict=True):
         for frame in background_pair:
             tracker.process(frame)
-    passes = iter(range(1, 10**6))
+    passes = iter(range(10**6))
+
+    processing_us: list[float] = []
 
     def pipeline() -> None:
         shift = next(passes) * len(images)
         for pair in zip(*frames, strict=True):
             for frame in pair:
-                tracker.process(
+                outcome = tracker.process(
                     Frame(
                         camera_id=frame.camera_id,
                         stamp_ns=frame.stamp_ns + shift * 5_000_000,
@@ -153,18 +154,34 @@ def _measure(width: int, height: int, *, count: int, rounds: int) -> dict[str, o
                         image=frame.image,
                     )
                 )
+                processing_us.append(outcome.processing_ns / 1e3)
 
-    rates = {"naive": [], "detector_full": [], "detector_window": [], "pipeline": []}
+    runs = {
+        "naive": naive,
+        "detector_full": full,
+        "detector_window": windowed,
+        "pipeline": pipeline,
+    }
+    counts = {name: len(images) for name in runs} | {"pipeline": 2 * len(images)}
+    wall: dict[str, list[float]] = {name: [] for name in runs}
+    cpu: dict[str, list[float]] = {name: [] for name in runs}
     for _ in range(rounds):
-        rates["naive"].append(_rate(naive, len(images), 1))
-        rates["detector_full"].append(_rate(full, len(images), 1))
-        rates["detector_window"].append(_rate(windowed, len(images), 1))
-        rates["pipeline"].append(_rate(pipeline, 2 * len(images), 1))
-    medians = {name: round(float(np.median(values)), 1) for name, values in rates.items()}
+        for name, run_once in runs.items():
+            per_wall, per_cpu = _rates(run_once, counts[name])
+            wall[name].append(per_wall)
+            cpu[name].append(per_cpu)
+    medians = {name: round(float(np.median(values)), 1) for name, values in wall.items()}
+    cpu_medians = {name: round(float(np.median(values)), 1) for name, values in cpu.items()}
     ours = [[(c.u, c.v) for c in detector.detect(image).candidates] for image in images]
     return {
         "frames_per_s": medians,
+        "frames_per_cpu_s": cpu_medians,
         "speedup_full_vs_naive": round(medians["detector_full"] / medians["naive"], 2),
+        "pipeline_processing_us": {
+            "p50": round(float(np.percentile(processing_us, 50)), 1),
+            "p99": round(float(np.percentile(processing_us, 99)), 1),
+        },
+        "pipeline_counters": tracker.counters.as_dict(),
         "centroid_error": {
             "detector": _errors(ours, truth),
             "naive": _errors([_naive(image) for image in images], truth),
