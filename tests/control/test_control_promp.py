@@ -13,9 +13,13 @@ import numpy as np
 import pytest
 from movement_primitives.promp import ProMP as ReferenceProMP
 
+from birdie.bus import frames
 from birdie.control.basis import RbfBasis
+from birdie.control.demos import STROKES_PATH, load_strokes, make_demos, stroke_promp
 from birdie.control.errors import ControlError, NotPositiveDefiniteError, PrompError
 from birdie.control.promp import LearnConfig, ProMP, ViaPoint, learn_promp
+from birdie.drivers.wam import kinematics
+from birdie.drivers.wam.limits import JointLimits
 
 N_DOF = 7
 N_BASIS = 10
@@ -398,3 +402,63 @@ def test_bad_demonstrations_are_rejected() -> None:
         learn_promp([t, t], [np.zeros((20, 2)), np.zeros((19, 2))], basis=basis)
     with pytest.raises(PrompError, match="`ridge`"):
         LearnConfig(ridge=-1.0)
+
+
+def test_shipped_strokes_hit_their_points_within_the_limits() -> None:
+    """Every shipped stroke puts the string-bed centre (DH forward kinematics) on its hitting
+    point at the hit phase with the recorded joint and racket velocities (finite differences),
+    starts and ends at rest, and stays inside the WAM's velocity limits; the file is small."""
+    strokes = load_strokes()
+    assert STROKES_PATH.stat().st_size < 200_000
+    assert 10 <= len(strokes.q) <= 20
+    dt = strokes.times[1] - strokes.times[0]
+    hit = round(strokes.hit_phase * (len(strokes.times) - 1))
+    pose = kinematics.racket_pose(kinematics.joint_frames(strokes.q[:, hit]))
+    np.testing.assert_allclose(pose.centre, strokes.hit_points, atol=1e-6)
+    np.testing.assert_allclose(strokes.hit_points[:, 0], frames.DEFAULT_X_HIT)
+    np.testing.assert_allclose(strokes.q[:, hit], strokes.q_hit, atol=1e-12)
+    velocity = np.gradient(strokes.q, dt, axis=1)
+    # Central differences of a quintic at 100 Hz: O(dt²) error of a few mrad/s.
+    np.testing.assert_allclose(velocity[:, hit], strokes.qd_hit, atol=0.05)
+    step = 1e-6
+    ahead = kinematics.racket_pose(kinematics.joint_frames(strokes.q_hit + step * strokes.qd_hit))
+    racket_velocity = (ahead.centre - pose.centre) / step
+    np.testing.assert_allclose(racket_velocity, strokes.hit_racket_velocities, atol=1e-4)
+    assert np.abs(velocity[:, [0, -1]]).max() < 0.05
+    assert np.all(np.abs(velocity).max(axis=(0, 1)) <= np.array(JointLimits().velocity))
+
+
+def test_stroke_promp_conditioned_on_a_demo_hit_follows_that_demo() -> None:
+    """The ProMP learned from the shipped strokes, conditioned on one stroke's hit state,
+    passes through it exactly and stays within 0.1 rad of that stroke everywhere
+    (the prior mean alone is much further away)."""
+    strokes = load_strokes()
+    promp = stroke_promp()
+    duration = strokes.times[-1]
+    index = 5
+    stroke = promp.condition_hit(
+        strokes.q_hit[index], strokes.qd_hit[index], strokes.hit_phase, duration
+    )
+    mean = stroke.trajectory(strokes.times)
+    hit = round(strokes.hit_phase * (len(strokes.times) - 1))
+    np.testing.assert_allclose(mean.q[hit], strokes.q_hit[index], atol=1e-6)
+    np.testing.assert_allclose(mean.qd[hit], strokes.qd_hit[index], atol=1e-6)
+    assert np.abs(mean.q - strokes.q[index]).max() < 0.1
+    assert np.abs(promp.trajectory(strokes.times).q - strokes.q[index]).max() > 0.2
+
+
+@pytest.mark.slow
+def test_make_demos_reproduces_the_shipped_file(tmp_path: Path) -> None:
+    """Running make_demos with the shipped seed rewrites strokes.npz bit for bit."""
+    shipped = np.load(STROKES_PATH)
+    fresh = make_demos.make_strokes(seed=int(shipped["seed"]))
+    assert sorted(fresh) == sorted(shipped.files)
+    for key in shipped.files:
+        np.testing.assert_array_equal(fresh[key], shipped[key], err_msg=key)
+
+
+def test_load_strokes_rejects_a_bad_file(tmp_path: Path) -> None:
+    """A demonstrations file without the stroke fields raises ControlError naming it."""
+    np.savez(tmp_path / "bad.npz", times=np.zeros(3))
+    with pytest.raises(ControlError, match=r"bad\.npz"):
+        load_strokes(tmp_path / "bad.npz")

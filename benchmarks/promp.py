@@ -1,0 +1,116 @@
+"""ProMP: condition on a via-point + mean trajectory (7 DOF, 500 points), vs movement_primitives.
+
+Both sides hold the same prior (learned from the shipped strokes with movement_primitives'
+basis: 10 RBFs per joint, overlap 0.7) and, in one interleaved loop, condition it on a
+position via-point (a fresh phase and target each iteration, drawn in advance) and evaluate
+the conditioned mean over a 500-point time grid. Reported per call in µs (p50, p99):
+
+- ``theirs``: ``movement_primitives.promp.ProMP.condition_position`` + ``mean_trajectory``.
+- ``ours``: ``ProMP.condition`` + ``trajectory_on`` a basis grid precomputed for the time
+  grid (the controller's use); the conditioned covariance is left for first use.
+- ``ours_with_cov``: the same, also forming the conditioned covariance (all theirs does).
+- ``ours_fresh_grid``: ``ProMP.condition`` + ``trajectory(times)`` (basis evaluated per call).
+- ``ours_hit``: ``condition_hit`` on position and velocity (no peer: theirs cannot).
+
+``max_abs_diff_rad`` is the largest difference between the two mean trajectories.
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+
+import numpy as np
+from movement_primitives.promp import ProMP as ReferenceProMP
+
+from birdie.control.basis import RbfBasis
+from birdie.control.demos import load_strokes
+from birdie.control.promp import ProMP, ViaPoint, learn_promp
+
+NAME = "promp"
+
+N_POINTS = 500
+N_BASIS = 10
+
+
+def _stats(samples_ns: list[int]) -> dict[str, float]:
+    values = np.array(samples_ns) * 1e-3
+    return {
+        "p50_us": round(float(np.percentile(values, 50)), 2),
+        "p99_us": round(float(np.percentile(values, 99)), 2),
+    }
+
+
+def _prior() -> ProMP:
+    strokes = load_strokes()
+    return learn_promp(
+        [strokes.times] * len(strokes.q),
+        list(strokes.q),
+        basis=RbfBasis.from_overlap(n_basis=N_BASIS),
+    )
+
+
+def run(*, quick: bool) -> dict:
+    """Time both libraries on the same conditioning problems; see the module doc."""
+    prior = _prior()
+    n_dof, duration = prior.n_dof, prior.duration
+    theirs = ReferenceProMP(n_dims=n_dof, n_weights_per_dim=N_BASIS)
+    theirs.from_weight_distribution(prior.weight_mean.copy(), prior.weight_cov.copy())
+    times = np.linspace(0.0, duration, N_POINTS)
+    grid = prior.grid(times)
+    rng = np.random.default_rng(0)
+    n_iterations = 300 if quick else 5000
+    phases = rng.uniform(0.05, 0.95, n_iterations)
+    q_targets = prior.trajectory(phases * duration).q + rng.normal(0.0, 0.05, (n_iterations, n_dof))
+    qd_targets = rng.normal(0.0, 1.0, (n_iterations, n_dof))
+
+    cases = {
+        "theirs": lambda z, q, qd: theirs.condition_position(
+            q, t=z * duration, t_max=duration
+        ).mean_trajectory(times.copy()),
+        "ours": lambda z, q, qd: prior.condition([ViaPoint(phase=z, q=q)]).trajectory_on(grid),
+        "ours_with_cov": lambda z, q, qd: _with_cov(
+            prior.condition([ViaPoint(phase=z, q=q)]), grid
+        ),
+        "ours_fresh_grid": lambda z, q, qd: prior.condition([ViaPoint(phase=z, q=q)]).trajectory(
+            times
+        ),
+        "ours_hit": lambda z, q, qd: prior.condition_hit(q, qd, z, duration).trajectory_on(grid),
+    }
+    samples: dict[str, list[int]] = {name: [] for name in cases}
+    largest_difference = 0.0
+    gc.disable()
+    try:
+        for index in range(n_iterations):
+            z, q, qd = float(phases[index]), q_targets[index], qd_targets[index]
+            for name, case in cases.items():
+                start = time.perf_counter_ns()
+                result = case(z, q, qd)
+                samples[name].append(time.perf_counter_ns() - start)
+                if name == "theirs":
+                    reference = result
+                elif name == "ours":
+                    largest_difference = max(
+                        largest_difference, float(np.abs(result.q - reference).max())
+                    )
+    finally:
+        gc.enable()
+    stats = {name: _stats(values) for name, values in samples.items()}
+    theirs_p50 = stats["theirs"]["p50_us"]
+    return {
+        "n_dof": n_dof,
+        "n_points": N_POINTS,
+        "n_basis": N_BASIS,
+        "iterations": n_iterations,
+        **stats,
+        "speedup_p50": round(theirs_p50 / stats["ours"]["p50_us"], 2),
+        "speedup_with_cov_p50": round(theirs_p50 / stats["ours_with_cov"]["p50_us"], 2),
+        "goal_speedup": 4.0,
+        "max_abs_diff_rad": float(f"{largest_difference:.3g}"),
+    }
+
+
+def _with_cov(conditioned: ProMP, grid):
+    """Mean trajectory after forming the conditioned covariance."""
+    conditioned.weight_cov  # noqa: B018 -- forces the deferred Σ' = Σ − VᵀV
+    return conditioned.trajectory_on(grid)
