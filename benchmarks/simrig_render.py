@@ -23,11 +23,19 @@ def _serve_path(frames: int, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _occluders(step: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """A swinging racket-and-forearm pair of capsules near the hitting plane."""
+    """Eleven capsules as many as the rig's arm: base, a 7-link chain swinging near the
+    hitting plane, racket handle and head (the renderer tests every one each frame)."""
     angle = 0.02 * step
-    hand = np.array([0.4, 0.3 * np.sin(angle), 1.6])
+    joints = [np.array([0.0, 0.0, 1.0])]
+    for k in range(8):
+        direction = np.array([0.6, 0.4 * np.sin(angle + k), 0.5 + 0.1 * k])
+        joints.append(joints[-1] + 0.12 * direction / np.linalg.norm(direction))
+    hand = joints[-1]
     head = hand + np.array([0.35, 0.3 * np.cos(angle), 0.2])
-    return [(np.array([0.0, 0.0, 1.4]), hand, 0.05), (hand, head, 0.12)]
+    capsules = [(np.array([0.0, 0.0, 0.0]), joints[0], 0.12)]
+    capsules += [(joints[k], joints[k + 1], 0.06) for k in range(8)]
+    capsules += [(hand, hand + 0.4 * (head - hand), 0.02), (hand + 0.6 * (head - hand), head, 0.11)]
+    return capsules
 
 
 def _time_renderer(width: int, height: int, *, noisy: bool, frames: int) -> dict[str, float]:

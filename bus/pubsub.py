@@ -106,6 +106,11 @@ class Publisher(Generic[M]):
             reliability=zenoh.Reliability.RELIABLE,
         )
 
+    @property
+    def has_subscribers(self) -> bool:
+        """True when some subscriber matches this publisher's key."""
+        return self._publisher.matching_status.matching
+
     def put(self, message: M, *, stamp_ns: int | None = None) -> int:
         """Publish one message; return the sequence number it carries."""
         if not isinstance(message, self.message_type):

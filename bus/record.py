@@ -35,7 +35,6 @@ COMPRESSION = {
     "lz4": CompressionType.LZ4,
     "none": CompressionType.NONE,
 }
-FIFO_CAPACITY = 200_000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,6 +50,8 @@ class RecordConfig:
     split_size: start a new file past this many bytes (0: never).
     split_duration_s: start a new file after this many seconds (0: never).
     metadata: extra provenance (launch file, node parameters, seeds) as strings.
+    queue: samples buffered per key expression before publishers are held back (bounds
+        memory: 10,000 camera frames are 3 GB).
     """
 
     output: Path
@@ -61,6 +62,7 @@ class RecordConfig:
     split_size: int = 0
     split_duration_s: float = 0.0
     metadata: dict[str, str] = field(default_factory=dict)
+    queue: int = 10_000
 
     def __post_init__(self) -> None:
         if self.compression not in COMPRESSION:
@@ -73,6 +75,8 @@ class RecordConfig:
             raise RecordError(
                 "`split_size` and `split_duration_s` must be >= 0 (0 disables splitting)"
             )
+        if self.queue < 1:
+            raise RecordError(f"`queue` must be >= 1 sample, got {self.queue}")
         if not self.keyexprs:
             raise RecordError("give at least one key expression to record")
         for expr in self.keyexprs:
@@ -209,7 +213,7 @@ class Recorder(Node):
         session = runtime.session
         self._handlers = [
             runtime.close_later(
-                session.declare_subscriber(expr, zenoh.handlers.FifoChannel(FIFO_CAPACITY))
+                session.declare_subscriber(expr, zenoh.handlers.FifoChannel(self.config.queue))
             )
             for expr in self.config.keyexprs
         ]
@@ -296,6 +300,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--split-duration", type=float, default=0, metavar="S", help="new file every S seconds"
     )
     parser.add_argument(
+        "--queue", type=int, default=10_000, help="samples buffered per key expression"
+    )
+    parser.add_argument(
         "--metadata",
         action="append",
         default=[],
@@ -322,6 +329,7 @@ def config_from_args(args: argparse.Namespace) -> RecordConfig:
         split_size=int(args.split_size * 1e6),
         split_duration_s=float(args.split_duration),
         metadata=metadata,
+        queue=args.queue,
     )
 
 
