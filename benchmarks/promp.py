@@ -1,18 +1,19 @@
 """ProMP: condition on a via-point + mean trajectory (7 DOF, 500 points), vs movement_primitives.
 
 Both sides hold the same prior (learned from the shipped strokes with movement_primitives'
-basis: 10 RBFs per joint, overlap 0.7) and, in one interleaved loop, condition it on a
-position via-point (a fresh phase and target each iteration, drawn in advance) and evaluate
-the conditioned mean over a 500-point time grid. Reported per call in µs (p50, p99):
+basis: 10 RBFs per joint, overlap 0.7), condition it on a position via-point (a fresh
+phase and target each call, drawn in advance) and evaluate the conditioned mean over a
+500-point time grid. The cases take turns in blocks of 100 calls. Per call, in µs (p50, p99):
 
 - ``theirs``: ``movement_primitives.promp.ProMP.condition_position`` + ``mean_trajectory``.
 - ``ours``: ``ProMP.condition`` + ``trajectory_on`` a basis grid precomputed for the time
   grid (the controller's use); the conditioned covariance is left for first use.
-- ``ours_with_cov``: the same, also forming the conditioned covariance (all theirs does).
+- ``ours_with_cov``: the same, also forming the conditioned covariance (as theirs always does).
 - ``ours_fresh_grid``: ``ProMP.condition`` + ``trajectory(times)`` (basis evaluated per call).
 - ``ours_hit``: ``condition_hit`` on position and velocity (no peer: theirs cannot).
 
-``max_abs_diff_rad`` is the largest difference between the two mean trajectories.
+``max_abs_diff_rad`` is the largest difference between the two mean trajectories (every
+50th problem).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ NAME = "promp"
 
 N_POINTS = 500
 N_BASIS = 10
+_BLOCK = 100
 
 
 def _stats(samples_ns: list[int]) -> dict[str, float]:
@@ -78,23 +80,28 @@ def run(*, quick: bool) -> dict:
         "ours_hit": lambda z, q, qd: prior.condition_hit(q, qd, z, duration).trajectory_on(grid),
     }
     samples: dict[str, list[int]] = {name: [] for name in cases}
-    largest_difference = 0.0
+    results: dict[str, list] = {name: [] for name in ("theirs", "ours")}
     gc.disable()
     try:
-        for index in range(n_iterations):
-            z, q, qd = float(phases[index]), q_targets[index], qd_targets[index]
+        # Blocks of _BLOCK calls per case, cases taking turns: each is timed in its own
+        # steady state (theirs allocates megabytes per call, which would evict ours from the
+        # cache), while load changes on the machine still reach every case alike.
+        for first in range(0, n_iterations, _BLOCK):
+            block = range(first, min(first + _BLOCK, n_iterations))
             for name, case in cases.items():
-                start = time.perf_counter_ns()
-                result = case(z, q, qd)
-                samples[name].append(time.perf_counter_ns() - start)
-                if name == "theirs":
-                    reference = result
-                elif name == "ours":
-                    largest_difference = max(
-                        largest_difference, float(np.abs(result.q - reference).max())
-                    )
+                for index in block:
+                    z, q, qd = float(phases[index]), q_targets[index], qd_targets[index]
+                    start = time.perf_counter_ns()
+                    result = case(z, q, qd)
+                    samples[name].append(time.perf_counter_ns() - start)
+                    if name in results and index % 50 == 0:
+                        results[name].append(result)
     finally:
         gc.enable()
+    largest_difference = max(
+        float(np.abs(ours.q - reference).max())
+        for ours, reference in zip(results["ours"], results["theirs"], strict=True)
+    )
     stats = {name: _stats(values) for name, values in samples.items()}
     theirs_p50 = stats["theirs"]["p50_us"]
     return {
