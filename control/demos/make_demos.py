@@ -1,14 +1,15 @@
 """Generate the hitting-stroke demonstrations shipped as ``strokes.npz``.
 
-Each stroke starts at rest in a ready posture, brings the racket's string-bed centre to a
-hitting point on the plane x = x_hit (world frame, ``birdie.bus.frames``) with its normal
-facing the net (+x) and a racket velocity towards the net, then follows through to rest.
-Hitting postures come from damped-least-squares inverse kinematics on the WAM's DH forward
-kinematics (``birdie.drivers.wam.kinematics``); the joint velocity at the hit is the
-least-norm joint velocity giving the racket velocity with a non-rotating string-bed normal.
-Each segment is a quintic in time (rest → hit → rest, continuous up to acceleration).
-Strokes whose positions, velocities or accelerations would leave the WAM's default limits
-are slowed down until they fit.
+Each stroke starts at rest in a backswing posture, brings the racket's string-bed centre to
+a hitting point on the plane x = x_hit (world frame, ``birdie.bus.frames``) with a racket
+velocity towards the net (+x, slightly up), then follows through to rest. Hitting postures
+come from inverse kinematics on the WAM's DH forward kinematics
+(``birdie.drivers.wam.kinematics``): the string-bed centre exactly (damped least squares),
+and in its null space the string-bed normal turned towards the net as far as the joint
+ranges allow (10°–60° off on the shipped grid). The joint velocity at the hit is the
+limit-weighted least-norm one giving the racket velocity. Each segment is a quintic in time
+(rest → hit → rest, continuous up to acceleration). Strokes that would leave the WAM's
+default limits (drivers.wam.limits) are slowed down until they fit.
 
 Run ``python -m birdie.control.demos.make_demos`` to rewrite the file.
 """
