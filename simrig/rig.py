@@ -117,12 +117,11 @@ class Rig:
         self._lo = np.array(arm.position_min)
         self._hi = np.array(arm.position_max)
         self._vmax = np.array(arm.velocity_limit)
-        self._lo_list, self._hi_list, self._vmax_list = (
-            self._lo.tolist(),
-            self._hi.tolist(),
-            self._vmax.tolist(),
+        ratio = np.array(arm.kd) / np.array(arm.kp)
+        #: Per joint (position min, position max, velocity limit, kd/kp) as Python floats.
+        self._bounds = tuple(
+            zip(arm.position_min, arm.position_max, arm.velocity_limit, ratio.tolist(), strict=True)
         )
-        self._ratio_list = (np.array(arm.kd) / np.array(arm.kp)).tolist()
         self._period = cfg.control_period
         data = self.scene.data
         self._ctrl = data.ctrl
@@ -198,11 +197,7 @@ class Rig:
         mujoco.mj_step(scene.model, scene.data, self._substeps)
         self._ticks += 1
         if flight.active:
-            if flight.near_racket():
-                scene.refresh_positions()
-                flight.advance(scene.bed_pose(), scene)
-            else:
-                flight.advance(None, None)
+            flight.advance(scene)
         return Observation(
             self._ticks * self._period, self._q.copy(), self._qd.copy(), self._tau.copy()
         )
@@ -223,14 +218,8 @@ class Rig:
             ) from error
         if position.shape == (N_JOINTS,) and velocity.shape == (N_JOINTS,):
             setpoint = []
-            for lo, x, hi, v, limit, ratio in zip(
-                self._lo_list,
-                position.tolist(),
-                self._hi_list,
-                velocity.tolist(),
-                self._vmax_list,
-                self._ratio_list,
-                strict=True,
+            for (lo, hi, limit, ratio), x, v in zip(
+                self._bounds, position.tolist(), velocity.tolist(), strict=True
             ):
                 if not (lo <= x <= hi and -limit <= v <= limit):
                     break

@@ -107,7 +107,9 @@ class Scene:
         mujoco.mj_kinematics(self.model, self.data)
 
     def bed_pose(self) -> tuple[float, ...]:
-        """String-bed pose as (centre (3), row-major rotation (9)) Python floats."""
+        """String-bed pose now as (centre (3), row-major rotation (9)) Python floats
+        (recomputes the body poses from qpos first)."""
+        mujoco.mj_kinematics(self.model, self.data)
         return (
             *self.data.site_xpos[self.bed_site].tolist(),
             *self.data.site_xmat[self.bed_site].tolist(),

@@ -239,7 +239,11 @@ class ClosestApproach:
 
 
 class RacketContact(Protocol):
-    """What the flight needs from the arm to resolve a hit (implemented by the rig's scene)."""
+    """What the flight needs from the arm (implemented by the rig's scene)."""
+
+    def bed_pose(self) -> tuple[float, ...]:
+        """String-bed pose now as (centre (3), row-major rotation (9)), see :func:`sweep_string_bed`."""
+        ...
 
     def contact_response(self, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Velocity of the racket's material point at ``point`` [m/s] (3,) and J M⁻¹ Jᵀ (3, 3)."""
@@ -260,7 +264,9 @@ class ShuttleFlight:
     config: the rig's configuration (court, net, target, shuttle, gravity, control period);
     time: launch time [s]; position, velocity: launch state, world [m, m/s] (3,);
     shoulder: world position of the WAM's frame 0 [m] (3,); reach: largest distance of any
-    string-bed point from it [m]. Call :meth:`advance` once per control tick.
+    string-bed point from it [m]. Call :meth:`advance` once per control tick; within reach
+    + 0.4 m of the shoulder it sweeps the string bed (a tick moves shuttle and racket
+    relative to each other by well under 0.4 m: 200 m/s).
     """
 
     def __init__(
@@ -280,7 +286,6 @@ class ShuttleFlight:
         self._state = (*map(float, position), *map(float, velocity))
         self._time = float(time)
         self._shoulder = shoulder
-        # A tick moves shuttle and racket relative to each other by well under 0.4 m (200 m/s).
         self._near_radius_sq = (reach + config.shuttle.radius + 0.4) ** 2
         self._bed_prev: tuple[float, ...] | None = None
         self.active = True
@@ -300,23 +305,20 @@ class ShuttleFlight:
         """Time of :attr:`state` [s]."""
         return self._time
 
-    def near_racket(self) -> bool:
-        """Whether the shuttle could meet the string bed within the next tick."""
-        s, o = self._state, self._shoulder
-        dx, dy, dz = s[0] - o[0], s[1] - o[1], s[2] - o[2]
-        return dx * dx + dy * dy + dz * dz < self._near_radius_sq
-
-    def advance(self, bed: tuple[float, ...] | None, racket: RacketContact | None) -> None:
-        """Fly one control tick; ``bed`` is the string-bed pose at the tick's end (see
-        :func:`sweep_string_bed`), given whenever :meth:`near_racket` held at its start."""
+    def advance(self, racket: RacketContact) -> None:
+        """Fly one control tick, the arm having already moved through it; the string bed is
+        looked at (and swept against) only when the shuttle is near enough to meet it."""
         if not self.active:
             return
         t0, h = self._time, self._h
         s0 = self._state
         s1 = flight_step(s0, h, self._g, self._inv_length)
         start, start_time, pre_end, pre_fraction = s0, t0, s1, 1.0
-        if bed is not None:
-            if self._bed_prev is not None and racket is not None:
+        o = self._shoulder
+        dx, dy, dz = s0[0] - o[0], s0[1] - o[1], s0[2] - o[2]
+        if dx * dx + dy * dy + dz * dz < self._near_radius_sq:
+            bed = racket.bed_pose()
+            if self._bed_prev is not None:
                 hit = self._hit(s0, s1, self._bed_prev, bed, racket)
                 if hit is not None:
                     pre_fraction, contact_state, s1 = hit

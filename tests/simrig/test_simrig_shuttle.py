@@ -134,6 +134,19 @@ def test_impulse_law_closed_forms():
     assert sliding.velocity[2] < 0.0
 
 
+class _FarRacket:
+    """A string bed 10 m behind the robot: never in the way."""
+
+    def bed_pose(self) -> tuple[float, ...]:
+        return (-10.0, 0.0, 1.0, *np.eye(3).ravel().tolist())
+
+    def contact_response(self, point):
+        raise AssertionError("a far racket is never hit")
+
+    def apply_impulse(self, point, impulse):
+        raise AssertionError("a far racket is never hit")
+
+
 def test_net_catches_low_shuttle_and_floor_ends_flight():
     """A shuttle sent into the net drops at its foot with a caught crossing; one sent over
     lands beyond it; both flights end at z = 0 with an outcome of missed (no hit)."""
@@ -156,7 +169,7 @@ def test_net_catches_low_shuttle_and_floor_ends_flight():
     )
     for flight in (low, high):
         for _ in range(3000):
-            flight.advance(None, None)
+            flight.advance(_FarRacket())
         assert not flight.active and flight.landing is not None
         assert flight.landing.position[2] == 0.0 and flight.outcome is Outcome.MISSED
     assert low.net_crossings[0].caught and not low.net_crossings[0].over
