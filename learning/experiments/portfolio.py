@@ -24,12 +24,14 @@ from birdie.learning.experiments.common import check_count, run_trials, summary,
 GAMMAS = (0.1, 1.0, 5.0, 10.0)
 N_ASSETS = 30
 SAMPLES_PER_ITERATION = 1000
-#: Initial θ ~ N(0, INITIAL_STD² I). A wide start matters: the softmax gradient of an asset's
-#: θ is proportional to its weight, so assets the optimum drops are pushed out at a rate
-#: set by how far exploration reaches (σ₀ = 1 leaves ~3 % of the mass on them after 1000
-#: iterations at γ = 1, σ₀ = 3 about 1.6 %).
-INITIAL_STD = 2.0
-DEFAULT_ITERATIONS = 1000
+#: Initial θ ~ N(0, INITIAL_STD² I); it matters. The softmax gradient of an asset's θ is
+#: proportional to its weight, so assets the optimum drops are pushed out at a rate set by
+#: how far exploration reaches: σ₀ = 1 still leaves ~3 % of the mass on them after 1000
+#: iterations at γ = 1 (a 0.9 % gap). But σ₀ ≥ 2 makes early samples nearly one-hot, which
+#: favours the single best asset, and at γ = 0.1 one seed in five then commits to x₁ ≈ 1
+#: before diversification pays (a 1.3 % gap). σ₀ = 1.5 avoided both in our runs.
+INITIAL_STD = 1.5
+DEFAULT_ITERATIONS = 2000
 
 
 @dataclass(frozen=True, kw_only=True)
