@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from movement_primitives.promp import ProMP as ReferenceProMP
 
 from birdie.bus import frames
@@ -23,6 +25,7 @@ from birdie.drivers.wam.limits import JointLimits
 
 N_DOF = 7
 N_BASIS = 10
+SHIPPED = stroke_promp()
 
 
 def random_prior(
@@ -462,3 +465,22 @@ def test_load_strokes_rejects_a_bad_file(tmp_path: Path) -> None:
     np.savez(tmp_path / "bad.npz", times=np.zeros(3))
     with pytest.raises(ControlError, match=r"bad\.npz"):
         load_strokes(tmp_path / "bad.npz")
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    hit_phase=st.floats(0.0, 1.0),
+    duration=st.floats(0.3, 3.0),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_hit_conditioning_passes_through_anywhere(
+    hit_phase: float, duration: float, seed: int
+) -> None:
+    """For the shipped stroke ProMP, any hit phase (ends included), duration and hit state
+    far from the demonstrations: the conditioned mean passes through q and q̇ within 1e-6."""
+    rng = np.random.default_rng(seed)
+    q_hit, qd_hit = rng.normal(0.0, 1.0, N_DOF), rng.normal(0.0, 3.0, N_DOF)
+    stroke = SHIPPED.condition_hit(q_hit, qd_hit, hit_phase, duration)
+    state = stroke.distribution_at_phase(hit_phase)
+    np.testing.assert_allclose(state.q_mean[0], q_hit, atol=1e-6)
+    np.testing.assert_allclose(state.qd_mean[0], qd_hit, atol=1e-6)
