@@ -1,0 +1,451 @@
+"""The WAM safety filter: what reaches the arm, one 2 ms control cycle at a time.
+
+Every accepted command (a joint position + velocity target, optionally an acceleration
+feed-forward, with stamp and sequence number) becomes a *plan*: a Ruckig trajectory from the
+state last sent to the target within the position, velocity, acceleration and jerk limits,
+followed by a brake to a standstill (Ruckig velocity interface, target velocity 0). The plan
+is checked before it is accepted — every joint stays inside its range over the whole plan
+(exact Ruckig extrema), the racket and the links stay out of the keep-out zones
+(:class:`~birdie.drivers.wam.keepout.PlanGuard`) — so running the active plan to its end is
+always safe. A command that fails a check is rejected with a reason and the active plan
+continues. Each plan starts from the exact state last sent, so position, velocity and
+acceleration stay continuous and the jerk bounded across switches.
+
+Watchdog: no accepted command for ``watchdog_timeout`` while tracking → brake to a
+standstill at once (each joint as fast as its limits allow) and hold; a plan already in its
+own brake keeps it. E-stop: the same brake, then hold, latched until
+:meth:`SafetyFilter.reset_estop`. The emergency brake is limit-safe by construction but not
+keep-out checked: it leaves the checked plan at the current state.
+
+Ruckig objects are created once; a cycle allocates only a few small arrays.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from ruckig import (
+    ControlInterface,
+    InputParameter,
+    Ruckig,
+    RuckigError,
+    Synchronization,
+    Trajectory,
+)
+
+from birdie.drivers.wam.backend import ArmSetpoint
+from birdie.drivers.wam.errors import CommandRejected, SafetyConfigError
+from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig, PlanGuard
+from birdie.drivers.wam.limits import N_JOINTS, JointLimits
+
+#: Machine-readable rejection reasons, in the order the checks run.
+REJECTION_REASONS = (
+    "wrong_size",  # position or velocity is not 7 numbers
+    "non_finite",  # a NaN or infinity in position or velocity
+    "stale",  # stamp older than max_age
+    "future_stamp",  # stamp later than now + future_tolerance
+    "out_of_order",  # seq not greater than the last seq seen
+    "estop",  # the e-stop is latched
+    "out_of_range",  # target position outside the joint range or |velocity| above the limit
+    "infeasible",  # Ruckig found no trajectory from the current state
+    "overshoot",  # the trajectory or its brake would leave the joint range
+    "keep_out",  # the trajectory or its brake would enter a keep-out zone
+)
+
+
+class FilterMode(enum.Enum):
+    """What the filter is doing: holding still, tracking commands, stopping after a watchdog
+    timeout, or stopped/holding under a latched e-stop."""
+
+    HOLD = "hold"
+    TRACKING = "tracking"
+    STOPPING = "stopping"
+    ESTOP = "estop"
+
+
+class JointTarget(NamedTuple):
+    """A command for the filter.
+
+    position: target joint positions [rad], (7,). velocity: target joint velocities [rad/s], (7,).
+    stamp_ns: when the command was made, on the filter's clock [ns]. seq: increasing number.
+    acceleration: optional feed-forward target acceleration [rad/s²], (7,); None means zero.
+        A streamed reference should carry it: with a zero target acceleration every cycle's
+        trajectory has to come to a=0 at the target, which makes it long and costly to check.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    stamp_ns: int
+    seq: int
+    acceleration: np.ndarray | None = None
+
+
+class FilterStep(NamedTuple):
+    """One control cycle's result.
+
+    setpoint: what to send to the arm (position [rad], velocity [rad/s], acceleration [rad/s²]).
+    mode: the filter's mode after the cycle.
+    accepted: the cycle's command was accepted (False when there was none).
+    rejection: the cycle's command's rejection reason (:data:`REJECTION_REASONS`) or None.
+    calc_ns: time the cycle took to compute [ns].
+    """
+
+    setpoint: ArmSetpoint
+    mode: FilterMode
+    accepted: bool
+    rejection: str | None
+    calc_ns: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetyConfig:
+    """Safety filter configuration.
+
+    dt: control period [s], > 0.
+    max_age: oldest command stamp accepted, relative to now [s], > 0.
+    future_tolerance: how far a stamp may lie in the future (clock skew) [s], >= 0.
+    watchdog_timeout: longest time without an accepted command while tracking [s], > dt.
+    limits: joint limits the sent stream obeys.
+    keepout: keep-out zones; None disables the Cartesian check (joint limits still apply).
+    check_interval: longest keep-out sampling interval along a plan [s], > 0.
+    check_brake: keep-out-check the brake that ends each plan, not only the trajectory to the
+        target. Safer (whatever the controller does next, the arm stops clear) but costly at
+        speed: the brake spans up to ≈ 0.25 rad per joint, so the cheap certificate rarely
+        covers it and every cycle pays a sampled forward-kinematics check. Joint limits are
+        always checked over the brake.
+    """
+
+    dt: float = 0.002
+    max_age: float = 0.05
+    future_tolerance: float = 0.005
+    watchdog_timeout: float = 0.05
+    limits: JointLimits = field(default_factory=JointLimits)
+    keepout: KeepOutConfig | None = field(default_factory=KeepOutConfig)
+    check_interval: float = 0.01
+    check_brake: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "max_age", "check_interval"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise SafetyConfigError(f"`{name}` must be finite and > 0, got {value}")
+        if not (math.isfinite(self.future_tolerance) and self.future_tolerance >= 0.0):
+            raise SafetyConfigError(
+                f"`future_tolerance` must be >= 0 [s], got {self.future_tolerance}"
+            )
+        if not (math.isfinite(self.watchdog_timeout) and self.watchdog_timeout > self.dt):
+            raise SafetyConfigError(
+                f"`watchdog_timeout` must be > dt ({self.dt} s), got {self.watchdog_timeout}"
+            )
+
+
+class _Segment(enum.Enum):
+    HOLD = 0
+    PLAN = 1
+    STOP = 2
+
+
+def _set_limits(inp: InputParameter, limits: JointLimits) -> None:
+    inp.max_velocity = list(limits.velocity)
+    inp.max_acceleration = list(limits.acceleration)
+    inp.max_jerk = list(limits.jerk)
+
+
+def _extrema(trajectory: Trajectory, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint minimum and maximum position of a trajectory ending at ``end``, each (7,).
+
+    Ruckig 0.19 reports 0 as the minimum of a zero-duration trajectory, so that case is the
+    end point itself.
+    """
+    if trajectory.duration <= 0.0:
+        return end, end
+    bounds = trajectory.position_extrema
+    return np.array([b.min for b in bounds]), np.array([b.max for b in bounds])
+
+
+class SafetyFilter:
+    """Turns a stream of joint commands into a limit-respecting, keep-out-checked setpoint
+    stream; call :meth:`step` once per control cycle.
+
+    initial_position: where the arm is (measured) [rad], (7,); the filter starts holding it.
+    config: see :class:`SafetyConfig`.
+    """
+
+    def __init__(self, initial_position: np.ndarray, config: SafetyConfig = SafetyConfig()) -> None:
+        self.config = config
+        self._limits = config.limits.arrays()
+        self._dt = config.dt
+        self._max_age_ns = round(config.max_age * 1e9)
+        self._future_ns = round(config.future_tolerance * 1e9)
+        self._watchdog_ns = round(config.watchdog_timeout * 1e9)
+        self._otg = Ruckig(N_JOINTS, config.dt)
+        self._approach_input = InputParameter(N_JOINTS)
+        _set_limits(self._approach_input, config.limits)
+        self._stop_input = InputParameter(N_JOINTS)
+        _set_limits(self._stop_input, config.limits)
+        self._stop_input.control_interface = ControlInterface.Velocity
+        self._stop_input.synchronization = Synchronization.No
+        self._stop_input.target_velocity = [0.0] * N_JOINTS
+        self._stop_input.target_acceleration = [0.0] * N_JOINTS
+        self._approach, self._candidate = Trajectory(N_JOINTS), Trajectory(N_JOINTS)
+        self._brake, self._candidate_brake = Trajectory(N_JOINTS), Trajectory(N_JOINTS)
+        self._stop = Trajectory(N_JOINTS)
+        self._guard = (
+            None
+            if config.keepout is None
+            else PlanGuard(
+                KeepOut(config.keepout),
+                acceleration_bound=self._limits.acceleration,
+                check_interval=config.check_interval,
+            )
+        )
+        self.counters: dict[str, int] = dict.fromkeys(
+            ("steps", "accepted", *REJECTION_REASONS, "watchdog_stops", "estops", "stop_errors"), 0
+        )
+        self.last_rejection: str | None = None
+        self.last_rejection_message = ""
+        self.last_calc_ns = 0
+        self._estop_latched = False
+        self.reset(initial_position, now_ns=0)
+
+    def reset(self, position: np.ndarray, *, now_ns: int) -> None:
+        """Hold still at a measured position (start-up, re-homing); forgets sequence numbers.
+
+        position: joint positions [rad], (7,), finite.
+        now_ns: current time [ns].
+        """
+        q = np.asarray(position, dtype=float)
+        if q.shape != (N_JOINTS,) or not np.isfinite(q).all():
+            raise SafetyConfigError(f"position must be 7 finite numbers [rad], got {position!r}")
+        self._p = q.tolist()
+        self._v = [0.0] * N_JOINTS
+        self._a = [0.0] * N_JOINTS
+        self._hold = self._p
+        self._segment = _Segment.HOLD
+        self._t = 0.0
+        self._approach_duration = 0.0
+        self._brake_duration = 0.0
+        self._last_seq = -1
+        self._last_fresh_ns = now_ns
+        self._mode = FilterMode.ESTOP if self._estop_latched else FilterMode.HOLD
+
+    @property
+    def mode(self) -> FilterMode:
+        """The filter's current mode."""
+        return self._mode
+
+    @property
+    def estop_latched(self) -> bool:
+        """True from :meth:`estop` until :meth:`reset_estop`."""
+        return self._estop_latched
+
+    @property
+    def guard(self) -> PlanGuard | None:
+        """The keep-out guard (None when keep-out checks are disabled)."""
+        return self._guard
+
+    def estop(self) -> None:
+        """Latch the e-stop: the next :meth:`step` starts braking; commands are rejected."""
+        self._estop_latched = True
+
+    def reset_estop(self) -> None:
+        """Clear the e-stop latch; the brake in progress (if any) finishes, then commands
+        are accepted again."""
+        self._estop_latched = False
+        if self._mode is FilterMode.ESTOP:
+            self._mode = FilterMode.STOPPING if self._segment is _Segment.STOP else FilterMode.HOLD
+
+    def step(self, now_ns: int, command: JointTarget | None = None) -> FilterStep:
+        """Advance one control cycle.
+
+        now_ns: current time on the commands' clock [ns].
+        command: the newest command received since the last cycle, if any.
+        Returns the setpoint to send (the state one ``dt`` later) and what happened.
+        """
+        start = time.perf_counter_ns()
+        rejection = None
+        if command is not None:
+            try:
+                self._accept(command, now_ns)
+            except CommandRejected as rejected:
+                rejection = rejected.reason
+                self.counters[rejection] += 1
+                self.last_rejection = rejection
+                self.last_rejection_message = str(rejected)
+        if self._estop_latched and self._mode is not FilterMode.ESTOP:
+            self.counters["estops"] += 1
+            self._begin_stop(FilterMode.ESTOP)
+        elif self._mode is FilterMode.TRACKING and now_ns - self._last_fresh_ns > self._watchdog_ns:
+            self.counters["watchdog_stops"] += 1
+            self._begin_stop(FilterMode.STOPPING)
+        self._advance()
+        self.counters["steps"] += 1
+        setpoint = ArmSetpoint(np.array(self._p), np.array(self._v), np.array(self._a))
+        self.last_calc_ns = time.perf_counter_ns() - start
+        accepted = command is not None and rejection is None
+        return FilterStep(setpoint, self._mode, accepted, rejection, self.last_calc_ns)
+
+    def _accept(self, command: JointTarget, now_ns: int) -> None:
+        lim = self._limits
+        try:
+            position = np.asarray(command.position, dtype=float)
+            velocity = np.asarray(command.velocity, dtype=float)
+            acceleration = (
+                np.zeros(N_JOINTS)
+                if command.acceleration is None
+                else np.asarray(command.acceleration, dtype=float)
+            )
+        except (TypeError, ValueError) as err:
+            raise CommandRejected(
+                "wrong_size", f"position/velocity/acceleration are not numbers: {err}"
+            ) from err
+        if (
+            position.shape != (N_JOINTS,)
+            or velocity.shape != (N_JOINTS,)
+            or acceleration.shape != (N_JOINTS,)
+        ):
+            raise CommandRejected(
+                "wrong_size",
+                f"position {position.shape}, velocity {velocity.shape} and acceleration "
+                f"{acceleration.shape} must all be (7,)",
+            )
+        if not (
+            np.isfinite(position).all()
+            and np.isfinite(velocity).all()
+            and np.isfinite(acceleration).all()
+        ):
+            raise CommandRejected(
+                "non_finite", "position, velocity and acceleration must be finite"
+            )
+        age = now_ns - command.stamp_ns
+        if age > self._max_age_ns:
+            raise CommandRejected(
+                "stale",
+                f"stamp is {age * 1e-6:.1f} ms old; max_age is {self._max_age_ns * 1e-6:.1f} ms",
+            )
+        if -age > self._future_ns:
+            raise CommandRejected(
+                "future_stamp",
+                f"stamp is {-age * 1e-6:.1f} ms in the future; tolerance is {self._future_ns * 1e-6:.1f} ms",
+            )
+        if command.seq <= self._last_seq:
+            raise CommandRejected("out_of_order", f"seq {command.seq} <= last seq {self._last_seq}")
+        self._last_seq = command.seq
+        if self._estop_latched:
+            raise CommandRejected("estop", "the e-stop is latched; reset it first")
+        outside = (position < lim.position_min) | (position > lim.position_max)
+        if outside.any():
+            raise CommandRejected(
+                "out_of_range",
+                f"target position of joints {np.nonzero(outside)[0].tolist()} outside the joint range",
+            )
+        # Releasing an acceleration that pushes the speed up adds a²/(2 j) before the brake bites.
+        pushing = velocity * acceleration >= 0.0
+        peak = np.abs(velocity) + np.where(pushing, acceleration**2 / (2.0 * lim.jerk), 0.0)
+        too_fast = (peak > lim.velocity) | (np.abs(acceleration) > lim.acceleration)
+        if too_fast.any():
+            raise CommandRejected(
+                "out_of_range",
+                f"target |velocity| (plus a²/2j when accelerating) or |acceleration| of joints "
+                f"{np.nonzero(too_fast)[0].tolist()} above the limit",
+            )
+
+        inp = self._approach_input
+        inp.current_position, inp.current_velocity, inp.current_acceleration = (
+            self._p,
+            self._v,
+            self._a,
+        )
+        inp.target_position = position.tolist()
+        inp.target_velocity = velocity.tolist()
+        inp.target_acceleration = acceleration.tolist()
+        brake = self._stop_input
+        brake.current_position, brake.current_velocity, brake.current_acceleration = (
+            inp.target_position,
+            inp.target_velocity,
+            inp.target_acceleration,
+        )
+        try:
+            self._otg.calculate(inp, self._candidate)
+            self._otg.calculate(brake, self._candidate_brake)
+        except RuckigError as err:
+            raise CommandRejected("infeasible", f"Ruckig: {str(err).strip()}") from err
+        low, high = _extrema(self._candidate, position)
+        brake_low, brake_high = _extrema(self._candidate_brake, position)
+        if (np.minimum(low, brake_low) < lim.position_min).any() or (
+            np.maximum(high, brake_high) > lim.position_max
+        ).any():
+            raise CommandRejected(
+                "overshoot", "the trajectory to the target or its brake leaves the joint range"
+            )
+        if self._guard is not None:
+            if self.config.check_brake:
+                segments = (self._candidate, self._candidate_brake)
+                low, high = np.minimum(low, brake_low), np.maximum(high, brake_high)
+            else:
+                segments = (self._candidate,)
+            violation = self._guard.check(segments, low, high)
+            if violation is not None:
+                raise CommandRejected(
+                    "keep_out",
+                    f"{violation.link} would enter {violation.zone} (clearance {violation.clearance:+.3f} m)",
+                )
+        self._approach, self._candidate = self._candidate, self._approach
+        self._brake, self._candidate_brake = self._candidate_brake, self._brake
+        self._approach_duration = self._approach.duration
+        self._brake_duration = self._brake.duration
+        self._segment = _Segment.PLAN
+        self._t = 0.0
+        self._mode = FilterMode.TRACKING
+        self._last_fresh_ns = now_ns
+        self.counters["accepted"] += 1
+
+    def _begin_stop(self, mode: FilterMode) -> None:
+        self._mode = mode
+        if self._segment is _Segment.HOLD or (not any(self._v) and not any(self._a)):
+            self._segment = _Segment.HOLD
+            self._hold = self._p
+            return
+        if self._segment is _Segment.PLAN and self._t >= self._approach_duration:
+            return  # already in the plan's own (checked) brake
+        inp = self._stop_input
+        inp.current_position, inp.current_velocity, inp.current_acceleration = (
+            self._p,
+            self._v,
+            self._a,
+        )
+        try:
+            self._otg.calculate(inp, self._stop)
+        except RuckigError:
+            # No emergency brake from this state: the active plan itself ends in a checked brake.
+            self.counters["stop_errors"] += 1
+            return
+        self._segment = _Segment.STOP
+        self._t = 0.0
+
+    def _advance(self) -> None:
+        if self._segment is _Segment.HOLD:
+            return
+        self._t += self._dt
+        if self._segment is _Segment.STOP:
+            if self._t < self._stop.duration:
+                self._p, self._v, self._a = self._stop.at_time(self._t)
+                return
+            self._hold = self._stop.at_time(self._stop.duration)[0]
+        elif self._t <= self._approach_duration:
+            self._p, self._v, self._a = self._approach.at_time(self._t)
+            return
+        elif self._t - self._approach_duration < self._brake_duration:
+            self._p, self._v, self._a = self._brake.at_time(self._t - self._approach_duration)
+            return
+        else:
+            self._hold = self._brake.at_time(self._brake_duration)[0]
+        self._segment = _Segment.HOLD
+        self._p, self._v, self._a = self._hold, [0.0] * N_JOINTS, [0.0] * N_JOINTS
+        if self._mode in (FilterMode.TRACKING, FilterMode.STOPPING):
+            self._mode = FilterMode.HOLD
