@@ -22,6 +22,8 @@ from birdie.control.errors import ControlError, NotPositiveDefiniteError, PrompE
 from birdie.control.promp import LearnConfig, ProMP, ViaPoint, learn_promp
 from birdie.drivers.wam import kinematics
 from birdie.drivers.wam.limits import JointLimits
+from birdie.simrig.config import RigConfig
+from birdie.simrig.scene import Scene
 
 N_DOF = 7
 N_BASIS = 10
@@ -484,3 +486,17 @@ def test_hit_conditioning_passes_through_anywhere(
     state = stroke.distribution_at_phase(hit_phase)
     np.testing.assert_allclose(state.q_mean[0], q_hit, atol=1e-6)
     np.testing.assert_allclose(state.qd_mean[0], qd_hit, atol=1e-6)
+
+
+def test_shipped_hit_postures_in_the_mujoco_rig() -> None:
+    """In the rig's MuJoCo model (an implementation independent of the DH code the IK used)
+    every shipped hit posture puts the string-bed site on its hitting point within 1 µm,
+    and every stroke sample lies inside the rig's joint range."""
+    strokes = load_strokes()
+    config = RigConfig()
+    scene = Scene(config)
+    for q_hit, point in zip(strokes.q_hit, strokes.hit_points, strict=True):
+        scene.data.qpos[:] = q_hit
+        np.testing.assert_allclose(scene.bed_pose()[:3], point, atol=1e-6)
+    assert np.all(strokes.q >= np.array(config.arm.position_min))
+    assert np.all(strokes.q <= np.array(config.arm.position_max))
