@@ -118,6 +118,8 @@ class ProMP:
         weight_cov: np.ndarray,
         duration: float,
     ) -> None:
+        if not isinstance(basis, RbfBasis):
+            raise PrompError(f"`basis` must be an RbfBasis, got {type(basis).__name__}")
         if isinstance(n_dof, bool) or not isinstance(n_dof, int | np.integer) or n_dof < 1:
             raise PrompError(f"`n_dof` must be an integer ≥ 1, got {n_dof!r}")
         size = int(n_dof) * basis.n_basis
@@ -152,6 +154,12 @@ class ProMP:
         promp = ProMP.__new__(ProMP)
         promp._set(self._basis, self._n_dof, mean, cov, duration)
         return promp
+
+    def __repr__(self) -> str:
+        return (
+            f"ProMP(n_dof={self._n_dof}, n_basis={self._basis.n_basis},"
+            f" duration={self._duration:.6g})"
+        )
 
     @property
     def basis(self) -> RbfBasis:
