@@ -165,23 +165,34 @@ class Camera:
         return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
 
-def clip_segment_to_front(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """The part of segment a–b (camera frame) in front of the near plane, or None."""
+def clip_segments_to_front(
+    a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The parts of segments a–b (n, 3) (camera frame) in front of the near plane.
+
+    Returns the clipped ends (n, 3), (n, 3) and keep (n,): False for a segment wholly
+    behind (its ends are then meaningless).
+    """
     near = 10.0 * NEAR_DEPTH
-    if a[2] < near and b[2] < near:
-        return None
-    if a[2] < near or b[2] < near:
-        s = (near - a[2]) / (b[2] - a[2])
-        cut = a + s * (b - a)
-        a, b = (cut, b) if a[2] < near else (a, cut)
-    return a, b
+    a, b = np.array(a, dtype=float), np.array(b, dtype=float)
+    a_behind, b_behind = a[:, 2] < near, b[:, 2] < near
+    keep = ~(a_behind & b_behind)
+    crossing = keep & (a_behind | b_behind)
+    if np.any(crossing):
+        s = (near - a[crossing, 2]) / (b[crossing, 2] - a[crossing, 2])
+        cut = a[crossing] + s[:, None] * (b[crossing] - a[crossing])
+        a[crossing & a_behind] = cut[a_behind[crossing]]
+        b[crossing & b_behind] = cut[b_behind[crossing]]
+    return a, b, keep
 
 
-def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """Distance from point p to segment a–b (any dimension)."""
+def point_segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances (n,) from point p (d,) to segments a–b (n, d)."""
     ab = b - a
-    s = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-300), 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + s * ab)))
+    s = np.clip(
+        np.sum((p - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0.0, 1.0
+    )
+    return np.linalg.norm(p - (a + s[:, None] * ab), axis=1)
 
 
 def ray_capsule_coverage(

@@ -32,8 +32,8 @@ from birdie.simrig.camera_config import CameraError, CameraSetConfig
 from birdie.simrig.cameras import (
     NEAR_DEPTH,
     Camera,
-    clip_segment_to_front,
-    point_segment_distance,
+    clip_segments_to_front,
+    point_segment_distances,
     ray_capsule_coverage,
 )
 
@@ -132,6 +132,24 @@ def _roi(
     return u0, u1, v0, v1
 
 
+def _undistortion_stretch(camera: Camera) -> float:
+    """Largest factor by which undistortion lengthens a small radial step inside the image."""
+    corners = np.array(
+        [
+            [0, 0],
+            [camera.width - 1, 0],
+            [0, camera.height - 1],
+            [camera.width - 1, camera.height - 1],
+        ],
+        float,
+    )
+    reach = float(np.max(np.linalg.norm(camera.normalized_rays(corners)[:, :2], axis=1)))
+    k1, k2, _, _, k3 = camera.D
+    r2 = np.linspace(0.0, reach, 200) ** 2
+    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2**2 + 7.0 * k3 * r2**3
+    return float(max(1.0, 1.0 / np.min(slope)))
+
+
 class CameraRenderer:
     """Renders one camera's frames.
 
@@ -164,6 +182,7 @@ class CameraRenderer:
             else None
         )
         self._focal = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
+        self._cone_margin = 1.1 * math.sqrt(2.0) * _undistortion_stretch(camera)
 
     def render(
         self,
@@ -234,11 +253,17 @@ class CameraRenderer:
         camera = self.camera
         half = 0.5 * camera.config.exposure_s * velocity
         view = position - camera.position_world
-        side = np.cross(view, camera.rotation_world_camera[:, 1])
-        side *= self.marker_radius_m / max(np.linalg.norm(side), 1e-12)
-        projected = camera.project(
-            np.array([position, position - half, position + half, position + side])
+        down = camera.rotation_world_camera[:, 1]
+        side = np.array(
+            [
+                view[1] * down[2] - view[2] * down[1],
+                view[2] * down[0] - view[0] * down[2],
+                view[0] * down[1] - view[1] * down[0],
+            ]
         )
+        side *= self.marker_radius_m / max(math.sqrt(side @ side), 1e-12)
+        points = np.array([position, position - half, position + half, position + side])
+        projected = camera.project(points)
         centre = projected.pixels[0]
         depth = float(projected.depth[0])
         if np.any(projected.depth[:3] <= NEAR_DEPTH):
@@ -253,7 +278,12 @@ class CameraRenderer:
         box = _roi(path, radius + _ROI_PAD, camera.width, camera.height)
         fraction = 0.0
         if box is not None:
-            fraction = self._composite(canvas, box, path, radius, depth, occluders)
+            local = camera.world_to_camera(points[:3])
+            flat = local[:, :2] / local[:, 2:]
+            cone = float(np.max(np.linalg.norm(flat[1:] - flat[0], axis=1)))
+            cone += self._cone_margin * (radius + _ROI_PAD + 1.0) / self._focal
+            front, behind = self._occluder_coverage(box, flat[0], cone, depth, occluders)
+            fraction = self._composite(canvas, box, path, radius, front, behind)
         return MarkerTruth(
             centre_px=centre,
             radius_px=radius,
@@ -268,15 +298,14 @@ class CameraRenderer:
         box: tuple[int, int, int, int],
         path: np.ndarray,
         radius: float,
-        depth: float,
-        occluders: Sequence[Occluder],
+        front: np.ndarray | None,
+        behind: np.ndarray | None,
     ) -> float:
         """Draw capsules behind, the marker, capsules in front into ``box``; return the visible share."""
         u0, u1, v0, v1 = box
         alpha = _disc_coverage(
             np.arange(u0, u1, dtype=float), np.arange(v0, v1, dtype=float), path, radius
         )
-        front, behind = self._occluder_coverage(box, depth, occluders)
         region = canvas[v0:v1, u0:u1].astype(np.float64)
         dark = self.occluder_intensity
         if behind is not None:
@@ -291,33 +320,41 @@ class CameraRenderer:
         return visible / total if total > 0.0 else 0.0
 
     def _occluder_coverage(
-        self, box: tuple[int, int, int, int], marker_depth: float, occluders: Sequence[Occluder]
+        self,
+        box: tuple[int, int, int, int],
+        centre_ray: np.ndarray,
+        cone: float,
+        marker_depth: float,
+        occluders: Sequence[Occluder],
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """Coverage (h, w) of the ROI by capsules in front of and behind the marker (None: none)."""
+        """Coverage (h, w) of the ROI by capsules in front of and behind the marker (None: none).
+
+        centre_ray: the marker's undistorted normalised image point (2,); cone: a radius
+        around it, in the same units, that holds the whole ROI (capsules farther away
+        are skipped before any per-pixel work).
+        """
         if not occluders:
             return None, None
+        p0 = np.array([o[0] for o in occluders], dtype=float).reshape(-1, 3)
+        p1 = np.array([o[1] for o in occluders], dtype=float).reshape(-1, 3)
+        radii = np.array([o[2] for o in occluders], dtype=float)
+        if not (math.isfinite(float(p0.sum() + p1.sum())) and np.all(radii > 0.0)):
+            raise CameraError(
+                "occluders must have finite ends and radius > 0, got "
+                f"p0 {p0.tolist()}, p1 {p1.tolist()}, radius {radii.tolist()}"
+            )
+        a, b, keep = clip_segments_to_front(
+            self.camera.world_to_camera(p0), self.camera.world_to_camera(p1)
+        )
+        za, zb = np.where(keep, a[:, 2], 1.0), np.where(keep, b[:, 2], 1.0)
+        gap = point_segment_distances(centre_ray, a[:, :2] / za[:, None], b[:, :2] / zb[:, None])
+        near = keep & (gap <= cone + 1.5 * radii / np.minimum(za, zb))
+        if not np.any(near):
+            return None, None
+        candidates = list(zip(a[near], b[near], radii[near].tolist(), strict=True))
         u0, u1, v0, v1 = box
         corners = np.array([[u0, v0], [u1 - 1, v0], [u0, v1 - 1], [u1 - 1, v1 - 1]], dtype=float)
         corner_rays = self.camera.normalized_rays(corners)[:, :2]
-        centre_ray = corner_rays.mean(axis=0)
-        cone = float(np.max(np.linalg.norm(corner_rays - centre_ray, axis=1)))
-        candidates = []
-        for p0, p1, radius in occluders:
-            ends = self.camera.world_to_camera(np.array([p0, p1], dtype=float))
-            if not np.all(np.isfinite(ends)) or not math.isfinite(radius) or radius <= 0.0:
-                raise CameraError(
-                    f"occluder must have finite ends and radius > 0, got {p0}, {p1}, {radius}"
-                )
-            clipped = clip_segment_to_front(ends[0], ends[1])
-            if clipped is None:
-                continue
-            a, b = clipped
-            flat_a, flat_b = a[:2] / a[2], b[:2] / b[2]
-            reach = cone + 1.5 * radius / min(a[2], b[2])
-            if point_segment_distance(centre_ray, flat_a, flat_b) <= reach:
-                candidates.append((a, b, float(radius)))
-        if not candidates:
-            return None, None
         h, w = v1 - v0, u1 - u0
         sx = np.linspace(0.0, 1.0, w) if w > 1 else np.zeros(1)
         sy = np.linspace(0.0, 1.0, h) if h > 1 else np.zeros(1)

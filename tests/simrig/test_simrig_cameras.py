@@ -19,7 +19,12 @@ from birdie.simrig.camera_config import (
     WatchVolume,
     default_camera_set,
 )
-from birdie.simrig.cameras import Camera, clip_segment_to_front, ray_capsule_coverage
+from birdie.simrig.cameras import (
+    Camera,
+    clip_segments_to_front,
+    point_segment_distances,
+    ray_capsule_coverage,
+)
 from birdie.simrig.errors import SimRigConfigError
 
 
@@ -261,11 +266,22 @@ def test_ray_capsule_coverage_matches_brute_force() -> None:
 
 
 def test_segment_clipping_to_front() -> None:
-    """A segment crossing the near plane is cut there; one wholly behind the camera is dropped."""
-    a, b = np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 1.0])
-    front = clip_segment_to_front(a, b)
-    assert front is not None
-    assert front[0][2] == pytest.approx(0.01)
-    assert front[0][1] == pytest.approx(0.505)
-    np.testing.assert_array_equal(front[1], b)
-    assert clip_segment_to_front(a, np.array([1.0, 0.0, -0.5])) is None
+    """A segment crossing the near plane is cut there; one in front is kept whole; one wholly behind is dropped."""
+    a = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 1.0], [0.0, 0.0, -1.0], [1.0, 1.0, 2.0]])
+    b = np.array([[0.0, 1.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, -0.5], [2.0, 0.0, 3.0]])
+    front_a, front_b, keep = clip_segments_to_front(a, b)
+    np.testing.assert_array_equal(keep, [True, True, False, True])
+    assert front_a[0, 2] == pytest.approx(0.01)
+    assert front_a[0, 1] == pytest.approx(0.505)
+    np.testing.assert_array_equal(front_b[0], b[0])
+    np.testing.assert_array_equal(front_a[1], a[1])
+    assert front_b[1, 2] == pytest.approx(0.01)
+    np.testing.assert_array_equal(np.vstack([front_a[3], front_b[3]]), np.vstack([a[3], b[3]]))
+
+
+def test_point_segment_distances() -> None:
+    """Distances to segments: to the interior foot, or to the nearer end past either end."""
+    p = np.array([0.0, 1.0])
+    a = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
+    b = np.array([[1.0, 0.0], [2.0, 0.0], [0.0, 0.0]])
+    np.testing.assert_allclose(point_segment_distances(p, a, b), [1.0, np.sqrt(2.0), 1.0])
