@@ -185,3 +185,15 @@ def test_malformed_stored_policies_are_refused(tmp_path):
         ContextualGaussianPolicy.from_proto(message)
     with pytest.raises(PolicyFormatError, match="features"):
         ContextualGaussianPolicy.from_proto(birdie_pb2.Policy(theta_dim=2))
+
+
+def test_policy_and_learners_import_without_matplotlib_or_tqdm():
+    """The controller can load policies and run learners without the plotting and progress-bar stack."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import birdie.learning.policy_io, birdie.learning.algorithms; "
+        "assert 'matplotlib' not in sys.modules and 'tqdm' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
