@@ -355,18 +355,19 @@ class ProMP:
         return Trajectory(q=q, qd=qd)
 
     def save(self, path: str | Path) -> None:
-        """Write the ProMP (basis, weights, duration) to an .npz file."""
-        np.savez(
-            Path(path),
-            format_version=_FORMAT_VERSION,
-            n_basis=self._basis.n_basis,
-            width=self._basis.width,
-            margin=self._basis.margin,
-            n_dof=self._n_dof,
-            duration=self._duration,
-            weight_mean=self._mean,
-            weight_cov=self.weight_cov,
-        )
+        """Write the ProMP (basis, weights, duration) to `path` (npz format, name kept as is)."""
+        with Path(path).open("wb") as handle:
+            np.savez(
+                handle,
+                format_version=_FORMAT_VERSION,
+                n_basis=self._basis.n_basis,
+                width=self._basis.width,
+                margin=self._basis.margin,
+                n_dof=self._n_dof,
+                duration=self._duration,
+                weight_mean=self._mean,
+                weight_cov=self.weight_cov,
+            )
 
     @classmethod
     def load(cls, path: str | Path) -> ProMP:

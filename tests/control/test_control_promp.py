@@ -310,9 +310,10 @@ def test_redundant_exact_via_points_use_the_pseudo_inverse(prior: ProMP) -> None
 
 
 def test_save_load_round_trip(prior: ProMP, tmp_path: Path) -> None:
-    """save then load gives the same basis, duration and weights bit for bit."""
+    """save then load gives the same basis, duration and weights bit for bit, under the
+    given file name (no suffix added)."""
     conditioned = prior.condition([ViaPoint(phase=0.1, q=np.zeros(N_DOF))])
-    path = tmp_path / "stroke.npz"
+    path = tmp_path / "stroke.promp"
     conditioned.save(path)
     loaded = ProMP.load(path)
     assert loaded.basis == conditioned.basis
