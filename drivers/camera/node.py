@@ -18,8 +18,10 @@ rig must publish a tick's images before its Clock, at the same priority.
 
 Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, default
 ["0", "1"]), ``lockstep``, ``participant``, ``queue_frames``, ``status_hz``,
-``stale_after_s``, ``fault_hold_s``, and pipeline settings ``threshold``, ``gate_px``,
-``search_window_px``, ``sync_tolerance_ms``, ``background_frames``.
+``stale_after_s``, ``fault_hold_s``, and pipeline settings ``threshold``,
+``background_frames``, ``gate_px``, ``gate_chi2``, ``min_sigma_px`` (pixel σ floor: 0.1 px
+by default, conservative for a lab; about 0.02-0.03 px makes the covariance consistent on
+the rig's rendered frames), ``search_window_px``, ``sync_tolerance_ms``.
 """
 
 from __future__ import annotations
@@ -59,10 +61,12 @@ from birdie.drivers.camera.triangulate import Observation3D, TriangulationConfig
 
 _PIPELINE_PARAMS = (
     "threshold",
+    "background_frames",
     "gate_px",
+    "gate_chi2",
+    "min_sigma_px",
     "search_window_px",
     "sync_tolerance_ms",
-    "background_frames",
 )
 
 
@@ -122,7 +126,7 @@ class TrackerNodeConfig:
             **{k: params[k] for k in ("threshold", "background_frames") if k in params}
         )
         triangulation = TriangulationConfig(
-            **({"gate_px": params["gate_px"]} if "gate_px" in params else {})
+            **{k: params[k] for k in ("gate_px", "gate_chi2", "min_sigma_px") if k in params}
         )
         pipeline: dict[str, Any] = {"detector": detector, "triangulation": triangulation}
         if "search_window_px" in params:

@@ -10,8 +10,8 @@
   through the triangulation (the Jacobian of the weighted least-squares estimate).
 * :func:`triangulate_best` chooses among several candidates per camera (distractors,
   reflections): every combination is tried with a cheap DLT first, the consistent ones are
-  refined and gated on the reprojection error, and the one using the most cameras, then
-  the smallest χ², wins.
+  refined and gated on the reprojection error (in pixels and as χ² against the pixel σ),
+  and the one using the most cameras, then the smallest χ², wins.
 """
 
 from __future__ import annotations
@@ -35,6 +35,10 @@ class TriangulationConfig:
     """Triangulation settings.
 
     gate_px: largest reprojection error accepted in any camera [px], > 0.
+    gate_chi2: largest Σ (residual / σ)² accepted, > 0 (σ: each pixel's σ with the
+        min_sigma_px floor; with two cameras the χ² has one degree of freedom, so 25 is a
+        5σ gate). It catches a centroid pulled off by a blob merged with the marker, which
+        the pixel gate alone lets through.
     min_views: cameras needed for a 3D point, >= 2.
     max_candidates_per_camera: best-scored candidates tried per camera, >= 1.
     max_refinements: combinations refined after the DLT pre-gate, >= 1.
@@ -44,6 +48,7 @@ class TriangulationConfig:
     """
 
     gate_px: float = 2.0
+    gate_chi2: float = 25.0
     min_views: int = 2
     max_candidates_per_camera: int = 4
     max_refinements: int = 3
@@ -54,6 +59,7 @@ class TriangulationConfig:
     def __post_init__(self) -> None:
         checks = [
             ("gate_px", self.gate_px > 0, "> 0"),
+            ("gate_chi2", self.gate_chi2 > 0, "> 0"),
             ("min_views", self.min_views >= 2, ">= 2"),
             ("max_candidates_per_camera", self.max_candidates_per_camera >= 1, ">= 1"),
             ("max_refinements", self.max_refinements >= 1, ">= 1"),
@@ -286,6 +292,8 @@ def _passes(
     cameras: Sequence[CameraModel], solution: Triangulation, config: TriangulationConfig
 ) -> bool:
     if np.max(np.hypot(solution.residuals_px[:, 0], solution.residuals_px[:, 1])) > config.gate_px:
+        return False
+    if solution.chi2 > config.gate_chi2:
         return False
     return all(camera.depth(solution.position) >= config.min_depth_m for camera in cameras)
 

@@ -112,7 +112,7 @@ def serve(time_s: float) -> tuple[np.ndarray, np.ndarray]:
 
 def test_rig_frames_are_tracked_within_goal() -> None:
     """On the rig's rendered frames (noise, blur, a moving distractor, 5 % drops) the 3D
-    observation error is p50 <= 5 mm and every observation is within 20 mm of the truth;
+    observation error is p50 <= 5 mm and every observation is within 10 mm of the truth;
     frames without a shuttle give no observation."""
     distractor = DistractorConfig(centre_px=(330.0, 220.0), amplitude_px=(60.0, 30.0), period_s=0.4)
     config = default_camera_set(distractor=distractor, drop_probability=0.05)
@@ -148,7 +148,7 @@ def test_rig_frames_are_tracked_within_goal() -> None:
     errors_mm = 1e3 * np.array(errors)
     assert false == 0
     assert len(errors_mm) > 60, pipeline.counters
-    assert np.median(errors_mm) <= 5.0 and errors_mm.max() <= 20.0, (
+    assert np.median(errors_mm) <= 5.0 and errors_mm.max() <= 10.0, (
         np.median(errors_mm),
         errors_mm.max(),
     )

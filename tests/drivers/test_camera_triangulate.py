@@ -166,3 +166,21 @@ def test_config_out_of_range_is_rejected() -> None:
         TriangulationConfig(min_views=1)
     with pytest.raises(CameraConfigError, match="max_wait_ns"):
         FrameSynchronizer(["a"], tolerance_ns=10, max_wait_ns=10)
+
+
+def test_chi2_gate_rejects_what_the_pixel_sigma_cannot_explain() -> None:
+    """A 1 px inconsistency passes the 2 px gate but fails the χ² gate when pixels claim
+    σ = 0.1 px, and passes both when they claim σ = 0.5 px."""
+    a, b = CAMERAS[:2]
+    point = np.array([2.2, -0.4, 1.9])
+    shifted = opencv_pixels(b, point) + np.array([0.0, 1.0])  # across the epipolar line
+
+    def views(sigma: float) -> dict:
+        return {
+            "a": (a, [PixelObservation(*opencv_pixels(a, point), sigma)]),
+            "b": (b, [PixelObservation(*shifted, sigma)]),
+        }
+
+    config = TriangulationConfig(min_sigma_px=0.01)
+    assert triangulate_best(views(0.1), stamp_ns=0, config=config).reason == "gated"
+    assert triangulate_best(views(0.5), stamp_ns=0, config=config).reason == "ok"
