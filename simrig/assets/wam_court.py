@@ -9,9 +9,10 @@ The servo: one ``position`` actuator per joint with kp and kv, driven with the c
 q_d + (kd/kp) q̇_d, gives kp (q_d − q) + kd (q̇_d − q̇), clamped to the PD torque limit;
 ``gravcomp`` on every moving body with ``actuatorgravcomp`` adds exact gravity compensation
 to the actuator torque (libbarrett adds its gravity term after its PD limit, as here).
-The ``implicitfast`` integrator at 1 ms treats the servo damping implicitly; MuJoCo's
-contacts are disabled because nothing in the rig uses them: the shuttle is a kinematic
-(mocap) marker whose flight and contacts :mod:`birdie.simrig.shuttle` integrates.
+The integrator is the configuration's (semi-implicit Euler at 1 ms by default, see
+:class:`~birdie.simrig.config.RigConfig`); MuJoCo's contacts are disabled because nothing
+in the rig uses them: the shuttle is a kinematic (mocap) marker whose flight and contacts
+:mod:`birdie.simrig.shuttle` integrates.
 
 ``python -m birdie.simrig.assets.wam_court`` rewrites ``wam_court.xml`` (the default
 configuration) next to this file; the rig itself compiles :func:`build_mjcf` of its own
@@ -268,7 +269,7 @@ def build_mjcf(config: RigConfig, *, visuals: bool = True) -> str:
         [
             '<mujoco model="birdie_wam_court">',
             '  <compiler angle="radian" autolimits="true"/>',
-            f'  <option timestep="{config.timestep:.12g}" integrator="implicitfast" gravity="0 0 {-config.gravity:.12g}">',
+            f'  <option timestep="{config.timestep:.12g}" integrator="{config.integrator}" gravity="0 0 {-config.gravity:.12g}">',
             '    <flag contact="disable"/>',
             "  </option>",
             "  <default>",

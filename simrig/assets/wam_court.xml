@@ -1,6 +1,6 @@
 <mujoco model="birdie_wam_court">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81">
+  <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81">
     <flag contact="disable"/>
   </option>
   <default>

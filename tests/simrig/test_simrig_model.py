@@ -142,3 +142,31 @@ def test_racket_impulse_response_matches_finite_momentum_change():
         jacp @ scene.data.qvel - velocity, compliance @ impulse, rtol=1e-9, atol=1e-12
     )
     np.testing.assert_allclose(velocity, jacp @ qvel, atol=1e-12)
+
+
+def test_euler_arm_matches_rk4_during_a_fast_swing():
+    """A 0.6 s shoulder–elbow–wrist swing (bed speeds near 3 m/s) under the default
+    semi-implicit Euler stays within 4 mm of the same swing integrated by MuJoCo's RK4 at the
+    string bed (measured 2.5 mm), implicitfast within 2 mm (measured 1.3 mm)."""
+    home = np.array(RigConfig().arm.home_position)
+    shape = np.array([0.0, 0.25, 0.0, -0.35, 0.0, 0.5, 0.0])
+    omega = 2 * math.pi * 1.5
+
+    def bed_path(integrator: str) -> np.ndarray:
+        rig = Rig(RigConfig(integrator=integrator))
+        rig.reset(arm_position=home)
+        path = []
+        for k in range(300):
+            t = (k + 1) * rig.config.control_period
+            rig.step(
+                JointCommand(
+                    home + shape * math.sin(omega * t), shape * omega * math.cos(omega * t)
+                )
+            )
+            path.append(rig.racket_state().position)
+        return np.array(path)
+
+    reference = bed_path("RK4")
+    assert np.abs(np.diff(reference, axis=0)).max() / 0.002 > 2.0  # a real swing: > 2 m/s
+    for integrator, bound in (("Euler", 4e-3), ("implicitfast", 2e-3)):
+        assert np.linalg.norm(bed_path(integrator) - reference, axis=1).max() < bound
