@@ -305,32 +305,25 @@ def test_bad_render_input_is_rejected() -> None:
         )
 
 
-def test_views_command_writes_strip_showing_the_serves(tmp_path) -> None:
-    """`birdie simrig-views` writes a PNG with one row per camera whose trail panel holds marker-bright pixels."""
+def test_views_command_writes_strip_and_video_of_the_serves(tmp_path) -> None:
+    """`birdie simrig-views` writes a PNG with one row per camera whose trail panel holds
+    marker-bright pixels, and a readable MP4 of all cameras side by side."""
     from birdie.launch.cli import main
 
-    output = tmp_path / "views.png"
-    assert (
-        main(
-            [
-                "simrig-views",
-                "--output",
-                str(output),
-                "--serves",
-                "1",
-                "--snapshots",
-                "2",
-                "--cameras",
-                "3",
-            ]
-        )
-        == 0
-    )
+    output, video = tmp_path / "views.png", tmp_path / "views.mp4"
+    argv = ["simrig-views", "--output", str(output), "--video", str(video)]
+    assert main([*argv, "--serves", "1", "--snapshots", "2", "--cameras", "3"]) == 0
     strip = cv2.imread(str(output), cv2.IMREAD_GRAYSCALE)
     assert strip.shape == (3 * 240, 3 * 320)
     for row in range(3):
         trail = strip[row * 240 + 20 : (row + 1) * 240, :320]
         assert np.count_nonzero(trail >= 230) > 50
+    capture = cv2.VideoCapture(str(video))
+    try:
+        assert capture.get(cv2.CAP_PROP_FRAME_WIDTH) == 3 * 640
+        assert capture.get(cv2.CAP_PROP_FRAME_COUNT) > 100
+    finally:
+        capture.release()
 
 
 @pytest.mark.parametrize(("width", "height"), [(640, 480), (1280, 1024)])
@@ -391,3 +384,32 @@ def test_tracker_triangulates_rendered_marker_from_published_calibration() -> No
         )
         errors.append(np.linalg.norm(homogeneous[:3, 0] / homogeneous[3, 0] - position))
     assert max(errors) < 0.01, max(errors)
+
+
+def test_occluder_prefilter_skips_only_capsules_that_miss_the_marker_region() -> None:
+    """Frames with the capsule prefilter equal frames where every capsule is ray-traced."""
+    config = _camera_set(noise_sigma=0.0, exposure_s=0.003)
+    fast = renderers_for(config)
+    thorough = renderers_for(config)
+    for renderer in thorough:
+        renderer._cone_margin = 1e9
+    rng = np.random.default_rng(31)
+    touched = 0
+    for index in range(150):
+        position = rng.uniform(VOLUME_LOW, VOLUME_HIGH)
+        velocity = rng.normal(0.0, 20.0, 3)
+        for quick, full in zip(fast, thorough, strict=True):
+            camera = quick.camera
+            sight = position - camera.position_world
+            across = np.cross(sight, rng.normal(size=3))
+            across /= np.linalg.norm(across)
+            centre = camera.position_world + rng.uniform(0.3, 0.95) * sight
+            centre += rng.uniform(0.0, 0.25) * across
+            along = np.cross(sight / np.linalg.norm(sight), across)
+            capsule = (centre - 0.3 * along, centre + 0.3 * along, rng.uniform(0.01, 0.08))
+            a = quick.render(index, position, velocity, [capsule], np.random.default_rng(index))
+            b = full.render(index, position, velocity, [capsule], np.random.default_rng(index))
+            np.testing.assert_array_equal(a.image, b.image)
+            assert a.marker.visible_fraction == b.marker.visible_fraction
+            touched += b.marker.visible_fraction < 1.0
+    assert touched > 30
