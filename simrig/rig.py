@@ -123,7 +123,8 @@ class Rig:
             zip(arm.position_min, arm.position_max, arm.velocity_limit, ratio.tolist(), strict=True)
         )
         self._period = cfg.control_period
-        data = self.scene.data
+        self._model, self._data = self.scene.model, self.scene.data
+        data = self._data
         self._ctrl = data.ctrl
         self._q = data.qpos
         self._qd = data.qvel
@@ -193,11 +194,10 @@ class Rig:
         if flight is None:
             raise RigStateError("Rig.step called before Rig.reset")
         self._ctrl[:] = self._servo_setpoint(command)
-        scene = self.scene
-        mujoco.mj_step(scene.model, scene.data, self._substeps)
+        mujoco.mj_step(self._model, self._data, self._substeps)
         self._ticks += 1
         if flight.active:
-            flight.advance(scene)
+            flight.advance(self.scene)
         return Observation(
             self._ticks * self._period, self._q.copy(), self._qd.copy(), self._tau.copy()
         )

@@ -286,6 +286,8 @@ class ShuttleFlight:
         self._state = (*map(float, position), *map(float, velocity))
         self._time = float(time)
         self._shoulder = shoulder
+        self._x_hit = config.x_hit
+        self._net_x = config.net_x
         self._near_radius_sq = (reach + config.shuttle.radius + 0.4) ** 2
         self._bed_prev: tuple[float, ...] | None = None
         self.active = True
@@ -327,11 +329,11 @@ class ShuttleFlight:
             self._track_closest(s1, bed, t0 + h)
         elif self._bed_prev is not None:
             self._bed_prev = None
-        if self.crossing is None and pre_end[0] <= self._config.x_hit:
+        if self.crossing is None and pre_end[0] <= self._x_hit:
             self._check_hitting_plane(s0, pre_end, t0, pre_fraction * h)
         self._time = t0 + h
         self._state = s1
-        net_x = self._config.net_x
+        net_x = self._net_x
         if (start[0] - net_x) * (s1[0] - net_x) < 0.0:
             self._check_net(start, start_time)
         if self._state[2] <= 0.0:
