@@ -186,6 +186,9 @@ class SafetyFilter:
         self._otg = Ruckig(N_JOINTS, config.dt)
         self._approach_input = InputParameter(N_JOINTS)
         _set_limits(self._approach_input, config.limits)
+        # A streamed target one cycle ahead is reached exactly at the next cycle, not earlier
+        # (which would start its brake and drift from the reference).
+        self._approach_input.minimum_duration = config.dt
         self._stop_input = InputParameter(N_JOINTS)
         _set_limits(self._stop_input, config.limits)
         self._stop_input.control_interface = ControlInterface.Velocity

@@ -193,7 +193,7 @@ def _reference(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_streams_a_feasible_reference_closely() -> None:
     """A feasible reference with feed-forward acceleration, a new target every cycle, is
-    followed to within 1e-3 rad and nothing is rejected."""
+    followed to within 1e-6 rad and nothing is rejected."""
     filt = SafetyFilter(READY)
     errors = []
     for k in range(750):
@@ -201,7 +201,7 @@ def test_streams_a_feasible_reference_closely() -> None:
         step = filt.step(_now(k), _target(p, v, k=k, seq=k, acceleration=a))
         assert step.accepted, filt.last_rejection_message
         errors.append(np.abs(step.setpoint.position - p).max())
-    assert max(errors) < 1e-3
+    assert max(errors) < 1e-6
     assert step.calc_ns > 0
 
 
