@@ -25,6 +25,7 @@ renderer uses to hide the shuttle behind the arm and racket.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -58,19 +59,35 @@ def look_at_rotation(position: np.ndarray, target: np.ndarray, up: np.ndarray) -
     return np.column_stack([right, down, forward])
 
 
+def _field_radius(distortion: np.ndarray) -> float:
+    """Normalised radius (tan of the off-axis angle) up to which plumb_bob's radial term grows.
+
+    Capped at tan(85°); beyond the first zero of d r_d / d r the projection folds back.
+    """
+    k1, k2, _, _, k3 = distortion
+    r2 = np.linspace(0.0, math.tan(math.radians(85.0)), 4000) ** 2
+    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2**2 + 7.0 * k3 * r2**3
+    folds = np.nonzero(slope <= 0.0)[0]
+    return float(np.sqrt(r2[folds[0]]) if len(folds) else np.sqrt(r2[-1]))
+
+
 @dataclass(frozen=True)
 class Projection:
     """Image projection of world points.
 
     pixels: (n, 2) distorted pixel coordinates (u, v) [px], OpenCV convention (the centre
         of pixel (row i, column j) is (u, v) = (j, i));
-    depth: (n,) z in the camera frame [m]; points with depth <= NEAR_DEPTH are behind the
-        camera and their pixels are meaningless;
-    in_image: (n,) in front of the camera and inside [0, width - 1] x [0, height - 1].
+    depth: (n,) z in the camera frame [m];
+    valid: (n,) in front of the camera (depth > NEAR_DEPTH) and inside the lens's field
+        (where the radial distortion still grows with the angle off-axis); elsewhere the
+        pixels are meaningless (the polynomial folds back: a point 70° off-axis can land
+        near the image centre);
+    in_image: (n,) valid and inside [0, width - 1] x [0, height - 1].
     """
 
     pixels: np.ndarray
     depth: np.ndarray
+    valid: np.ndarray
     in_image: np.ndarray
 
 
@@ -98,6 +115,7 @@ class Camera:
         self.tvec = -self.R_cw @ self.position_world
         self.rvec = cv2.Rodrigues(self.R_cw)[0].ravel()
         self.period_ns = round(1e9 / config.rate_hz)
+        self.field_radius = _field_radius(self.D)
 
     def world_to_camera(self, points_world: np.ndarray) -> np.ndarray:
         """World points (n, 3) [m] in the camera's optical frame (n, 3) [m]."""
@@ -107,16 +125,14 @@ class Camera:
         """Project world points (n, 3) [m] with ``cv2.projectPoints`` and the published calibration."""
         points = np.asarray(points_world, dtype=float).reshape(-1, 3)
         pixels = cv2.projectPoints(points, self.rvec, self.tvec, self.K, self.D)[0].reshape(-1, 2)
-        depth = self.world_to_camera(points)[:, 2]
+        local = self.world_to_camera(points)
+        depth = local[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off_axis = np.hypot(local[:, 0], local[:, 1]) / depth
+        valid = (depth > NEAR_DEPTH) & (off_axis < self.field_radius)
         u, v = pixels[:, 0], pixels[:, 1]
-        in_image = (
-            (depth > NEAR_DEPTH)
-            & (u >= 0.0)
-            & (u <= self.width - 1)
-            & (v >= 0.0)
-            & (v <= self.height - 1)
-        )
-        return Projection(pixels=pixels, depth=depth, in_image=in_image)
+        in_image = valid & (u >= 0.0) & (u <= self.width - 1) & (v >= 0.0) & (v <= self.height - 1)
+        return Projection(pixels=pixels, depth=depth, valid=valid, in_image=in_image)
 
     def normalized_rays(self, pixels: np.ndarray) -> np.ndarray:
         """Undistorted viewing rays (n, 3) with z = 1 in the camera frame for pixels (n, 2) [px]."""

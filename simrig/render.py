@@ -30,7 +30,6 @@ from birdie.bus.frames import camera_frame
 from birdie.simrig.camera_background import cached_background
 from birdie.simrig.camera_config import CameraError, CameraSetConfig
 from birdie.simrig.cameras import (
-    NEAR_DEPTH,
     Camera,
     clip_segments_to_front,
     point_segment_distances,
@@ -266,7 +265,7 @@ class CameraRenderer:
         projected = camera.project(points)
         centre = projected.pixels[0]
         depth = float(projected.depth[0])
-        if np.any(projected.depth[:3] <= NEAR_DEPTH):
+        if not np.all(projected.valid[:3]):
             return MarkerTruth(
                 centre_px=centre, radius_px=0.0, depth_m=depth, in_image=False, visible_fraction=0.0
             )

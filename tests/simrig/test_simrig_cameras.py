@@ -95,6 +95,22 @@ def test_look_at_point_projects_to_principal_point_with_world_up_up() -> None:
     assert seen.pixels[1, 1] < seen.pixels[0, 1] - 10
 
 
+def test_points_beyond_the_lens_field_are_not_in_the_image() -> None:
+    """A point 70° off-axis, which plumb_bob folds back into the image, is reported invalid."""
+    camera = Camera(default_camera_set().cameras[0])
+    assert 1.5 < camera.field_radius < 2.75
+    local = np.array([[2.75, 0.0, 1.0], [0.3, -0.2, 1.0]])
+    world = local @ camera.rotation_world_camera.T + camera.position_world
+    seen = camera.project(world)
+    assert (
+        0 <= seen.pixels[0, 0] <= camera.width - 1 and 0 <= seen.pixels[0, 1] <= camera.height - 1
+    )
+    assert not seen.valid[0]
+    assert not seen.in_image[0]
+    assert seen.valid[1]
+    assert seen.in_image[1]
+
+
 def test_calibration_message_fields() -> None:
     """CameraCalibration is plumb_bob with D (5), K, R = I, P = [K|0], size, frame and stamp."""
     camera = Camera(default_camera_set(width=1280, height=1024).cameras[0])

@@ -263,10 +263,13 @@ def test_distractor_drawn_where_configured_and_moves() -> None:
 
 
 def test_marker_outside_or_behind_is_not_drawn() -> None:
-    """A shuttle behind the camera or outside its view leaves the background untouched."""
+    """A shuttle behind the camera, outside its view or past the lens's field (where the
+    distortion polynomial would fold it into the image) leaves the background untouched."""
     renderer = renderers_for(_camera_set(noise_sigma=0.0))[0]
-    behind = renderer.camera.position_world - np.array([3.0, 0.0, 0.0])
-    for position in (behind, np.array([3.0, 40.0, 1.0])):
+    camera = renderer.camera
+    behind = camera.position_world - np.array([3.0, 0.0, 0.0])
+    folded = camera.rotation_world_camera @ [2.75, 0.0, 1.0] + camera.position_world
+    for position in (behind, np.array([3.0, 40.0, 1.0]), folded):
         frame = renderer.render(0, position, np.zeros(3), [], np.random.default_rng(0))
         assert not frame.marker.in_image
         assert frame.marker.visible_fraction == 0.0
