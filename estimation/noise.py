@@ -1,8 +1,16 @@
 """Process noise of the flight model: white random acceleration and a random walk of k = 1/L.
 
-The drag law is a model: the shuttle's L is only known to ~10 %, it flips after a hit, and
-air moves. The EKF and the interception predictor share this noise model so the covariance
-the predictor extrapolates is the one the filter was tuned with.
+The drag law is a model: the shuttle's L is only known to ~10 % (hence k is estimated),
+it flips after a hit, and air moves. The EKF and the interception predictor share this
+noise model so the covariance the predictor extrapolates is the one the filter was tuned
+with.
+
+The defaults are tuned for the sim rig, whose shuttle follows the drag law exactly: any
+process noise there only throws information away, and the rig's steep lobs amplify an
+along-x error about |v_z / v_x| ≈ 4 times into height at the plane (at 300 ms before
+arrival, 2 mm observation noise: q_a = 1e-5 gives ≈ 5 mm p95, 1e-4 ≈ 8 mm, 5e-4 ≈ 12 mm).
+Real shuttles (lift, spin, wind, flipping) need q_a raised until the innovations'
+normalised squares average 3 again.
 """
 
 from __future__ import annotations
@@ -25,8 +33,8 @@ class ProcessNoise:
     drag_density: spectral density q_k of a random walk of k = 1/L [1/(m²·s)], in [0, 1].
     """
 
-    acceleration_density: float = 0.002
-    drag_density: float = 1e-6
+    acceleration_density: float = 1e-5
+    drag_density: float = 1e-7
 
     def __post_init__(self) -> None:
         if not (

@@ -65,13 +65,24 @@ class Serve:
         return self.solution.sol(t)[0:3]
 
 
-def random_serve(rng: np.random.Generator) -> Serve:
-    """A serve from 6–8 m out, 12–25 m/s, 0–25° up, crossing x_hit at 0.5–2.5 m height
-    no sooner than 0.5 s after launch."""
+def random_serve(rng: np.random.Generator, kind: str = "flat") -> Serve:
+    """A random serve that crosses x_hit at 0.5–2.5 m height no sooner than 0.5 s after launch.
+
+    kind "flat": from 6–8 m out, 12–25 m/s, 0–25° up (a drive, crossing fast and level);
+    kind "lob": from (6.5, ±0.3, 1.2) m at 18 m/s, 45–80° up, crossing on the way down near
+    terminal velocity (the rig's serve machine shoots these).
+    """
+    if kind not in ("flat", "lob"):
+        raise ValueError(f"kind must be 'flat' or 'lob', got {kind!r}")
     while True:
-        p0 = np.array([rng.uniform(6.0, 8.0), rng.uniform(-0.5, 0.5), rng.uniform(1.0, 2.0)])
-        speed = rng.uniform(12.0, 25.0)
-        elevation = np.radians(rng.uniform(0.0, 25.0))
+        if kind == "flat":
+            p0 = np.array([rng.uniform(6.0, 8.0), rng.uniform(-0.5, 0.5), rng.uniform(1.0, 2.0)])
+            speed = rng.uniform(12.0, 25.0)
+            elevation = np.radians(rng.uniform(0.0, 25.0))
+        else:
+            p0 = np.array([6.5, rng.uniform(-0.3, 0.3), 1.2])
+            speed = 18.0
+            elevation = np.radians(rng.uniform(45.0, 80.0))
         azimuth = np.radians(rng.uniform(-5.0, 5.0))
         v0 = speed * np.array(
             [
@@ -81,7 +92,7 @@ def random_serve(rng: np.random.Generator) -> Serve:
             ]
         )
 
-        def event(_t: float, y: np.ndarray) -> float:
+        def event(_t: float, y: np.ndarray, *_args: float) -> float:
             return y[0] - X_HIT
 
         event.terminal = True

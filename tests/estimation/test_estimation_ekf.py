@@ -138,7 +138,8 @@ def test_two_point_start_recovers_the_velocity():
     ekf = ShuttleEkf.from_observations(first, second, model=MODEL, config=EkfConfig())
     np.testing.assert_allclose(ekf.mean[3:6], serve.solution.sol(0.005)[3:6], atol=0.02)
     assert ekf.stamp_ns == 5_000_000
-    assert ekf.covariance[3, 3] == pytest.approx(2 * 0.002**2 / 0.005**2 + 0.002 * 0.005)
+    q = EkfConfig().process_noise.acceleration_density
+    assert ekf.covariance[3, 3] == pytest.approx(2 * 0.002**2 / 0.005**2 + q * 0.005)
 
 
 def test_predicting_backwards_and_bad_config_are_errors():

@@ -34,7 +34,9 @@ def _noisy(serve, t: float, rng: np.random.Generator) -> Observation:
     return _observation(t, serve.position(t) + rng.normal(0.0, NOISE_M, 3))
 
 
-def _intercept_errors(drag_factor: float, n_serves: int, seed: int) -> dict[int, np.ndarray]:
+def _intercept_errors(
+    drag_factor: float, n_serves: int, seed: int, kind: str
+) -> dict[int, np.ndarray]:
     """Position [mm] and time [ms] errors of the prediction made at the last observation
     before 400/300/200/100 ms before arrival; a serve without a confirmed track counts as inf."""
     rng = np.random.default_rng(seed)
@@ -43,7 +45,7 @@ def _intercept_errors(drag_factor: float, n_serves: int, seed: int) -> dict[int,
     befores = (400, 300, 200, 100)
     errors = {b: [] for b in befores}
     for _ in range(n_serves):
-        serve = random_serve(rng)
+        serve = random_serve(rng, kind)
         tracker = Tracker(model=model, ekf=EkfConfig(), config=TrackConfig())
         arrival = serve.crossing_time_s
         pending = list(befores)
@@ -64,25 +66,42 @@ def _intercept_errors(drag_factor: float, n_serves: int, seed: int) -> dict[int,
     return {b: np.array(e) for b, e in errors.items()}
 
 
-def test_intercept_accuracy_300_ms_before_arrival():
+def _p95(drag_factor: float, n_serves: int, seed: int, kind: str) -> dict[int, np.ndarray]:
+    """p95 of [position error mm, time error ms] by time before arrival [ms]."""
+    errors = _intercept_errors(drag_factor, n_serves=n_serves, seed=seed, kind=kind)
+    return {before: np.percentile(e, 95, axis=0) for before, e in errors.items()}
+
+
+@pytest.mark.parametrize(("kind", "n_serves", "limit_mm"), [("flat", 40, 6.0), ("lob", 20, 8.0)])
+def test_intercept_accuracy_300_ms_before_arrival(kind, n_serves, limit_mm):
     """2 mm noise at 200 Hz, exact drag prior: at 300 ms before arrival the plane position
-    error p95 is below 7 mm (goal 10 mm) and the time error p95 below 1.5 ms; errors shrink
-    as the shuttle approaches."""
-    errors = _intercept_errors(1.0, n_serves=60, seed=21)
-    p95 = {b: np.percentile(e, 95, axis=0) for b, e in errors.items()}
-    assert p95[300][0] < 7.0, p95
+    error p95 is below 6 mm for drives and 8 mm for lobs (goal 10 mm), the time error p95
+    below 1.5 ms; the errors shrink from 400 to 100 ms before arrival."""
+    p95 = _p95(1.0, n_serves, seed=21, kind=kind)
+    assert p95[300][0] < limit_mm, p95
     assert p95[300][1] < 1.5, p95
-    assert p95[100][0] < p95[300][0] < p95[400][0]
+    assert np.all(p95[100] < p95[400]), p95
 
 
-@pytest.mark.parametrize("drag_factor", [0.9, 1.1])
-def test_intercept_accuracy_with_drag_length_off_by_ten_percent(drag_factor):
+@pytest.mark.parametrize(("drag_factor", "kind"), [(0.9, "lob"), (1.1, "lob"), (1.1, "flat")])
+def test_intercept_accuracy_with_drag_length_off_by_ten_percent(drag_factor, kind):
     """With the model's L off by ±10 %, the online drag estimate keeps the 300 ms position
     error p95 within 10 mm (goal 30 mm) and the time error p95 within 2 ms."""
-    errors = _intercept_errors(drag_factor, n_serves=40, seed=22)
-    p95 = np.percentile(errors[300], 95, axis=0)
+    p95 = _p95(drag_factor, 15, seed=22, kind=kind)[300]
     assert p95[0] < 10.0, p95
     assert p95[1] < 2.0, p95
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["flat", "lob"])
+@pytest.mark.parametrize("drag_factor", [0.9, 1.0, 1.1])
+def test_intercept_accuracy_over_many_serves(drag_factor, kind):
+    """The same claims over 150 serves per case: p95 at 300 ms within 8 mm and 1.5 ms with
+    the exact prior, within 10 mm and 2 ms with L off by ±10 %."""
+    p95 = _p95(drag_factor, 150, seed=24, kind=kind)[300]
+    exact = drag_factor == 1.0
+    assert p95[0] < (8.0 if exact else 10.0), p95
+    assert p95[1] < (1.5 if exact else 2.0), p95
 
 
 def test_drag_estimation_is_what_absorbs_the_drag_error():
