@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -56,9 +57,9 @@ class RigStandIn:
         transforms = [r.camera.frame_transform_message(0) for r in self.renderers]
         self.tf.put(FrameTransforms(transforms=transforms))
 
-    def publish_frame(self, index: int) -> int:
-        """Render and publish frame ``index`` of every camera; returns its stamp [ns]."""
-        for r in self.renderers:
+    def publish_frame(self, index: int, cameras: tuple[str, ...] = ("0", "1")) -> int:
+        """Render and publish frame ``index`` of ``cameras``; returns its stamp [ns]."""
+        for r in (r for r in self.renderers if r.camera.camera_id in cameras):
             t = r.camera.mid_exposure_ns(index) * 1e-9 - 0.05
             start, velocity = np.array([6.5, 0.3, 2.2]), np.array([-9.0, -0.4, 2.0])
             position = start + velocity * t + 0.5 * GRAVITY * t * t
@@ -98,19 +99,28 @@ def wait_alive(session: zenoh.Session, name: str, timeout: float = 15.0) -> None
     raise AssertionError(f"node {name} never became alive")
 
 
-def status_with(
-    status: Subscriber[DriverStatus], needles: tuple[str, ...], timeout: float
+def status_where(
+    status: Subscriber[DriverStatus], accept: Callable[[list[str]], bool], timeout: float
 ) -> DriverStatus | None:
-    """The first status whose faults mention every needle, else the last one seen."""
+    """The first status whose faults ``accept``, else the last one seen."""
     deadline = time.monotonic() + timeout
     latest = None
     while time.monotonic() < deadline:
         received = status.recv(timeout=0.1)
         if received is not None:
             latest = received.message
-            if all(needle in " | ".join(latest.faults) for needle in needles):
+            if accept(list(latest.faults)):
                 return latest
     return latest
+
+
+def mentions(*needles: str) -> Callable[[list[str]], bool]:
+    return lambda faults: all(needle in " | ".join(faults) for needle in needles)
+
+
+def only_camera_1_silent(faults: list[str]) -> bool:
+    silent = [text for text in faults if "no frame" in text]
+    return bool(silent) and all(text.startswith("camera 1") for text in silent)
 
 
 def position_of(message: BallObservation) -> np.ndarray:
@@ -119,10 +129,11 @@ def position_of(message: BallObservation) -> np.ndarray:
 
 @pytest.mark.integration
 def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
-    """The node turns published rig frames into observations within 5 mm (p50) of the truth,
-    reports a wrong-size image and a wrong encoding as faults in its status while it keeps
-    tracking, accounts for every frame it received (processed, dropped or rejected), and
-    exits 0 on SIGINT."""
+    """The node says it waits for calibration until it has one, turns published rig frames
+    into observations within 5 mm (p50) of the truth, reports a wrong-size image, a wrong
+    encoding and a camera that stopped as faults in its status while it keeps tracking,
+    accounts for every frame it received (processed, dropped or rejected), and exits 0 on
+    SIGINT."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
         balls = Subscriber(session, keys.TRACKER_BALL, BallObservation, queue_size=1000)
@@ -131,9 +142,11 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
         )
         status = Subscriber(session, keys.TRACKER_STATUS, DriverStatus, queue_size=100)
         rig = RigStandIn(session, seed=3)
-        proc = start_tracker(endpoint, {"status_hz": 10.0, "queue_frames": 16})
+        params = {"status_hz": 10.0, "queue_frames": 16, "stale_after_s": 0.3}
+        proc = start_tracker(endpoint, params)
         try:
             wait_alive(session, "tracker")
+            waiting = status.recv(timeout=3.0).message
             for _ in range(3):
                 rig.publish_calibration()
                 time.sleep(0.1)
@@ -149,7 +162,7 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
                 frame_id="camera_1", width=2, height=2, encoding="rgb8", step=6, data=bytes(12)
             )
             rig.images["1"].put(wrong_encoding)
-            report = status_with(status, ("(240, 320)", "rgb8"), 3.0)
+            report = status_where(status, mentions("(240, 320)", "rgb8"), 3.0)
             resumed = rig.renderers[0].camera.mid_exposure_ns(70)
             for index in range(60, 110):
                 rig.publish_frame(index)
@@ -158,9 +171,15 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
             received = [m.message for m in balls.drain()]
             counted = detections.drain()
             final = status.drain()[-1].message
+            for index in range(110, 230):
+                rig.publish_frame(index, cameras=("0",))
+                time.sleep(0.005)
+            stopped = status_where(status, only_camera_1_silent, 2.0)
             stop(proc)
         finally:
             kill_group(proc)
+    assert waiting.state == DriverState.DRIVER_DISABLED
+    assert "waiting for calibration" in waiting.message
     assert report is not None and report.state == DriverState.DRIVER_FAULT
     text = " | ".join(report.faults)
     assert "(240, 320)" in text and "rgb8" in text, text
@@ -176,6 +195,7 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
     assert sum(counters[name] for name in accounted) == counters["queue_received"], counters
     assert counters["bad_frames"] == 1 and counters["bad_images"] == 1
     assert len(counted) >= 55, len(counted)
+    assert only_camera_1_silent(list(stopped.faults)), stopped.faults
 
 
 def run_lockstep(seed: int, ticks: int) -> tuple[list[BallObservation], list[int], dict]:
