@@ -414,11 +414,11 @@ class ShuttleFlight:
         net_x = config.net_x
         f = (s0[0] - net_x) / (s0[0] - s1[0])
         state = _lerp(s0, s1, f)
-        y, z = state[1], state[2]
+        y, z = float(state[1]), float(state[2])
         top = config.net_height(y)
         caught = abs(y) <= config.court_width / 2 and top - config.net_depth <= z <= top
         time = t0 + f * (self._time - t0)
-        self.net_crossings.append(NetCrossing(time, state[:3], state[3:], bool(z > top), caught))
+        self.net_crossings.append(NetCrossing(time, state[:3], state[3:], z > top, caught))
         if caught:
             back = math.copysign(config.shuttle.radius, s0[0] - net_x)
             self._state = (net_x + back, y, z, 0.0, 0.0, 0.0)

@@ -176,3 +176,39 @@ def test_net_catches_low_shuttle_and_floor_ends_flight():
     assert low.landing.position[0] == pytest.approx(config.net_x - config.shuttle.radius)
     assert high.net_crossings[0].over and not high.net_crossings[0].caught
     assert high.landing.position[0] > config.net_x
+
+
+@pytest.mark.parametrize("face", [1.0, -1.0])
+def test_fast_shuttles_never_tunnel_through_the_strings(face: float):
+    """Shuttles fired at the resting string bed at 10–60 m/s, on either face, are all hit once
+    and leave on the side they came from, along the normal at the speed of a collision with
+    restitution e against the racket's effective mass 1/(nᵀKn) at the contact point."""
+    rig = Rig()
+    rig.reset()
+    bed = rig.racket_state()
+    normal = face * bed.normal
+    for speed in (10.0, 30.0, 60.0):
+        start = bed.position + 0.5 * normal
+        serve = Serve(position=tuple(start), velocity=tuple(-speed * normal), aim=(0.0, 0.0))
+        rig.reset(serve)
+        hold = JointCommand.hold(rig.config.arm.home_position)
+        for _ in range(100):
+            rig.step(hold)
+        result = rig.serve_result()
+        assert len(result.hits) == 1
+        hit = result.hits[0]
+        np.testing.assert_allclose(hit.normal, normal, atol=1e-9)
+        away = float(hit.velocity_out @ normal)
+        incoming = float(-hit.velocity_in @ normal)
+        rig.reset(arm_position=rig.config.arm.home_position)
+        _, compliance = rig.scene.contact_response(
+            hit.position - rig.config.shuttle.radius * normal
+        )
+        mass_ratio = rig.config.shuttle.mass * float(normal @ compliance @ normal)
+        expected = incoming * ((1 + rig.config.shuttle.restitution) / (1 + mass_ratio) - 1)
+        assert away == pytest.approx(expected, rel=0.02)
+        assert away < rig.config.shuttle.restitution * incoming
+        rig.reset(serve)
+        for _ in range(100):
+            rig.step(hold)
+        assert float((rig.truth().shuttle_position - bed.position) @ normal) > 0.0
