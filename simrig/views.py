@@ -4,8 +4,9 @@ The serves are the rig's own (:class:`~birdie.simrig.rig.Rig`: serve machine, dr
 contacts), with the arm holding its home pose; its link and racket capsules are the
 occluders. The strip has one row per camera: a trail panel (the brightest value of every
 frame of every serve, so each serve's flight shows as a streak), then snapshots of the
-first serve at evenly spaced instants. The MP4 shows all cameras side by side, frame by
-frame, slowed down to ``--fps``.
+first serve at evenly spaced instants. The MP4 (mp4v, if OpenCV can encode it here) shows
+all cameras side by side, frame by frame, slowed down to ``--fps``. Frames are streamed:
+only the trails and the first serve's shrunk frames are kept.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections import deque
 from pathlib import Path
 
 import cv2
@@ -28,24 +30,53 @@ _PANEL_WIDTH = 320
 _MAX_FLIGHT_S = 3.0
 
 
+class Reel:
+    """What the views keep while filming, without holding every full frame.
+
+    Per camera: the running brightest-value trail of all frames, and the frames of the
+    first serve shrunk to panel width; every frame set (one per camera) goes to the
+    video writer as soon as all cameras have delivered it.
+    """
+
+    def __init__(self, cameras: int, video: cv2.VideoWriter | None) -> None:
+        self.trails: list[np.ndarray | None] = [None] * cameras
+        self.first_serve: list[list[np.ndarray]] = [[] for _ in range(cameras)]
+        self.video = video
+        self._pending: list[deque[np.ndarray]] = [deque() for _ in range(cameras)]
+
+    def add(self, serve: int, camera: int, image: np.ndarray) -> None:
+        """Take frame ``image`` (height, width) uint8 of camera index ``camera`` in serve ``serve``."""
+        trail = self.trails[camera]
+        self.trails[camera] = image.copy() if trail is None else np.maximum(trail, image)
+        if serve == 0:
+            self.first_serve[camera].append(_shrink(image))
+        if self.video is not None:
+            self._pending[camera].append(image)
+            while all(self._pending):
+                self.video.write(np.hstack([queue.popleft() for queue in self._pending]))
+
+
 def film_serves(
-    rig: Rig, renderers: tuple[CameraRenderer, ...], serves: int, rng: np.random.Generator
-) -> list[list[list[np.ndarray]]]:
-    """Images [serve][camera][frame] of ``serves`` serves (a dropped frame repeats the last image).
+    rig: Rig,
+    renderers: tuple[CameraRenderer, ...],
+    serves: int,
+    rng: np.random.Generator,
+    reel: Reel,
+) -> None:
+    """Film ``serves`` serves into ``reel`` (a dropped frame repeats the camera's last image).
 
     Each camera's frames follow its own clock (frame k at ``mid_exposure_ns(k)`` on the rig
     clock); the shuttle state of the tick just after a frame's mid-exposure instant is
     moved back to that instant along its velocity (at most one control tick).
     """
     next_index = [0] * len(renderers)
-    filmed = []
-    for _ in range(serves):
+    last: list[np.ndarray] = [r.background for r in renderers]
+    for serve in range(serves):
         observation = rig.reset()
         hold = JointCommand.hold(observation.position)
         for k, renderer in enumerate(renderers):
             period = renderer.camera.period_ns * 1e-9
             next_index[k] = max(next_index[k], math.ceil(rig.time / period))
-        images: list[list[np.ndarray]] = [[] for _ in renderers]
         end = rig.time + _MAX_FLIGHT_S
         while not rig.done and rig.time < end:
             rig.step(hold)
@@ -65,19 +96,17 @@ def film_serves(
                         next_index[k], position, truth.shuttle_velocity, occluders, rng
                     )
                     if frame.image is not None:
-                        images[k].append(frame.image)
-                    else:
-                        images[k].append(images[k][-1] if images[k] else renderer.background)
+                        last[k] = frame.image
+                    reel.add(serve, k, last[k])
                     next_index[k] += 1
-        filmed.append(images)
-    return filmed
 
 
-def _panel(image: np.ndarray, label: str) -> np.ndarray:
-    scale = _PANEL_WIDTH / image.shape[1]
-    small = cv2.resize(
-        image, (_PANEL_WIDTH, round(image.shape[0] * scale)), interpolation=cv2.INTER_AREA
-    )
+def _shrink(image: np.ndarray) -> np.ndarray:
+    height = round(image.shape[0] * _PANEL_WIDTH / image.shape[1])
+    return cv2.resize(image, (_PANEL_WIDTH, height), interpolation=cv2.INTER_AREA)
+
+
+def _panel(small: np.ndarray, label: str) -> np.ndarray:
     colour = cv2.cvtColor(small, cv2.COLOR_GRAY2BGR)
     cv2.putText(
         colour, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 220, 255), 1, cv2.LINE_AA
@@ -85,42 +114,16 @@ def _panel(image: np.ndarray, label: str) -> np.ndarray:
     return colour
 
 
-def write_strip(
-    path: Path, serves_images: list[list[list[np.ndarray]]], snapshots: int, rate_hz: float
-) -> None:
+def write_strip(path: Path, reel: Reel, serves: int, snapshots: int, rate_hz: float) -> None:
     """Write the PNG strip: per camera a trail panel and ``snapshots`` frames of the first serve."""
     rows = []
-    cameras = len(serves_images[0])
-    for camera_index in range(cameras):
-        all_frames = [image for serve in serves_images for image in serve[camera_index]]
-        trail = np.max(np.stack(all_frames), axis=0)
-        first = serves_images[0][camera_index]
+    for camera, (trail, first) in enumerate(zip(reel.trails, reel.first_serve, strict=True)):
         picks = np.linspace(0, len(first) - 1, snapshots).round().astype(int)
-        panels = [_panel(trail, f"camera {camera_index}: {len(serves_images)} serves")]
-        panels += [
-            _panel(first[i], f"camera {camera_index}  t = {i / rate_hz:.3f} s") for i in picks
-        ]
+        panels = [_panel(_shrink(trail), f"camera {camera}: {serves} serves")]
+        panels += [_panel(first[i], f"camera {camera}  t = {i / rate_hz:.3f} s") for i in picks]
         rows.append(np.hstack(panels))
     if not cv2.imwrite(str(path), np.vstack(rows)):
         raise CameraError(f"could not write PNG {str(path)!r}")
-
-
-def write_video(path: Path, serves_images: list[list[list[np.ndarray]]], fps: float) -> bool:
-    """Write an MP4 (mp4v) of all cameras side by side; False if OpenCV cannot encode it here."""
-    first = np.hstack([camera[0] for camera in serves_images[0]])
-    height, width = first.shape
-    writer = cv2.VideoWriter(
-        str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height), False
-    )
-    if not writer.isOpened():
-        return False
-    try:
-        for serve in serves_images:
-            for frames in zip(*serve, strict=False):
-                writer.write(np.hstack(frames))
-    finally:
-        writer.release()
-    return True
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -164,18 +167,27 @@ def run(args: argparse.Namespace) -> int:
         count=args.cameras, width=args.width, height=args.height, distractor=distractor
     )
     renderers = renderers_for(config)
-    rng = np.random.default_rng(args.seed)
-    rig = Rig(RigConfig(seed=args.seed))
-    serves_images = film_serves(rig, renderers, args.serves, rng)
-    output = Path(args.output)
-    write_strip(output, serves_images, args.snapshots, config.cameras[0].rate_hz)
-    print(f"wrote {output} ({len(renderers)} cameras, {args.serves} rig serves, arm at home)")
+    video = None
     if args.video:
-        if write_video(Path(args.video), serves_images, args.fps):
-            print(f"wrote {args.video}")
-        else:
+        size = (args.width * len(renderers), args.height)
+        video = cv2.VideoWriter(args.video, cv2.VideoWriter_fourcc(*"mp4v"), args.fps, size, False)
+        if not video.isOpened():
             print(
                 f"OpenCV cannot encode mp4v here; no video written to {args.video}", file=sys.stderr
             )
-            return 1
+            video = None
+    reel = Reel(len(renderers), video)
+    try:
+        rig = Rig(RigConfig(seed=args.seed))
+        film_serves(rig, renderers, args.serves, np.random.default_rng(args.seed), reel)
+    finally:
+        if video is not None:
+            video.release()
+    output = Path(args.output)
+    write_strip(output, reel, args.serves, args.snapshots, config.cameras[0].rate_hz)
+    print(f"wrote {output} ({len(renderers)} cameras, {args.serves} rig serves, arm at home)")
+    if video is not None:
+        print(f"wrote {args.video}")
+    elif args.video:
+        return 1
     return 0
