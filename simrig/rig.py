@@ -31,6 +31,7 @@ from birdie.simrig.shuttle import (
     Outcome,
     PlaneCrossing,
     ShuttleFlight,
+    flight_step,
 )
 
 
@@ -79,6 +80,14 @@ class ServeResult:
     net_crossings: tuple[NetCrossing, ...]
     landing: Landing | None
     closest: ClosestApproach | None
+
+
+class ShuttleState(NamedTuple):
+    """The shuttle at one instant: time [s], position [m] (3,), velocity [m/s] (3,)."""
+
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -278,6 +287,25 @@ class Rig:
             racket=self.scene.racket_state(),
             serve=result,
         )
+
+    def shuttle_state(self, at: float | None = None) -> ShuttleState:
+        """The shuttle now, or at ``at`` [s] up to one control period ahead of :attr:`time`
+        (free flight from the last tick, contacts not looked at: for a camera's
+        mid-exposure instant between ticks)."""
+        flight = self._flight
+        if flight is None:
+            raise RigStateError("no serve yet: call Rig.reset first")
+        state, now = flight.state, self.time
+        if at is not None:
+            ahead = at - now
+            if not 0.0 <= ahead <= self._period + 1e-12:
+                raise ValueError(f"`at` must be in [{now}, {now + self._period}] s, got {at}")
+            if flight.active and ahead > 0.0:
+                state = flight_step(
+                    state, ahead, self.config.gravity, 1.0 / self.config.shuttle.aero_length
+                )
+            now = at
+        return ShuttleState(now, np.array(state[:3]), np.array(state[3:]))
 
     def racket_state(self) -> RacketState:
         """The string bed's pose and velocity now."""

@@ -212,3 +212,22 @@ def test_fast_shuttles_never_tunnel_through_the_strings(face: float):
         for _ in range(100):
             rig.step(hold)
         assert float((rig.truth().shuttle_position - bed.position) @ normal) > 0.0
+
+
+def test_shuttle_state_between_ticks_interpolates_the_flight():
+    """The state extrapolated half a tick ahead lies within 1 µm of the midpoint of the true
+    flight (the mean of the two ticks, corrected by their velocities as cubic Hermite)."""
+    rig = Rig()
+    serve = Serve(position=(5.0, 0.0, 2.0), velocity=(-12.0, 1.0, 9.0), aim=(0.0, 0.0))
+    rig.reset(serve, arm_position=PARKED)
+    hold = JointCommand.hold(PARKED)
+    rig.step(hold)
+    before = rig.shuttle_state()
+    middle = rig.shuttle_state(at=before.time + 0.001)
+    rig.step(hold)
+    after = rig.shuttle_state()
+    h = after.time - before.time
+    hermite = (before.position + after.position) / 2 + h / 8 * (before.velocity - after.velocity)
+    np.testing.assert_allclose(middle.position, hermite, atol=1e-6)
+    with pytest.raises(ValueError, match="`at`"):
+        rig.shuttle_state(at=after.time + 0.01)
