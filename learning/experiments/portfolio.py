@@ -40,7 +40,8 @@ class Method:
 
     rollouts_per_theta: k returns per θ (1000 / k θ per iteration). separate: estimate the
     risk of R given θ from its k returns (``RiskConfig.separate_exploration``).
-    mirrored: antithetic θ pairs.
+    mirrored: antithetic θ pairs. common_scenarios: evaluate every θ of a batch on the same
+    k market scenarios (common random numbers; see ``PortfolioProblem.sample_returns``).
     """
 
     learner: str
@@ -48,13 +49,15 @@ class Method:
     rollouts_per_theta: int = 1
     separate: bool = False
     mirrored: bool = False
+    common_scenarios: bool = False
 
 
-#: The methods this experiment knows. "pg" is the paper's plain method; "npg-separated" is
-#: the best here (risk of R given θ from 10 rollouts each, so exploration noise is not
-#: charged as risk; KL-bounded natural steps).
+#: The methods this experiment knows. "pg" is the paper's plain method. "npg-separated"
+#: estimates the risk of R given θ from 10 rollouts each, so exploration noise is not
+#: charged as risk, and takes KL-bounded natural steps; "npg-separated-crn" also evaluates
+#: all θ of a batch on the same 10 market scenarios, the best here.
 METHODS: dict[str, Method] = {
-    "pg": Method(learner="pg", options={"learning_rate": 0.05}),
+    "pg": Method(learner="pg", options={"learning_rate": 0.01}),
     "npg": Method(learner="npg", options={"kl_bound": 0.05}, mirrored=True),
     "ppo": Method(learner="ppo", options={"learning_rate": 0.02, "epochs": 5}),
     "reps": Method(learner="reps", options={"kl_bound": 0.1, "min_variance": 1e-4}),
@@ -66,8 +69,17 @@ METHODS: dict[str, Method] = {
         separate=True,
         mirrored=True,
     ),
+    "npg-separated-crn": Method(
+        learner="npg",
+        options={"kl_bound": 0.05},
+        rollouts_per_theta=10,
+        separate=True,
+        mirrored=True,
+        common_scenarios=True,
+    ),
 }
-DEFAULT_METHODS = ("pg", "npg", "npg-separated")
+DEFAULT_METHODS = ("pg", "npg", "npg-separated", "npg-separated-crn")
+BEST_METHOD = "npg-separated-crn"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,9 +94,23 @@ class PortfolioProblem:
         """The paper's 30 assets."""
         return cls(means=np.linspace(4.0, 0.5, N_ASSETS), stds=np.linspace(2.0, 0.01, N_ASSETS))
 
-    def sample_returns(self, theta: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
-        """k sampled returns for each θ (n, N): R ~ N(μ_rᵀx, xᵀΣ_r x), x = softmax(θ); (n, k)."""
+    def sample_returns(
+        self, theta: np.ndarray, k: int, rng: np.random.Generator, *, common: bool = False
+    ) -> np.ndarray:
+        """k sampled returns for each θ (n, N), x = softmax(θ); returns (n, k).
+
+        Independent (default): R_ij ~ N(μ_rᵀx_i, x_iᵀΣ_r x_i), all draws independent.
+        common: draw k asset-return vectors r_j ~ N(μ_r, Σ_r) once and set R_ij = x_iᵀ r_j —
+        every portfolio of the batch is evaluated on the same k market scenarios, as a
+        back-test evaluates candidates on the same days (or the paper's WAM runs served the
+        same shuttle trajectory to every policy). Each R_ij has the same distribution as
+        before; only the correlation across θ changes, which removes the scenario noise
+        from comparisons between θ's.
+        """
         x = softmax(theta)
+        if common:
+            scenarios = self.means + self.stds * rng.standard_normal((k, self.means.size))
+            return x @ scenarios.T
         mean = x @ self.means
         std = np.sqrt((x * x) @ (self.stds**2))
         return mean[:, None] + std[:, None] * rng.standard_normal((theta.shape[0], k))
@@ -132,7 +158,7 @@ def run_trial(*, gamma: float, method: str, seed: int, iterations: int) -> dict:
     curve = []
     for _ in range(iterations):
         theta = learner.ask(n_theta, mirrored=spec.mirrored)
-        returns = problem.sample_returns(theta, k, rng)
+        returns = problem.sample_returns(theta, k, rng, common=spec.common_scenarios)
         learner.tell(theta, returns if k > 1 else returns[:, 0])
         curve.append(problem.risk(softmax(learner.distribution.mean), gamma))
     x = softmax(learner.distribution.mean)
@@ -243,4 +269,5 @@ def _describe(method: Method) -> dict:
         "rollouts_per_theta": method.rollouts_per_theta,
         "separate_exploration": method.separate,
         "mirrored": method.mirrored,
+        "common_scenarios": method.common_scenarios,
     }

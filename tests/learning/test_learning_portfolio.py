@@ -11,7 +11,7 @@ from birdie.learning.experiments import portfolio
 #: The issue's goals: relative gap to the optimum for each γ, and L1 distance for γ ≤ 1.
 GAP_GOALS = {0.1: 0.005, 1.0: 0.005, 5.0: 0.01, 10.0: 0.02}
 L1_GOAL = 0.2
-BEST = "npg-separated"
+BEST = portfolio.BEST_METHOD
 
 
 def qp_optimum(gamma):
@@ -42,14 +42,20 @@ def test_water_filling_optimum_equals_the_qp_solution(gamma):
     assert problem.risk(x, gamma) >= problem.risk(np.eye(30)[0], gamma)
 
 
-def test_sampled_returns_have_the_portfolio_mean_and_variance():
-    """R ~ N(μᵀx, xᵀΣx) for x = softmax(θ): 2·10⁵ draws match both moments."""
+@pytest.mark.parametrize("common", [False, True])
+def test_sampled_returns_have_the_portfolio_mean_and_variance(common):
+    """R ~ N(μᵀx, xᵀΣx) for x = softmax(θ), with independent or common scenarios: 2·10⁵ draws match both moments."""
     problem = portfolio.PortfolioProblem.paper()
-    theta = np.random.default_rng(0).normal(size=(1, 30))
-    x = portfolio.softmax(theta)[0]
-    r = problem.sample_returns(theta, 200_000, np.random.default_rng(1))[0]
-    assert r.mean() == pytest.approx(x @ problem.means, abs=4 * r.std() / np.sqrt(r.size))
-    assert r.var() == pytest.approx((x * x) @ problem.stds**2, rel=0.01)
+    theta = np.random.default_rng(0).normal(size=(2, 30))
+    x = portfolio.softmax(theta)
+    r = problem.sample_returns(theta, 200_000, np.random.default_rng(1), common=common)
+    for i in range(2):
+        assert r[i].mean() == pytest.approx(
+            x[i] @ problem.means, abs=4 * r[i].std() / np.sqrt(r.shape[1])
+        )
+        assert r[i].var() == pytest.approx((x[i] * x[i]) @ problem.stds**2, rel=0.01)
+    exact = (x[0] * x[1]) @ problem.stds**2 if common else 0.0
+    assert np.cov(r)[0, 1] == pytest.approx(exact, abs=0.01)
 
 
 def test_best_method_meets_the_goals_on_two_seeds():
