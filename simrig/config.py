@@ -122,10 +122,14 @@ class ShuttleConfig:
     restitution: normal coefficient of restitution against the strings, in [0, 1].
     friction: Coulomb coefficient of the tangential impulse at the strings, >= 0.
 
-    With a racket much heavier than the shuttle, a resting shuttle leaves a racket moving at
-    speed V with ≈ (1 + restitution) V: 0.35 gives ≈ 1.3 V after the racket's finite
-    effective mass, inside the 1.1–1.5× of the issue (shuttle launch speeds of strokes are
-    reported at roughly 1.1–1.5 times the racket-head speed).
+    A resting shuttle hit by a string bed moving at V along its normal leaves at
+    (1 + e) V / (1 + m / m_eff), m_eff the racket's effective mass at the contact point
+    (≈ 63 g at the bed centre for this WAM wrist and 85 g racket): 0.35 gives ≈ 1.25 V, and
+    an incoming shuttle leaves faster (1.43 V in the scripted-stroke test); the issue asks
+    for 1.1–1.5 V, what measured strokes report for shuttle versus racket-head speed.
+    Friction 0.3 lets the strings grip the feathers: a descending shuttle's sliding is
+    mostly stopped, so it leaves close to the bed normal. Both values were chosen to land in
+    that range; they are not fitted to a measurement of shuttle–string impacts.
     """
 
     mass: float = 0.005

@@ -19,3 +19,7 @@ class RigCommandError(SimRigError, ValueError):
 
 class RigStateError(SimRigError):
     """The rig was used out of order (e.g. stepped before the first reset)."""
+
+
+class UnreachablePoseError(SimRigError, ValueError):
+    """No joint configuration inside the range puts the string bed where it was asked."""

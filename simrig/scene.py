@@ -18,6 +18,7 @@ import numpy as np
 from birdie.bus import frames
 from birdie.simrig.assets.wam_court import DH_A, DH_D, LINK_CAPSULES, build_mjcf
 from birdie.simrig.config import N_JOINTS, RigConfig
+from birdie.simrig.errors import SimRigError, UnreachablePoseError
 
 
 class Capsule(NamedTuple):
@@ -51,7 +52,7 @@ class RacketState:
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     index = mujoco.mj_name2id(model, kind, name)
     if index < 0:
-        raise LookupError(f"the rig's MJCF has no {kind.name} named {name!r}")
+        raise SimRigError(f"the rig's MJCF has no {kind.name} named {name!r}")
     return index
 
 
@@ -75,7 +76,7 @@ class Scene:
         )
         self.home_key = _id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
         if model.nq != N_JOINTS or model.nv != N_JOINTS or model.nu != N_JOINTS:
-            raise LookupError(
+            raise SimRigError(
                 f"expected a {N_JOINTS}-joint arm, got nq={model.nq} nv={model.nv} nu={model.nu}"
             )
         capsules = [(body, spec) for body, specs in LINK_CAPSULES.items() for spec in specs]
@@ -103,7 +104,8 @@ class Scene:
         mujoco.mj_comVel(self.model, self.data)
 
     def refresh_positions(self) -> None:
-        """Recompute body and site poses only (what :meth:`bed_pose` needs)."""
+        """Recompute body and site poses only (enough for :meth:`occluders` and
+        :meth:`tool_plate_pose`)."""
         mujoco.mj_kinematics(self.model, self.data)
 
     def bed_pose(self) -> tuple[float, ...]:
@@ -183,7 +185,7 @@ def bed_inverse_kinematics(
 
     Damped least squares from ``initial`` (7,), kept inside the joint range, with the two
     redundant degrees of freedom pulled towards ``initial`` in the task's null space. Works
-    on a scratch copy of the scene's data; raises :class:`ValueError` if the residual
+    on a scratch copy of the scene's data; raises :class:`UnreachablePoseError` if the residual
     (position [m] and normal) stays above ``tolerance``.
     """
     model = scene.model
@@ -210,6 +212,6 @@ def bed_inverse_kinematics(
         null_space = np.eye(model.nv) - pseudo_inverse @ jacobian
         step = pseudo_inverse @ -error + null_space @ (0.2 * (rest - q))
         q = np.clip(q + step, model.jnt_range[:, 0], model.jnt_range[:, 1])
-    raise ValueError(
+    raise UnreachablePoseError(
         f"no joint configuration within the range reaches the pose (residual {residual:.2e})"
     )
