@@ -13,10 +13,11 @@ full-frame threshold + ``cv2.connectedComponentsWithStats``):
    instead (fastest, but any bright background texture becomes a candidate).
 2. Threshold at ``max(threshold, noise_sigmas · σ)`` (σ: pixel noise estimated while
    learning the background) and count foreground pixels; an empty mask ends the search.
-3. Blobs from ``cv2.findContours`` (external contours): on a sparse mask it costs about a
-   tenth of ``cv2.connectedComponentsWithStats`` on the same frame, so no downsampled
-   pre-search is needed; a search window around the predicted position, when given,
-   shrinks every step to the window.
+3. Blobs from ``cv2.findContours`` (external contours): on a sparse 640×480 mask it takes
+   ~35 µs here where ``cv2.connectedComponentsWithStats`` takes ~2 ms (single thread), and
+   a 4× downsampled pre-search would itself cost more (``cv2.resize`` INTER_AREA ~110 µs,
+   plus components on the small image ~120 µs) and lose markers of 1-2 px radius; a search
+   window around the predicted position, when given, shrinks every step to the window.
 4. Per blob, in its bounding box only: size gate on the pixel count, shape gate on a
    moment-based circularity A²/(2π(μ20 + μ02 + A/6)) (1 for a filled disc, robust for
    blobs of a few pixels where a contour perimeter is not) and on the axis ratio (motion
@@ -117,6 +118,8 @@ class Candidate:
     circularity: moment circularity (1 = disc). aspect: axis ratio >= 1.
     contrast: peak I − B [grey levels]. score: confidence in [0, 1].
     sigma_px: standard deviation of the centroid from pixel noise alone [px].
+    coverage_px: the blob's summed coverage, i.e. its visible area in pixels (motion blur
+        spreads it but keeps the sum; occlusion reduces it).
     """
 
     u: float
@@ -127,6 +130,7 @@ class Candidate:
     contrast: float
     score: float
     sigma_px: float
+    coverage_px: float
 
 
 class DetectionResult(NamedTuple):
@@ -387,4 +391,5 @@ class MarkerDetector:
             contrast=contrast,
             score=float(score),
             sigma_px=float(sigma),
+            coverage_px=float(total),
         )

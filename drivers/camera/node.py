@@ -21,7 +21,8 @@ Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, defa
 ``stale_after_s``, ``fault_hold_s``, and pipeline settings ``threshold``,
 ``background_frames``, ``gate_px``, ``gate_chi2``, ``min_sigma_px`` (pixel σ floor: 0.1 px
 by default, conservative for a lab; about 0.02-0.03 px makes the covariance consistent on
-the rig's rendered frames), ``search_window_px``, ``sync_tolerance_ms``.
+the rig's rendered frames), ``marker_radius_m`` (0.03; 0 turns the size check off),
+``search_window_px``, ``sync_tolerance_ms``.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ _PIPELINE_PARAMS = (
     "gate_px",
     "gate_chi2",
     "min_sigma_px",
+    "marker_radius_m",
     "search_window_px",
     "sync_tolerance_ms",
 )
@@ -126,7 +128,11 @@ class TrackerNodeConfig:
             **{k: params[k] for k in ("threshold", "background_frames") if k in params}
         )
         triangulation = TriangulationConfig(
-            **{k: params[k] for k in ("gate_px", "gate_chi2", "min_sigma_px") if k in params}
+            **{
+                k: params[k]
+                for k in ("gate_px", "gate_chi2", "min_sigma_px", "marker_radius_m")
+                if k in params
+            }
         )
         pipeline: dict[str, Any] = {"detector": detector, "triangulation": triangulation}
         if "search_window_px" in params:

@@ -93,6 +93,7 @@ class PipelineCounters:
     incomplete_groups: int = 0
     occluded_groups: int = 0
     gated_groups: int = 0
+    size_gated_groups: int = 0
     observations: int = 0
 
     def as_dict(self) -> dict[str, int]:
@@ -246,6 +247,8 @@ class TrackerPipeline:
             if best.observation is None:
                 if best.reason == "too_few_views":
                     counters.occluded_groups += 1
+                elif best.reason == "size":
+                    counters.size_gated_groups += 1
                 else:
                     counters.gated_groups += 1
                 continue

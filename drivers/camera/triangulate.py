@@ -45,6 +45,11 @@ class TriangulationConfig:
     refine_iterations: Gauss-Newton iterations, >= 0 (0: DLT only).
     min_sigma_px: floor on each pixel's σ (renderer, blur and calibration error) [px], > 0.
     min_depth_m: the point must be at least this far in front of every camera [m], > 0.
+    marker_radius_m: radius of the spherical marker [m]; each blob's visible area over the
+        disc the marker would show at the triangulated depth must lie in
+        [min_visible_fraction, max_size_ratio]: a partly hidden marker (its centroid is
+        pulled towards the visible part, consistently in all cameras, so the reprojection
+        gates cannot see it) and merged or oversized blobs give no point. 0: no size check.
     """
 
     gate_px: float = 2.0
@@ -55,6 +60,9 @@ class TriangulationConfig:
     refine_iterations: int = 5
     min_sigma_px: float = 0.1
     min_depth_m: float = 0.1
+    marker_radius_m: float = 0.03
+    min_visible_fraction: float = 0.8
+    max_size_ratio: float = 2.5
 
     def __post_init__(self) -> None:
         checks = [
@@ -66,6 +74,9 @@ class TriangulationConfig:
             ("refine_iterations", self.refine_iterations >= 0, ">= 0"),
             ("min_sigma_px", self.min_sigma_px > 0, "> 0"),
             ("min_depth_m", self.min_depth_m > 0, "> 0"),
+            ("marker_radius_m", self.marker_radius_m >= 0, ">= 0 (0: no size check)"),
+            ("min_visible_fraction", 0 <= self.min_visible_fraction <= 1, "in [0, 1]"),
+            ("max_size_ratio", self.max_size_ratio >= 1, ">= 1"),
         ]
         for name, ok, allowed in checks:
             if not ok:
@@ -75,11 +86,13 @@ class TriangulationConfig:
 
 
 class PixelObservation(NamedTuple):
-    """One marker position in one camera: distorted pixel (u, v) and its σ [px]."""
+    """One marker position in one camera: distorted pixel (u, v), its σ [px], and the
+    blob's visible area [px²] (0: unknown, no size check)."""
 
     u: float
     v: float
     sigma_px: float
+    coverage_px: float = 0.0
 
 
 class Triangulation(NamedTuple):
@@ -117,8 +130,9 @@ class Observation3D:
 class BestTriangulation(NamedTuple):
     """The outcome of :func:`triangulate_best`: an observation, or None and why.
 
-    reason: "ok", "too_few_views" (fewer than min_views cameras have a candidate) or
-    "gated" (no combination passed the reprojection and depth gates).
+    reason: "ok", "too_few_views" (fewer than min_views cameras have a candidate),
+    "gated" (no combination passed the reprojection and depth gates) or "size" (the
+    consistent ones had a blob of the wrong size: partly hidden or merged).
     """
 
     observation: Observation3D | None
@@ -228,6 +242,7 @@ def triangulate_best(
         for camera_id, (camera, candidates) in usable.items()
     }
     ids = sorted(usable)
+    missized = False
     for size in range(len(ids), config.min_views - 1, -1):
         ranked = []
         for subset in itertools.combinations(ids, size):
@@ -249,6 +264,9 @@ def triangulate_best(
             )
             if solution is None or not _passes(cameras, solution, config):
                 continue
+            if not _sized(cameras, pixels, solution.position, config):
+                missized = True
+                continue
             if best is None or solution.chi2 < best[0].chi2:
                 best = (solution, subset, choice)
         if best is not None:
@@ -262,12 +280,13 @@ def triangulate_best(
                 candidate_indices=choice,
             )
             return BestTriangulation(observation, "ok")
-    return BestTriangulation(None, "gated")
+    return BestTriangulation(None, "size" if missized else "gated")
 
 
 def _floored(candidate: object, config: TriangulationConfig) -> PixelObservation:
     sigma = float(np.hypot(getattr(candidate, "sigma_px", 0.0), config.min_sigma_px))
-    return PixelObservation(float(candidate.u), float(candidate.v), sigma)
+    coverage = float(getattr(candidate, "coverage_px", 0.0))
+    return PixelObservation(float(candidate.u), float(candidate.v), sigma, coverage)
 
 
 def _dlt_cost(
@@ -296,6 +315,36 @@ def _passes(
     if solution.chi2 > config.gate_chi2:
         return False
     return all(camera.depth(solution.position) >= config.min_depth_m for camera in cameras)
+
+
+def visible_fraction(
+    camera: CameraModel, position: np.ndarray, coverage_px: float, radius_m: float
+) -> float:
+    """A blob's visible area over the disc a sphere of ``radius_m`` at ``position`` would show.
+
+    ~1 for a whole marker (blur keeps the summed coverage), below for a partly hidden one,
+    well above for a merged blob or a larger distractor.
+    """
+    depth = camera.depth(position)
+    focal = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
+    radius_px = focal * radius_m / np.sqrt(max(depth * depth - radius_m * radius_m, 1e-12))
+    return coverage_px / (np.pi * radius_px * radius_px)
+
+
+def _sized(
+    cameras: Sequence[CameraModel],
+    pixels: Sequence[PixelObservation],
+    position: np.ndarray,
+    config: TriangulationConfig,
+) -> bool:
+    if config.marker_radius_m == 0:
+        return True
+    for camera, pixel in zip(cameras, pixels, strict=True):
+        if pixel.coverage_px > 0:
+            fraction = visible_fraction(camera, position, pixel.coverage_px, config.marker_radius_m)
+            if not config.min_visible_fraction <= fraction <= config.max_size_ratio:
+                return False
+    return True
 
 
 @dataclass

@@ -111,9 +111,10 @@ def serve(time_s: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_rig_frames_are_tracked_within_goal() -> None:
-    """On the rig's rendered frames (noise, blur, a moving distractor, 5 % drops) the 3D
-    observation error is p50 <= 5 mm and every observation is within 10 mm of the truth;
-    frames without a shuttle give no observation."""
+    """On the rig's rendered frames (noise, blur, a moving distractor, 5 % drops, a dark bar
+    the shuttle flies behind) the 3D observation error is p50 <= 5 mm and every observation
+    is within 5 mm of the truth: a partly hidden marker gives no point rather than a biased
+    one; frames without a shuttle give no observation."""
     distractor = DistractorConfig(centre_px=(330.0, 220.0), amplitude_px=(60.0, 30.0), period_s=0.4)
     config = default_camera_set(distractor=distractor, drop_probability=0.05)
     renderers = renderers_for(config)
@@ -125,6 +126,7 @@ def test_rig_frames_are_tracked_within_goal() -> None:
     ]
     pipeline = TrackerPipeline(cameras)
     rng = np.random.default_rng(7)
+    bar = (np.array([2.7, -1.5, 2.69]), np.array([2.7, 1.5, 2.69]), 0.08)
     truth: dict[int, np.ndarray | None] = {}
     errors, false = [], 0
     for index in range(140):
@@ -134,7 +136,7 @@ def test_rig_frames_are_tracked_within_goal() -> None:
             present = time_s >= 0.1 and position[0] > 0.5
             if not present:
                 position, velocity = np.array([50.0, 0.0, -30.0]), np.zeros(3)
-            rendered = renderer.render(index, position, velocity, [], rng)
+            rendered = renderer.render(index, position, velocity, [bar], rng)
             if rendered.dropped:
                 continue
             truth[rendered.stamp_ns] = position if present else None
@@ -148,8 +150,10 @@ def test_rig_frames_are_tracked_within_goal() -> None:
     errors_mm = 1e3 * np.array(errors)
     assert false == 0
     assert len(errors_mm) > 60, pipeline.counters
-    assert np.median(errors_mm) <= 5.0 and errors_mm.max() <= 10.0, (
+    assert np.median(errors_mm) <= 5.0 and errors_mm.max() <= 5.0, (
         np.median(errors_mm),
         errors_mm.max(),
     )
-    assert pipeline.counters.dropped_frames > 0 and pipeline.counters.window_searches > 0
+    counters = pipeline.counters
+    assert counters.dropped_frames > 0 and counters.window_searches > 0
+    assert counters.size_gated_groups > 0 and counters.occluded_groups > 0

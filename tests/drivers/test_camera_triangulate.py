@@ -15,6 +15,7 @@ from birdie.drivers.camera.triangulate import (
     dlt,
     triangulate,
     triangulate_best,
+    visible_fraction,
 )
 
 
@@ -184,3 +185,30 @@ def test_chi2_gate_rejects_what_the_pixel_sigma_cannot_explain() -> None:
     config = TriangulationConfig(min_sigma_px=0.01)
     assert triangulate_best(views(0.1), stamp_ns=0, config=config).reason == "gated"
     assert triangulate_best(views(0.5), stamp_ns=0, config=config).reason == "ok"
+
+
+def test_visible_fraction_of_a_whole_marker_is_one() -> None:
+    """The disc area of a 3 cm sphere at depth d is π (f R / √(d² − R²))², so a blob of that
+    area is fully visible."""
+    camera = CAMERAS[0]
+    point = np.array([3.0, 0.2, 1.4])
+    depth = camera.depth(point)
+    radius_px = 600.0 * 0.03 / np.sqrt(depth**2 - 0.03**2)
+    assert visible_fraction(camera, point, np.pi * radius_px**2, 0.03) == pytest.approx(1.0)
+
+
+def test_partly_hidden_marker_gives_no_point() -> None:
+    """A consistent pair is refused ("size") when one blob shows half the marker's area, and
+    accepted when the size check is off."""
+    a, b = CAMERAS[:2]
+    point = np.array([2.4, 0.1, 1.7])
+    full = [np.pi * (600.0 * 0.03 / c.depth(point)) ** 2 for c in (a, b)]
+    views = {
+        "a": (a, [PixelObservation(*opencv_pixels(a, point), 0.1, full[0])]),
+        "b": (b, [PixelObservation(*opencv_pixels(b, point), 0.1, 0.5 * full[1])]),
+    }
+    assert triangulate_best(views, stamp_ns=0).reason == "size"
+    unchecked = TriangulationConfig(marker_radius_m=0.0)
+    assert triangulate_best(views, stamp_ns=0, config=unchecked).reason == "ok"
+    views["b"] = (b, [PixelObservation(*opencv_pixels(b, point), 0.1, full[1])])
+    assert triangulate_best(views, stamp_ns=0).reason == "ok"
