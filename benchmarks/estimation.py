@@ -28,14 +28,16 @@ _PERIOD_S = 0.005
 _NOISE_M = 0.002
 
 
-def _truth(model: FlightModel, rng: np.random.Generator) -> list[np.ndarray]:
-    """States every 5 ms of one serve until it crosses the default plane."""
-    speed = rng.uniform(12.0, 25.0)
-    elevation = math.radians(rng.uniform(0.0, 20.0))
-    state = model.state(
-        np.array([rng.uniform(6.0, 8.0), rng.uniform(-0.5, 0.5), rng.uniform(1.0, 2.0)]),
-        speed * np.array([-math.cos(elevation), 0.0, math.sin(elevation)]),
-    )
+def _truth(model: FlightModel, rng: np.random.Generator, kind: str) -> list[np.ndarray]:
+    """States every 5 ms of one serve until it crosses the default plane: a "drive"
+    (12–25 m/s, 0–20° up, ~0.5 s) or a "lob" as the rig serves (18 m/s, 50–70° up, ~1.7 s)."""
+    if kind == "drive":
+        speed, elevation = rng.uniform(12.0, 25.0), math.radians(rng.uniform(0.0, 20.0))
+        start = np.array([rng.uniform(6.0, 8.0), rng.uniform(-0.5, 0.5), rng.uniform(1.0, 2.0)])
+    else:
+        speed, elevation = 18.0, math.radians(rng.uniform(50.0, 70.0))
+        start = np.array([6.5, 0.0, 1.2])
+    state = model.state(start, speed * np.array([-math.cos(elevation), 0.0, math.sin(elevation)]))
     states = []
     while state[0] > InterceptConfig().x_hit and state[2] > 0.0 and len(states) < 600:
         states.append(state)
@@ -73,33 +75,25 @@ def _percentiles(samples_ns: list[int]) -> dict[str, float]:
     }
 
 
-def run(*, quick: bool) -> dict:
-    """Time tracker updates and predictions over simulated serves; see the module doc."""
-    rng = np.random.default_rng(0)
+def _measure(kind: str, n_serves: int, naive_every: int, rng: np.random.Generator) -> dict:
     model = FlightModel()
     predictor = InterceptPredictor(model, InterceptConfig())
     reference = InterceptPredictor(
         model, InterceptConfig(step_fraction=0.01, max_step_s=1e-4, max_horizon_s=3.0)
     )
-    n_serves = 3 if quick else 20
-    naive_every = 8 if quick else 4
     update_ns: list[int] = []
     predict_ns: list[int] = []
     predict_300_ns: list[int] = []
     naive_ns: list[int] = []
-    predict_error_mm: list[float] = []
-    naive_error_mm: list[float] = []
-    predict_time_error_ms: list[float] = []
-    naive_time_error_ms: list[float] = []
+    errors: dict[str, list[float]] = {"mm": [], "ms": [], "naive_mm": [], "naive_ms": []}
     for _ in range(n_serves):
-        states = _truth(model, rng)
+        states = _truth(model, rng, kind)
         tracker = Tracker(model=model, ekf=EkfConfig(), config=TrackConfig())
         arrival = len(states) * _PERIOD_S
         for i, state in enumerate(states):
-            position = state[0:3] + rng.normal(0.0, _NOISE_M, 3)
             obs = Observation(
                 stamp_ns=round(i * _PERIOD_S * 1e9),
-                position=position,
+                position=state[0:3] + rng.normal(0.0, _NOISE_M, 3),
                 covariance=np.eye(3) * _NOISE_M**2,
             )
             confirmed = (est := tracker.current()) is not None and est.state is TrackState.CONFIRMED
@@ -122,14 +116,14 @@ def run(*, quick: bool) -> dict:
                 )
                 naive_ns.append(time.perf_counter_ns() - start)
                 truth = reference.predict(est.mean, est.covariance)
-                predict_error_mm.append(
+                errors["mm"].append(
                     1e3 * float(np.linalg.norm(prediction.position - truth.position))
                 )
-                naive_error_mm.append(1e3 * float(np.linalg.norm(x_naive[0:3] - truth.position)))
-                predict_time_error_ms.append(
-                    1e3 * abs(prediction.time_to_plane_s - truth.time_to_plane_s)
+                errors["naive_mm"].append(
+                    1e3 * float(np.linalg.norm(x_naive[0:3] - truth.position))
                 )
-                naive_time_error_ms.append(1e3 * abs(t_naive - truth.time_to_plane_s))
+                errors["ms"].append(1e3 * abs(prediction.time_to_plane_s - truth.time_to_plane_s))
+                errors["naive_ms"].append(1e3 * abs(t_naive - truth.time_to_plane_s))
     predict = _percentiles(predict_ns)
     naive = _percentiles(naive_ns)
     return {
@@ -138,9 +132,21 @@ def run(*, quick: bool) -> dict:
         "intercept_predict_300ms_before_arrival": _percentiles(predict_300_ns),
         "naive_euler_1ms_predict": naive,
         "speedup_p50": round(naive["p50_us"] / predict["p50_us"], 1),
-        "predict_position_error_vs_fine_rk4_mm_max": round(max(predict_error_mm), 4),
-        "naive_position_error_vs_fine_rk4_mm_max": round(max(naive_error_mm), 3),
-        "predict_time_error_vs_fine_rk4_ms_max": round(max(predict_time_error_ms), 5),
-        "naive_time_error_vs_fine_rk4_ms_max": round(max(naive_time_error_ms), 3),
+        "predict_error_vs_fine_rk4_max": {
+            "position_mm": round(max(errors["mm"]), 4),
+            "time_ms": round(max(errors["ms"]), 5),
+        },
+        "naive_error_vs_fine_rk4_max": {
+            "position_mm": round(max(errors["naive_mm"]), 3),
+            "time_ms": round(max(errors["naive_ms"]), 3),
+        },
         "serves": n_serves,
     }
+
+
+def run(*, quick: bool) -> dict:
+    """Time tracker updates and predictions over simulated drives and lobs (module doc)."""
+    rng = np.random.default_rng(0)
+    n_serves = 2 if quick else 12
+    naive_every = 10 if quick else 5
+    return {kind: _measure(kind, n_serves, naive_every, rng) for kind in ("drive", "lob")}

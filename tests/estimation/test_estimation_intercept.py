@@ -16,21 +16,23 @@ MODEL = FlightModel()
 NO_NOISE = ProcessNoise(acceleration_density=0.0, drag_density=0.0)
 
 
-def _states(n: int, seed: int) -> list[np.ndarray]:
-    """Flight states [p, v, k] of random serves, 50–900 ms before they reach the plane."""
+def _states(n: int, seed: int, kind: str = "flat") -> list[np.ndarray]:
+    """Flight states [p, v, k] of random serves, 50 ms to 2 s before they reach the plane."""
     rng = np.random.default_rng(seed)
     states = []
     for _ in range(n):
-        serve = random_serve(rng)
-        t = serve.crossing_time_s - rng.uniform(0.05, min(0.9, serve.crossing_time_s))
+        serve = random_serve(rng, kind)
+        t = serve.crossing_time_s - rng.uniform(0.05, min(2.0, serve.crossing_time_s))
         states.append(np.concatenate((serve.solution.sol(t), [1.0 / 4.96])))
     return states
 
 
-def test_prediction_matches_scipy_event_location():
-    """Crossing time within 0.01 ms, position and velocity within 0.1 mm (/s) of DOP853."""
+@pytest.mark.parametrize("kind", ["flat", "lob"])
+def test_prediction_matches_scipy_event_location(kind):
+    """Crossing time within 0.01 ms, position and velocity within 0.1 mm (/s) of DOP853,
+    for drives and lobs (through the apex) up to 2 s before the crossing."""
     predictor = InterceptPredictor(MODEL, InterceptConfig())
-    for state in _states(40, seed=11):
+    for state in _states(30, seed=11, kind=kind):
         prediction = predictor.predict(state, np.eye(7) * 1e-8)
         t_ref, y_ref = plane_crossing(state)
         assert prediction.valid, prediction.reason
