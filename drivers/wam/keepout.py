@@ -209,59 +209,57 @@ class KeepOut:
         )
 
 
-def _box_distance(outside_a: np.ndarray, outside_b: np.ndarray) -> np.ndarray:
-    """Signed distance to a 2-D region {a ≤ 0, b ≤ 0} given the signed excesses a and b."""
-    outer = np.hypot(np.maximum(outside_a, 0.0), np.maximum(outside_b, 0.0))
-    inner = np.minimum(np.maximum(outside_a, outside_b), 0.0)
-    return outer + inner
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from points p (..., k, 3) to segments a→b (..., 1, 3), (..., k)."""
-    ab = b - a
-    t = np.clip(
-        np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0.0, 1.0
-    )
-    return np.linalg.norm(p - a - t[..., None] * ab, axis=-1)
-
-
 class PlanGuard:
     """Keep-out check of a safety-filter plan: a chain of Ruckig trajectories (the approach to
     a target and the brake after it) whose per-joint extrema are known.
 
-    Fast path: the last full check left a *certificate*, a configuration q_c with clearance
-    r, so every q with ``Σ_j L_j |q_j − q_c,j| ≤ r`` is clear; a plan whose joint box (the
-    per-joint extrema of all its segments, which contain the whole path) fits in that ball
-    passes without forward kinematics. That is the common case at low speed and while holding.
+    Fast path: the last full check left *certificates*, configurations q_k with clearance
+    r_k, so every q with ``Σ_j L_j |q_j − q_k,j| ≤ r_k`` is clear; a plan whose joint box (the
+    per-joint extrema of all its segments, which contain the whole path) fits in one of those
+    balls passes without forward kinematics. The certificates sit at the box centre and at
+    ``certificates − 1`` points extrapolated along the plan's end state over ``horizon``
+    seconds, so a smoothly streamed reference keeps hitting them for many cycles.
 
     Full check: each segment of duration T is sampled at the midpoints of ``ceil(T /
     check_interval)`` equal intervals; a sample at time t_i with joint velocity v_i covers its
     interval (half-width τ) when its clearance is at least ``Σ_j L_j (|v_ij| τ + a_j τ² / 2)``
     (a_j: acceleration bound) — a bound on how far any point of the robot can move in τ.
-    The joint box's centre is evaluated in the same batch and becomes the next certificate.
 
     keepout: the zones.
     acceleration_bound: joint acceleration bound [rad/s²], (7,).
     check_interval: longest sampling interval along a segment [s], > 0.
+    certificates: number of certificate balls kept, >= 1.
+    horizon: how far ahead the last certificate is extrapolated [s], >= 0.
     """
 
     def __init__(
-        self, keepout: KeepOut, *, acceleration_bound: np.ndarray, check_interval: float
+        self,
+        keepout: KeepOut,
+        *,
+        acceleration_bound: np.ndarray,
+        check_interval: float,
+        certificates: int = 8,
+        horizon: float = 0.2,
     ) -> None:
         if not (math.isfinite(check_interval) and check_interval > 0.0):
             raise KeepOutError(f"`check_interval` must be > 0 [s], got {check_interval}")
+        if certificates < 1:
+            raise KeepOutError(f"`certificates` must be >= 1, got {certificates}")
+        if not (math.isfinite(horizon) and horizon >= 0.0):
+            raise KeepOutError(f"`horizon` must be >= 0 [s], got {horizon}")
         self.keepout = keepout
         self._lever = keepout.lever
         self._lever_acc = float(self._lever @ np.asarray(acceleration_bound, dtype=float))
         self._check_interval = check_interval
-        self._centre = np.zeros(kin.N_JOINTS)
-        self._radius = -1.0
+        self._ahead = np.linspace(0.0, horizon, certificates)[:, None]
+        self._centres = np.zeros((certificates, kin.N_JOINTS))
+        self._radii = np.full(certificates, -1.0)
         self.full_checks = 0
         self.certificate_hits = 0
 
     def forget(self) -> None:
-        """Drop the certificate: the next plan gets a full check."""
-        self._radius = -1.0
+        """Drop the certificates: the next plan gets a full check."""
+        self._radii[:] = -1.0
 
     def check(self, segments: tuple, low: np.ndarray, high: np.ndarray) -> Violation | None:
         """None when the plan stays out of every zone, else the first violation found.
@@ -269,39 +267,41 @@ class PlanGuard:
         segments: ``ruckig.Trajectory`` objects executed one after the other.
         low, high: per-joint minimum and maximum over all segments [rad], (7,).
         """
-        if self._radius > 0.0:
-            reach = float(
-                self._lever @ np.maximum(np.abs(low - self._centre), np.abs(high - self._centre))
-            )
-            if reach <= self._radius:
-                self.certificate_hits += 1
-                return None
+        reach = np.maximum(np.abs(low - self._centres), np.abs(high - self._centres)) @ self._lever
+        if (reach <= self._radii).any():
+            self.certificate_hits += 1
+            return None
         return self._full_check(segments, low, high)
 
     def _full_check(self, segments: tuple, low: np.ndarray, high: np.ndarray) -> Violation | None:
         self.full_checks += 1
         counts = [max(1, math.ceil(seg.duration / self._check_interval)) for seg in segments]
         n = sum(counts)
-        q = np.empty((n + 1, kin.N_JOINTS))
+        k = len(self._ahead)
+        q = np.empty((n + k, kin.N_JOINTS))
         speed = np.empty(n)
         half = np.empty(n)
         i = 0
         for seg, count in zip(segments, counts, strict=True):
             tau = 0.5 * seg.duration / count
-            for k in range(count):
-                position, velocity, _ = seg.at_time((2 * k + 1) * tau)
+            for m in range(count):
+                position, velocity, _ = seg.at_time((2 * m + 1) * tau)
                 q[i] = position
                 speed[i] = self._lever @ np.abs(velocity)
                 half[i] = tau
                 i += 1
-        centre = 0.5 * (low + high)
-        q[n] = centre
+        _, end_velocity, end_acceleration = segments[-1].at_time(segments[-1].duration)
+        q[n:] = (
+            0.5 * (low + high)
+            + self._ahead * np.array(end_velocity)
+            + 0.5 * self._ahead**2 * np.array(end_acceleration)
+        )
         zones = self.keepout.zone_clearances(self.keepout.points(q))
         clear = np.minimum(zones[:3].min(axis=(0, 2)), 0.5 * zones[3:].min(axis=(0, 2)))
         margin = clear[:n] - (speed * half + 0.5 * self._lever_acc * half * half)
         worst = int(np.argmin(margin))
         if margin[worst] < 0.0:
-            self._radius = -1.0
+            self.forget()
             zone, link = np.unravel_index(np.argmin(zones[:, worst, :]), zones[:, worst, :].shape)
             return Violation(
                 zone=ZONES[zone],
@@ -309,8 +309,8 @@ class PlanGuard:
                 sample=worst,
                 clearance=float(margin[worst]),
             )
-        self._centre = centre
-        self._radius = float(clear[n])
+        self._centres = q[n:]
+        self._radii = clear[n:]
         return None
 
 

@@ -156,8 +156,8 @@ def _set_limits(inp: InputParameter, limits: JointLimits) -> None:
     inp.max_jerk = list(limits.jerk)
 
 
-def _extrema(trajectory: Trajectory, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-joint minimum and maximum position of a trajectory ending at ``end``, each (7,).
+def _extrema(trajectory: Trajectory, end: list[float]) -> tuple[list[float], list[float]]:
+    """Per-joint minimum and maximum position of a trajectory ending at ``end``, 7 each.
 
     Ruckig 0.19 reports 0 as the minimum of a zero-duration trajectory, so that case is the
     end point itself.
@@ -165,7 +165,7 @@ def _extrema(trajectory: Trajectory, end: np.ndarray) -> tuple[np.ndarray, np.nd
     if trajectory.duration <= 0.0:
         return end, end
     bounds = trajectory.position_extrema
-    return np.array([b.min for b in bounds]), np.array([b.max for b in bounds])
+    return [b.min for b in bounds], [b.max for b in bounds]
 
 
 class SafetyFilter:
@@ -179,6 +179,7 @@ class SafetyFilter:
     def __init__(self, initial_position: np.ndarray, config: SafetyConfig = SafetyConfig()) -> None:
         self.config = config
         self._limits = config.limits.arrays()
+        self._half_inverse_jerk = [0.5 / j for j in config.limits.jerk]
         self._dt = config.dt
         self._max_age_ns = round(config.max_age * 1e9)
         self._future_ns = round(config.future_tolerance * 1e9)
@@ -293,8 +294,9 @@ class SafetyFilter:
         accepted = command is not None and rejection is None
         return FilterStep(setpoint, self._mode, accepted, rejection, self.last_calc_ns)
 
-    def _accept(self, command: JointTarget, now_ns: int) -> None:
-        lim = self._limits
+    def _validated(self, command: JointTarget, now_ns: int) -> tuple[list, list, list]:
+        """The command's target as three lists of 7 floats, or CommandRejected. Plain Python
+        on 7 numbers: cheaper here than a dozen small numpy calls."""
         try:
             position = np.asarray(command.position, dtype=float)
             velocity = np.asarray(command.velocity, dtype=float)
@@ -317,11 +319,8 @@ class SafetyFilter:
                 f"position {position.shape}, velocity {velocity.shape} and acceleration "
                 f"{acceleration.shape} must all be (7,)",
             )
-        if not (
-            np.isfinite(position).all()
-            and np.isfinite(velocity).all()
-            and np.isfinite(acceleration).all()
-        ):
+        p, v, a = position.tolist(), velocity.tolist(), acceleration.tolist()
+        if not all(math.isfinite(x) for x in (*p, *v, *a)):
             raise CommandRejected(
                 "non_finite", "position, velocity and acceleration must be finite"
             )
@@ -341,58 +340,63 @@ class SafetyFilter:
         self._last_seq = command.seq
         if self._estop_latched:
             raise CommandRejected("estop", "the e-stop is latched; reset it first")
-        outside = (position < lim.position_min) | (position > lim.position_max)
-        if outside.any():
-            raise CommandRejected(
-                "out_of_range",
-                f"target position of joints {np.nonzero(outside)[0].tolist()} outside the joint range",
+        lim = self.config.limits
+        for j in range(N_JOINTS):
+            if not lim.position_min[j] <= p[j] <= lim.position_max[j]:
+                raise CommandRejected(
+                    "out_of_range",
+                    f"joint {j} target position {p[j]:.4f} outside [{lim.position_min[j]:.4f}, "
+                    f"{lim.position_max[j]:.4f}] rad",
+                )
+            # Releasing an acceleration that pushes the speed up adds a²/(2 j) before braking.
+            peak = abs(v[j]) + (
+                a[j] * a[j] * self._half_inverse_jerk[j] if v[j] * a[j] >= 0.0 else 0.0
             )
-        # Releasing an acceleration that pushes the speed up adds a²/(2 j) before the brake bites.
-        pushing = velocity * acceleration >= 0.0
-        peak = np.abs(velocity) + np.where(pushing, acceleration**2 / (2.0 * lim.jerk), 0.0)
-        too_fast = (peak > lim.velocity) | (np.abs(acceleration) > lim.acceleration)
-        if too_fast.any():
-            raise CommandRejected(
-                "out_of_range",
-                f"target |velocity| (plus a²/2j when accelerating) or |acceleration| of joints "
-                f"{np.nonzero(too_fast)[0].tolist()} above the limit",
-            )
+            if peak > lim.velocity[j] or abs(a[j]) > lim.acceleration[j]:
+                raise CommandRejected(
+                    "out_of_range",
+                    f"joint {j} target velocity {v[j]:.3f} rad/s (peak {peak:.3f} with its acceleration "
+                    f"{a[j]:.3f}) or acceleration above the limits {lim.velocity[j]} rad/s, "
+                    f"{lim.acceleration[j]} rad/s²",
+                )
+        return p, v, a
 
+    def _accept(self, command: JointTarget, now_ns: int) -> None:
+        p, v, a = self._validated(command, now_ns)
         inp = self._approach_input
         inp.current_position, inp.current_velocity, inp.current_acceleration = (
             self._p,
             self._v,
             self._a,
         )
-        inp.target_position = position.tolist()
-        inp.target_velocity = velocity.tolist()
-        inp.target_acceleration = acceleration.tolist()
+        inp.target_position, inp.target_velocity, inp.target_acceleration = p, v, a
         brake = self._stop_input
-        brake.current_position, brake.current_velocity, brake.current_acceleration = (
-            inp.target_position,
-            inp.target_velocity,
-            inp.target_acceleration,
-        )
+        brake.current_position, brake.current_velocity, brake.current_acceleration = p, v, a
         try:
             self._otg.calculate(inp, self._candidate)
             self._otg.calculate(brake, self._candidate_brake)
         except RuckigError as err:
             raise CommandRejected("infeasible", f"Ruckig: {str(err).strip()}") from err
-        low, high = _extrema(self._candidate, position)
-        brake_low, brake_high = _extrema(self._candidate_brake, position)
-        if (np.minimum(low, brake_low) < lim.position_min).any() or (
-            np.maximum(high, brake_high) > lim.position_max
-        ).any():
-            raise CommandRejected(
-                "overshoot", "the trajectory to the target or its brake leaves the joint range"
-            )
+        low, high = _extrema(self._candidate, p)
+        brake_low, brake_high = _extrema(self._candidate_brake, p)
+        lim = self.config.limits
+        for j in range(N_JOINTS):
+            if (
+                min(low[j], brake_low[j]) < lim.position_min[j]
+                or max(high[j], brake_high[j]) > lim.position_max[j]
+            ):
+                raise CommandRejected(
+                    "overshoot",
+                    f"joint {j} would leave its range on the way to the target or braking after it",
+                )
         if self._guard is not None:
             if self.config.check_brake:
                 segments = (self._candidate, self._candidate_brake)
-                low, high = np.minimum(low, brake_low), np.maximum(high, brake_high)
+                low = [min(x, y) for x, y in zip(low, brake_low, strict=True)]
+                high = [max(x, y) for x, y in zip(high, brake_high, strict=True)]
             else:
                 segments = (self._candidate,)
-            violation = self._guard.check(segments, low, high)
+            violation = self._guard.check(segments, np.array(low), np.array(high))
             if violation is not None:
                 raise CommandRejected(
                     "keep_out",
