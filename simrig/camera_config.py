@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from birdie.bus.frames import DEFAULT_X_HIT, NET_X
-from birdie.simrig.cameras import Camera
+from birdie.simrig.cameras import Camera, field_radius
 from birdie.simrig.errors import SimRigConfigError, SimRigError
 
 _CAMERA_ID = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
@@ -185,12 +185,12 @@ class CameraConfig:
                 np.hypot((corners[:, 0] - self.cx) / self.fx, (corners[:, 1] - self.cy) / self.fy)
             )
         )
-        r = np.linspace(0.0, 4.0 * radius_image + 1e-9, 2000)
-        r2 = r * r
-        distorted = r * (1 + k1 * r2 + k2 * r2**2 + k3 * r2**3)
-        slope = 1 + 3 * k1 * r2 + 5 * k2 * r2**2 + 7 * k3 * r2**3
-        reach = np.nonzero(distorted >= 1.05 * radius_image)[0]
-        if len(reach) == 0 or np.any(slope[: reach[0] + 1] <= 0.0):
+        field = field_radius(np.array(self.distortion))
+        r2 = field * field
+        if (
+            math.isfinite(field)
+            and field * (1 + k1 * r2 + k2 * r2**2 + k3 * r2**3) < 1.05 * radius_image
+        ):
             raise CameraConfigError(
                 f"`distortion` {self.distortion} folds back before the image corner "
                 f"(normalised radius {radius_image:.3f}); use milder k1, k2, k3"

@@ -59,16 +59,22 @@ def look_at_rotation(position: np.ndarray, target: np.ndarray, up: np.ndarray) -
     return np.column_stack([right, down, forward])
 
 
-def _field_radius(distortion: np.ndarray) -> float:
+def radial_distortion_slope(distortion: np.ndarray, r2: np.ndarray) -> np.ndarray:
+    """d r_d / d r of plumb_bob's radial term at squared normalised radii r2."""
+    k1, k2, _, _, k3 = distortion
+    return 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2**2 + 7.0 * k3 * r2**3
+
+
+def field_radius(distortion: np.ndarray) -> float:
     """Normalised radius (tan of the off-axis angle) up to which plumb_bob's radial term grows.
 
-    Capped at tan(85°); beyond the first zero of d r_d / d r the projection folds back.
+    The first positive root of d r_d / d r (a cubic in r²); beyond it the projection folds
+    back. ``inf`` when the radial term grows for ever.
     """
     k1, k2, _, _, k3 = distortion
-    r2 = np.linspace(0.0, math.tan(math.radians(85.0)), 4000) ** 2
-    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2**2 + 7.0 * k3 * r2**3
-    folds = np.nonzero(slope <= 0.0)[0]
-    return float(np.sqrt(r2[folds[0]]) if len(folds) else np.sqrt(r2[-1]))
+    roots = np.roots(np.trim_zeros([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0], "f"))
+    positive = [r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0.0]
+    return math.sqrt(min(positive)) if positive else math.inf
 
 
 @dataclass(frozen=True)
@@ -115,7 +121,19 @@ class Camera:
         self.tvec = -self.R_cw @ self.position_world
         self.rvec = cv2.Rodrigues(self.R_cw)[0].ravel()
         self.period_ns = round(1e9 / config.rate_hz)
-        self.field_radius = _field_radius(self.D)
+        self.field_radius = field_radius(self.D)
+        corners = [
+            [0, 0],
+            [self.width - 1, 0],
+            [0, self.height - 1],
+            [self.width - 1, self.height - 1],
+        ]
+        reach = float(
+            np.max(np.linalg.norm(self.normalized_rays(np.array(corners, float))[:, :2], axis=1))
+        )
+        slope = radial_distortion_slope(self.D, np.linspace(0.0, reach, 200) ** 2)
+        #: Largest factor by which undistortion lengthens a small radial step inside the image.
+        self.undistortion_stretch = float(max(1.0, 1.0 / np.min(slope)))
 
     def world_to_camera(self, points_world: np.ndarray) -> np.ndarray:
         """World points (n, 3) [m] in the camera's optical frame (n, 3) [m]."""

@@ -131,24 +131,6 @@ def _roi(
     return u0, u1, v0, v1
 
 
-def _undistortion_stretch(camera: Camera) -> float:
-    """Largest factor by which undistortion lengthens a small radial step inside the image."""
-    corners = np.array(
-        [
-            [0, 0],
-            [camera.width - 1, 0],
-            [0, camera.height - 1],
-            [camera.width - 1, camera.height - 1],
-        ],
-        float,
-    )
-    reach = float(np.max(np.linalg.norm(camera.normalized_rays(corners)[:, :2], axis=1)))
-    k1, k2, _, _, k3 = camera.D
-    r2 = np.linspace(0.0, reach, 200) ** 2
-    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2**2 + 7.0 * k3 * r2**3
-    return float(max(1.0, 1.0 / np.min(slope)))
-
-
 class CameraRenderer:
     """Renders one camera's frames.
 
@@ -181,7 +163,7 @@ class CameraRenderer:
             else None
         )
         self._focal = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
-        self._cone_margin = 1.1 * math.sqrt(2.0) * _undistortion_stretch(camera)
+        self._cone_margin = 1.1 * math.sqrt(2.0) * camera.undistortion_stretch
 
     def render(
         self,
