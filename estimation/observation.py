@@ -36,8 +36,9 @@ class Observation:
             raise StateError(
                 f"Observation.covariance must be a finite (3, 3) matrix, got shape {cov.shape}"
             )
-        if not np.allclose(cov, cov.T, rtol=1e-9, atol=1e-15):
+        if np.abs(cov - cov.T).max() > 1e-6 * np.abs(cov).max():
             raise StateError("Observation.covariance must be symmetric")
+        cov = 0.5 * (cov + cov.T)
         try:
             np.linalg.cholesky(cov)
         except np.linalg.LinAlgError as error:

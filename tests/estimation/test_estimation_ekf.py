@@ -143,7 +143,8 @@ def test_two_point_start_recovers_the_velocity():
 
 
 def test_predicting_backwards_and_bad_config_are_errors():
-    """predict_to an earlier stamp is a StateError; out-of-range tuning a ConfigError."""
+    """predict_to an earlier stamp is a StateError; out-of-range tuning a ConfigError;
+    non-PD, asymmetric covariances and non-integer stamps are StateErrors."""
     ekf = _filter()
     ekf.predict_to(10_000_000)
     with pytest.raises(StateError, match="backwards"):
@@ -156,3 +157,9 @@ def test_predicting_backwards_and_bad_config_are_errors():
         ProcessNoise(acceleration_density=-1.0)
     with pytest.raises(StateError, match="positive definite"):
         Observation(stamp_ns=0, position=np.zeros(3), covariance=-np.eye(3))
+    with pytest.raises(StateError, match="symmetric"):
+        Observation(
+            stamp_ns=0, position=np.zeros(3), covariance=np.eye(3) + np.triu(np.ones((3, 3)), 1)
+        )
+    with pytest.raises(StateError, match="integer"):
+        Observation(stamp_ns=0.5, position=np.zeros(3), covariance=np.eye(3))
