@@ -22,6 +22,7 @@ from birdie.simrig.camera_config import (
 from birdie.simrig.cameras import (
     Camera,
     clip_segments_to_front,
+    field_radius,
     point_segment_distances,
     ray_capsule_coverage,
 )
@@ -301,3 +302,17 @@ def test_point_segment_distances() -> None:
     a = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, 0.0]])
     b = np.array([[1.0, 0.0], [2.0, 0.0], [0.0, 0.0]])
     np.testing.assert_allclose(point_segment_distances(p, a, b), [1.0, np.sqrt(2.0), 1.0])
+
+
+@pytest.mark.parametrize(
+    "distortion",
+    [(-0.11, 0.045, 0.0, 0.0, -0.006), (-0.9, 0.0, 0.0, 0.0, 0.0), (0.5, -1.0, 0.0, 0.0, 0.0)],
+)
+def test_field_radius_is_where_distorted_radius_stops_growing(distortion: tuple) -> None:
+    """field_radius is where r (1 + k1 r² + k2 r⁴ + k3 r⁶), sampled densely, first stops growing."""
+    k1, k2, _, _, k3 = distortion
+    r = np.linspace(0.0, 5.0, 500001)
+    distorted = r * (1 + k1 * r**2 + k2 * r**4 + k3 * r**6)
+    first_drop = r[np.argmax(np.diff(distorted) < 0.0)]
+    assert field_radius(np.array(distortion)) == pytest.approx(first_drop, abs=1e-4)
+    assert field_radius(np.zeros(5)) == np.inf
