@@ -170,3 +170,18 @@ def test_euler_arm_matches_rk4_during_a_fast_swing():
     assert np.abs(np.diff(reference, axis=0)).max() / 0.002 > 2.0  # a real swing: > 2 m/s
     for integrator, bound in (("Euler", 4e-3), ("implicitfast", 2e-3)):
         assert np.linalg.norm(bed_path(integrator) - reference, axis=1).max() < bound
+
+
+def test_servo_torque_is_clamped_before_gravity_compensation():
+    """A large position error saturates each joint's PD torque at its limit; the reading is
+    that limit plus the gravity torque, as libbarrett clamps its PD output before adding g(q)."""
+    rig = Rig()
+    pose = np.array(rig.config.arm.home_position)
+    rig.reset(arm_position=pose)
+    target = pose + np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 1.0])
+    observation = rig.step(JointCommand.hold(target))
+    model, data = rig.scene.model, mujoco.MjData(rig.scene.model)
+    data.qpos[:] = observation.position
+    mujoco.mj_forward(model, data)
+    pd = observation.torque - data.qfrc_gravcomp  # g(q) at the tick's end, 1 ms after the reading
+    np.testing.assert_allclose(pd, rig.config.arm.torque_limit, atol=2e-3)
