@@ -1,0 +1,234 @@
+"""Configuration of the rig node: what ``birdie simrig`` reads from its parameters and flags.
+
+:class:`SimRigNodeConfig` is a frozen dataclass checked at construction (every message names
+the field and the allowed range); :meth:`SimRigNodeConfig.from_params` builds it from the
+launch file's ``params`` table (or ``--params-json``), including the nested physics
+(``rig``: any :class:`~birdie.simrig.config.RigConfig` field, with ``arm``, ``shuttle`` and
+``serve`` sub-tables), the camera set (``camera``: keyword arguments of
+:func:`~birdie.simrig.camera_config.default_camera_set`) and per-camera overrides
+(``camera_overrides``: one table of :class:`~birdie.simrig.camera_config.CameraConfig`
+fields per camera, in order). The cameras are built here, so a camera that does not see the
+court fails at start, before any process waits on the rig.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from birdie.bus import keys
+from birdie.simrig.camera_config import (
+    CameraSetConfig,
+    DistractorConfig,
+    default_camera_set,
+)
+from birdie.simrig.config import SERVE_MODES, RigConfig
+from birdie.simrig.errors import SimRigConfigError
+
+#: Camera-set keyword arguments accepted in the ``camera`` parameter table.
+CAMERA_SET_PARAMS = ("count", "width", "height", "exposure_s", "noise_sigma", "drop_probability")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimRigNodeConfig:
+    """Settings of the rig node.
+
+    rig: the physics (its ``seed`` and ``serve.mode`` are the node's ``--seed`` and
+        ``--serve-mode``). cameras: the camera set, or None to run physics and truth only.
+    lockstep: advance a tick only when every participant acknowledged it (else real time).
+    participants: lockstep participant names (key-safe, distinct), e.g. tracker, estimator, wam.
+    serves: number of serves before the node exits 0 (0: serve forever).
+    serve_interval_s: sim time between serve launches [s], > 0 (a serve still in flight
+        delays the next until it lands). first_serve_s: sim time of the first launch [s], >= 0.
+    truth_hz: ShuttleTruth / RacketTruth rate [Hz], > 0 (default: the camera rate).
+    scene_hz: SceneUpdate rate [Hz], >= 0 (0: none).
+    status_hz: DriverStatus rate [Hz], > 0 (wall clock).
+    latch_period_s: calibrations, transforms and the static scene are re-sent this often
+        [s of sim time], > 0, so late joiners and recorders get them.
+    ack_timeout_s: a participant silent this long on a tick [s] is a fault, > 0.
+    start_timeout_s: how long tick 0 waits for every participant to join [s], > 0.
+    stop_on_missed_ack: a missed acknowledgement ends the run with exit status 3 (else the
+        rig reports it and keeps waiting for the same tick: a tick is never skipped).
+    max_lag_s: in real time, a lag behind the wall clock beyond this [s] (> 0) is reported
+        as a fault and the sim clock is re-anchored (stamps jump forward by the lag).
+    max_catchup_ticks: ticks run back to back in one wake-up to catch up, >= 1.
+    spin_s: busy-wait margin before each real-time deadline [s], >= 0 (0 saves CPU).
+    fault_hold_s: a fault stays in the status this long after it last happened [s], > 0.
+    """
+
+    rig: RigConfig = field(default_factory=RigConfig)
+    cameras: CameraSetConfig | None = None
+    lockstep: bool = False
+    participants: tuple[str, ...] = ()
+    serves: int = 0
+    serve_interval_s: float = 4.0
+    first_serve_s: float = 1.0
+    truth_hz: float = 200.0
+    scene_hz: float = 50.0
+    status_hz: float = 2.0
+    latch_period_s: float = 1.0
+    ack_timeout_s: float = 2.0
+    start_timeout_s: float = 30.0
+    stop_on_missed_ack: bool = True
+    max_lag_s: float = 0.25
+    max_catchup_ticks: int = 25
+    spin_s: float = 0.0
+    fault_hold_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.rig, RigConfig):
+            raise SimRigConfigError(f"`rig` must be a RigConfig, got {type(self.rig).__name__}")
+        if self.cameras is not None and not isinstance(self.cameras, CameraSetConfig):
+            raise SimRigConfigError("`cameras` must be a CameraSetConfig or None")
+        if not isinstance(self.serves, int) or isinstance(self.serves, bool) or self.serves < 0:
+            raise SimRigConfigError(f"`serves` must be an integer >= 0, got {self.serves!r}")
+        if len(set(self.participants)) != len(self.participants):
+            raise SimRigConfigError(
+                f"`participants` must be distinct, got {list(self.participants)}"
+            )
+        for name in self.participants:
+            try:
+                keys.lockstep_ack(name)
+            except (ValueError, TypeError) as exc:
+                raise SimRigConfigError(f"`participants`: {exc}") from exc
+        if self.lockstep and not self.participants:
+            raise SimRigConfigError(
+                "`participants` must name at least one participant in lockstep mode "
+                "(e.g. tracker,estimator,wam)"
+            )
+        positive = (
+            "serve_interval_s", "truth_hz", "status_hz", "latch_period_s", "ack_timeout_s",
+            "start_timeout_s", "max_lag_s", "fault_hold_s",
+        )  # fmt: skip
+        for name in positive:
+            _check(name, getattr(self, name), "> 0", lambda v: v > 0)
+        for name in ("first_serve_s", "scene_hz", "spin_s"):
+            _check(name, getattr(self, name), ">= 0", lambda v: v >= 0)
+        if not isinstance(self.max_catchup_ticks, int) or self.max_catchup_ticks < 1:
+            raise SimRigConfigError(
+                f"`max_catchup_ticks` must be an integer >= 1, got {self.max_catchup_ticks!r}"
+            )
+
+    @property
+    def period_ns(self) -> int:
+        """The control tick [ns]: one Clock message, one JointStates, one command applied."""
+        return round(self.rig.control_period * 1e9)
+
+    @classmethod
+    def from_params(
+        cls, params: Mapping[str, Any], overrides: Mapping[str, Any] | None = None
+    ) -> SimRigNodeConfig:
+        """Settings from node parameters, then ``overrides`` (the command-line flags).
+
+        Flat parameters: every field above except ``rig`` and ``cameras``, plus ``seed``,
+        ``serve_mode`` ("random" | "fixed"), ``camera_rate_hz`` [Hz], ``cameras_enabled``.
+        Tables: ``rig``, ``camera``, ``camera_overrides`` (see the module docstring).
+        Unknown names raise :class:`SimRigConfigError` listing the known ones.
+        """
+        merged = {**params, **{k: v for k, v in (overrides or {}).items() if v is not None}}
+        own = {f.name for f in dataclasses.fields(cls)} - {"rig", "cameras"}
+        extra = {"seed", "serve_mode", "camera_rate_hz", "cameras_enabled", "camera"}
+        extra |= {"camera_overrides", "rig"}
+        unknown = sorted(set(merged) - own - extra)
+        if unknown:
+            raise SimRigConfigError(
+                f"unknown simrig parameter(s) {unknown}; known: {sorted(own | extra)}"
+            )
+        values = {name: merged[name] for name in own if name in merged}
+        if "participants" in values:
+            values["participants"] = participant_names(values["participants"])
+        rig_params = dict(merged.get("rig", {}))
+        if "seed" in merged:
+            rig_params["seed"] = merged["seed"]
+        if "serve_mode" in merged:
+            mode = merged["serve_mode"]
+            if mode not in SERVE_MODES:
+                raise SimRigConfigError(f"`serve_mode` must be one of {SERVE_MODES}, got {mode!r}")
+            rig_params["serve"] = {**dict(rig_params.get("serve", {})), "mode": mode}
+        rig = build_dataclass(RigConfig, rig_params, "rig")
+        rate = merged.get("camera_rate_hz", 200.0)
+        _check("camera_rate_hz", rate, "> 0", lambda v: v > 0)
+        values.setdefault("truth_hz", float(rate))
+        cameras = None
+        if merged.get("cameras_enabled", True):
+            cameras = camera_set(rate, merged.get("camera", {}), merged.get("camera_overrides", ()))
+        return cls(rig=rig, cameras=cameras, **values)
+
+
+def participant_names(value: str | Sequence[str]) -> tuple[str, ...]:
+    """Participant names from "a,b,c" or a list; empty entries are ignored."""
+    items = value.split(",") if isinstance(value, str) else list(value)
+    return tuple(str(item).strip() for item in items if str(item).strip())
+
+
+def camera_set(
+    rate_hz: float, options: Mapping[str, Any], overrides: Sequence[Mapping[str, Any]]
+) -> CameraSetConfig:
+    """The default camera set at ``rate_hz`` [Hz] with ``options`` and per-camera ``overrides``.
+
+    Raises :class:`SimRigConfigError` (a CameraConfigError) naming the field, including a
+    camera that does not see the watch volume between the hitting plane and the net.
+    """
+    unknown = sorted(set(options) - set(CAMERA_SET_PARAMS))
+    if unknown:
+        raise SimRigConfigError(
+            f"unknown `camera` parameter(s) {unknown}; known: {list(CAMERA_SET_PARAMS)}"
+        )
+    base = default_camera_set(rate_hz=float(rate_hz), **options)
+    if not overrides:
+        return base
+    if not isinstance(overrides, Sequence) or len(overrides) > len(base.cameras):
+        raise SimRigConfigError(
+            f"`camera_overrides` must be a list of at most {len(base.cameras)} tables (one per camera)"
+        )
+    cameras = list(base.cameras)
+    for index, table in enumerate(overrides):
+        names = {f.name for f in dataclasses.fields(cameras[index])}
+        bad = sorted(set(table) - names)
+        if bad:
+            raise SimRigConfigError(
+                f"unknown `camera_overrides[{index}]` field(s) {bad}; known: {sorted(names)}"
+            )
+        changes = {k: _tupled(v) for k, v in table.items()}
+        if isinstance(table.get("distractor"), Mapping):
+            changes["distractor"] = DistractorConfig(**changes["distractor"])
+        cameras[index] = dataclasses.replace(cameras[index], **changes)
+    return dataclasses.replace(base, cameras=tuple(cameras))
+
+
+def build_dataclass(cls: type, values: Mapping[str, Any], path: str) -> Any:
+    """An instance of the all-defaults dataclass ``cls`` with ``values`` (nested tables for
+    nested dataclass fields, lists as tuples); unknown names raise naming ``path``."""
+    if not isinstance(values, Mapping):
+        raise SimRigConfigError(f"`{path}` must be a table, got {type(values).__name__}")
+    default = cls()
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise SimRigConfigError(f"unknown `{path}` field(s) {unknown}; known: {sorted(names)}")
+    kwargs = {}
+    for name, value in values.items():
+        current = getattr(default, name)
+        if dataclasses.is_dataclass(current):
+            kwargs[name] = build_dataclass(type(current), value, f"{path}.{name}")
+        else:
+            kwargs[name] = _tupled(value)
+    return cls(**kwargs)
+
+
+def _tupled(value: Any) -> Any:
+    if isinstance(value, list | tuple):
+        return tuple(_tupled(v) for v in value)
+    return value
+
+
+def _check(name: str, value: Any, allowed: str, ok: Any) -> None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if isinstance(value, bool) or not (math.isfinite(number) and ok(number)):
+        raise SimRigConfigError(f"`{name}` must be finite and {allowed}, got {value!r}")
