@@ -6,6 +6,12 @@ distribution); a learner sees only sampled returns R ~ N(μ_rᵀx, xᵀΣ_r x), 
 iteration. For a fixed x the entropic risk is exactly μ_rᵀx − (γ/2) xᵀΣ_r x, which is what
 is reported for the learned mean portfolio x = softmax(μ_θ), next to the true optimum of
 the constrained problem (x ≥ 0, Σx = 1), found here by water-filling on the KKT conditions.
+
+Every method gets the same budget: 1000 sampled returns per iteration, the same number of
+iterations, the same initial distribution. The paper's plain method pools all returns, so
+the risk it optimises includes the spread that exploration itself causes; the separated
+methods spend the 1000 returns as 100 θ × 10 rollouts and charge risk only for the spread
+of R at a fixed θ.
 """
 
 from __future__ import annotations
@@ -146,6 +152,7 @@ def softmax(theta: np.ndarray) -> np.ndarray:
 
 def run_trial(*, gamma: float, method: str, seed: int, iterations: int) -> dict:
     """Learn one portfolio; returns the learned mean portfolio and its exact statistics."""
+    started = time.process_time()
     spec = METHODS[method]
     problem = PortfolioProblem.paper()
     rng = np.random.default_rng(seed)
@@ -172,6 +179,7 @@ def run_trial(*, gamma: float, method: str, seed: int, iterations: int) -> dict:
         "variance": variance,
         "weights": x.tolist(),
         "curve": curve,
+        "cpu_s": time.process_time() - started,
     }
 
 
@@ -211,6 +219,7 @@ def run(
             "iterations": iterations,
             "seeds": seeds,
             "wall_s": wall,
+            "trial_cpu_s": float(sum(t["cpu_s"] for t in trials)),
             "initial_std": INITIAL_STD,
             "methods": {m: _describe(METHODS[m]) for m in methods},
         }

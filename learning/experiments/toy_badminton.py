@@ -69,6 +69,7 @@ def evaluate(control: np.ndarray, rng: np.random.Generator, target: float = TARG
 
 def run_trial(*, gamma: float, seed: int, iterations: int) -> dict:
     """Learn u for one γ and seed with risk-sensitive NPG; returns the evaluated mean control."""
+    started = time.process_time()
     rng = np.random.default_rng(seed)
     learner = NaturalPolicyGradient(
         Gaussian.isotropic(np.array(INITIAL_MEAN), INITIAL_STD),
@@ -87,6 +88,7 @@ def run_trial(*, gamma: float, seed: int, iterations: int) -> dict:
             "seed": seed,
             "control": mean.tolist(),
             "exploration_std": np.diag(learner.distribution.cholesky).tolist(),
+            "cpu_s": time.process_time() - started,
         }
     )
     return result
@@ -133,6 +135,7 @@ def run(
         "spearman_velocity_gamma": spearman(list(gammas), speeds),
         "min_undershoot_gamma_ge_10": float(min(averse)) if averse else None,
         "wall_s": wall,
+        "trial_cpu_s": float(sum(t["cpu_s"] for t in trials)),
     }
     write_json(out / "toy_badminton.json", data)
     if figure:
