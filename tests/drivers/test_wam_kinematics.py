@@ -166,3 +166,29 @@ def test_racket_geometry_is_validated() -> None:
         kin.RacketGeometry(bed_offset=0.1, head_semi_z=0.2)
     with pytest.raises(KinematicsError, match="head_semi_y"):
         kin.RacketGeometry(head_semi_y=0.0)
+
+
+def test_matches_the_rig_mujoco_model() -> None:
+    """The tool plate and string-bed centre agree with the sim rig's MuJoCo model (written
+    separately from the same DH table) at random configurations, within 1e-9 m / 1e-9."""
+    mujoco = pytest.importorskip("mujoco")
+    from birdie.simrig.assets.wam_court import build_mjcf
+    from birdie.simrig.config import RigConfig
+
+    model = mujoco.MjModel.from_xml_string(build_mjcf(RigConfig(), visuals=False))
+    data = mujoco.MjData(model)
+    tool = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool_plate")
+    bed = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "string_bed")
+    joints = [
+        model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"j{i + 1}")]
+        for i in range(7)
+    ]
+    rng = np.random.default_rng(10)
+    for q in rng.uniform(-2.5, 2.5, size=(30, 7)):
+        data.qpos[:] = 0.0
+        data.qpos[joints] = q
+        mujoco.mj_kinematics(model, data)
+        frames = kin.joint_frames(q)
+        np.testing.assert_allclose(data.site_xpos[tool], frames[7][:3, 3], atol=1e-9)
+        np.testing.assert_allclose(data.site_xmat[tool].reshape(3, 3), frames[7][:3, :3], atol=1e-9)
+        np.testing.assert_allclose(data.site_xpos[bed], kin.racket_pose(frames).centre, atol=1e-9)
