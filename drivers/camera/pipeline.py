@@ -4,8 +4,9 @@
 per calibrated camera and a :class:`~birdie.drivers.camera.triangulate.FrameSynchronizer`
 across them. Per frame it
 
-* drops duplicates (a seq already seen) and stale frames (a seq older than the newest),
-  and counts the frames missing between two seqs as dropped;
+* drops duplicates (the newest seq again) and stale frames (an older seq, not newer in
+  time), counts the frames missing between two seqs as dropped, and takes a lower seq
+  with a newer stamp as the camera (or its publisher) having restarted;
 * searches a window around the projection of the predicted marker position while a
   3D track is recent (constant velocity from the last two observations), else the full
   frame;
@@ -83,6 +84,7 @@ class PipelineCounters:
     frames: int = 0
     duplicate_frames: int = 0
     stale_frames: int = 0
+    sequence_restarts: int = 0
     dropped_frames: int = 0
     bad_frames: int = 0
     learning_frames: int = 0
@@ -146,7 +148,7 @@ class TrackerPipeline:
         self._sync: FrameSynchronizer[DetectionResult] = FrameSynchronizer(
             ids, tolerance_ns=self.config.sync_tolerance_ns, max_wait_ns=self.config.max_wait_ns
         )
-        self._last_seq: dict[str, int] = {}
+        self._last: dict[str, tuple[int, int]] = {}
         self._track: list[Observation3D] = []
         self.counters = PipelineCounters()
 
@@ -182,25 +184,23 @@ class TrackerPipeline:
         except FrameFormatError:
             counters.bad_frames += 1
             raise
-        last = self._last_seq.get(frame.camera_id)
-        if last is not None and frame.seq <= last:
-            status = "duplicate" if frame.seq == last else "stale"
-            if status == "duplicate":
-                counters.duplicate_frames += 1
+        last = self._last.get(frame.camera_id)
+        if last is not None and frame.seq <= last[0]:
+            if frame.stamp_ns > last[1]:
+                counters.sequence_restarts += 1
             else:
-                counters.stale_frames += 1
-            return FrameOutcome(
-                frame.camera_id,
-                frame.seq,
-                frame.stamp_ns,
-                status,
-                None,
-                (),
-                time.perf_counter_ns() - start,
-            )
-        if last is not None:
-            counters.dropped_frames += frame.seq - last - 1
-        self._last_seq[frame.camera_id] = frame.seq
+                if frame.seq == last[0]:
+                    counters.duplicate_frames += 1
+                else:
+                    counters.stale_frames += 1
+                status = "duplicate" if frame.seq == last[0] else "stale"
+                elapsed = time.perf_counter_ns() - start
+                return FrameOutcome(
+                    frame.camera_id, frame.seq, frame.stamp_ns, status, None, (), elapsed
+                )
+        elif last is not None:
+            counters.dropped_frames += frame.seq - last[0] - 1
+        self._last[frame.camera_id] = (frame.seq, frame.stamp_ns)
         counters.frames += 1
 
         window = self._search_window(camera, frame.stamp_ns)

@@ -388,8 +388,17 @@ class FrameSynchronizer(Generic[Item]):
         return len(self._pending)
 
     def add(self, camera_id: str, stamp_ns: int, item: Item) -> list[SyncGroup[Item]]:
-        """Add one camera's item; returns the groups this closes, oldest first."""
-        self._latest[camera_id] = max(stamp_ns, self._latest.get(camera_id, stamp_ns))
+        """Add one camera's item; returns the groups this closes, oldest first.
+
+        A stamp more than ``max_wait_ns`` older than the camera's previous one means the
+        clock was reset (a new sim run): every pending group is closed first.
+        """
+        reset: list[SyncGroup[Item]] = []
+        previous = self._latest.get(camera_id)
+        if previous is not None and stamp_ns < previous - self.max_wait_ns:
+            reset = self.flush()
+            self._latest.clear()
+        self._latest[camera_id] = stamp_ns
         target = None
         for group in self._pending:
             if camera_id not in group.items and abs(group.stamp_ns - stamp_ns) <= self.tolerance_ns:
@@ -401,7 +410,7 @@ class FrameSynchronizer(Generic[Item]):
             self._pending.sort(key=lambda g: g.stamp_ns)
         target.items[camera_id] = item
         target.stamps[camera_id] = stamp_ns
-        return self._close(newest_ns=stamp_ns)
+        return reset + self._close(newest_ns=stamp_ns)
 
     def flush(self) -> list[SyncGroup[Item]]:
         """Close every pending group (end of stream), oldest first."""

@@ -157,3 +157,19 @@ def test_rig_frames_are_tracked_within_goal() -> None:
     counters = pipeline.counters
     assert counters.dropped_frames > 0 and counters.window_searches > 0
     assert counters.size_gated_groups > 0 and counters.occluded_groups > 0
+
+
+def test_restarted_camera_is_followed() -> None:
+    """A camera whose seq starts again from 0 with newer stamps is taken as restarted, not stale."""
+    scene = TwoCameraScene(5)
+    pipeline = learned_pipeline(scene)
+    point = np.array([2.2, 0.0, 1.6])
+    pipeline.process(scene.frame(0, 3, point))
+    pipeline.process(scene.frame(1, 3, point))
+    restarted = scene.frame(0, 4, point)
+    restarted = Frame(camera_id="a", stamp_ns=restarted.stamp_ns, seq=0, image=restarted.image)
+    assert pipeline.process(restarted).status == "ok"
+    assert pipeline.process(restarted).status == "duplicate"
+    assert pipeline.counters.sequence_restarts == 1
+    (observation,) = pipeline.process(scene.frame(1, 4, point)).observations
+    assert np.linalg.norm(observation.position - point) < 2e-3

@@ -212,3 +212,15 @@ def test_partly_hidden_marker_gives_no_point() -> None:
     assert triangulate_best(views, stamp_ns=0, config=unchecked).reason == "ok"
     views["b"] = (b, [PixelObservation(*opencv_pixels(b, point), 0.1, full[1])])
     assert triangulate_best(views, stamp_ns=0).reason == "ok"
+
+
+def test_synchronizer_survives_a_clock_reset() -> None:
+    """Stamps that jump back (a new sim run) close what was pending, and new frames pair again."""
+    sync: FrameSynchronizer[str] = FrameSynchronizer(
+        ["a", "b"], tolerance_ns=1000, max_wait_ns=20_000
+    )
+    sync.add("a", 1_000_000, "old")
+    (flushed,) = sync.add("a", 0, "a0")
+    assert flushed.items == {"a": "old"} and not flushed.complete
+    (group,) = sync.add("b", 0, "b0")
+    assert group.complete and group.items == {"a": "a0", "b": "b0"}
