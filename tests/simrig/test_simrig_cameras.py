@@ -86,7 +86,7 @@ def test_projection_matches_closed_form_plumb_bob() -> None:
     np.testing.assert_allclose(camera.project(points).pixels, expected, atol=1e-6)
 
 
-def test_look_at_point_projects_to_principal_point_with_world_up_up() -> None:
+def test_look_at_point_projects_to_principal_point_and_world_up_is_image_up() -> None:
     """The look-at point lands on (cx, cy); a point above it appears higher (smaller v)."""
     config = default_camera_set().cameras[0]
     camera = Camera(config)
