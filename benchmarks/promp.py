@@ -12,7 +12,8 @@ phase and target each call, drawn in advance) and evaluate the conditioned mean 
 - ``ours_fresh_grid``: ``ProMP.condition`` + ``trajectory(times)`` (basis evaluated per call).
 - ``ours_hit``: ``condition_hit`` on position and velocity (no peer: theirs cannot).
 
-``max_abs_diff_rad`` is the largest difference between the two mean trajectories (every
+movement_primitives is a test-only dependency (``birdie[test]``), imported only when this
+runs. ``max_abs_diff_rad`` is the largest difference between the two mean trajectories (every
 50th problem).
 """
 
@@ -22,10 +23,10 @@ import gc
 import time
 
 import numpy as np
-from movement_primitives.promp import ProMP as ReferenceProMP
 
 from birdie.control.basis import RbfBasis
 from birdie.control.demos import load_strokes
+from birdie.control.errors import ControlError
 from birdie.control.promp import ProMP, ViaPoint, learn_promp
 
 NAME = "promp"
@@ -54,6 +55,13 @@ def _prior() -> ProMP:
 
 def run(*, quick: bool) -> dict:
     """Time both libraries on the same conditioning problems; see the module doc."""
+    try:
+        from movement_primitives.promp import ProMP as ReferenceProMP
+    except ImportError as error:
+        raise ControlError(
+            "benchmark 'promp' compares with movement_primitives, a test-only dependency:"
+            " install birdie[test]"
+        ) from error
     prior = _prior()
     n_dof, duration = prior.n_dof, prior.duration
     theirs = ReferenceProMP(n_dims=n_dof, n_weights_per_dim=N_BASIS)
