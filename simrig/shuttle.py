@@ -12,6 +12,10 @@ factor). Contacts are swept over each tick, so nothing tunnels at any speed:
 - net: a crossing of x = net_x below the tape and above the net's bottom stops the shuttle,
   which then drops to the floor; any other crossing is recorded (over or under the net);
 - floor: the shuttle stops where it reaches z = 0; the serve's outcome is decided there.
+
+Not modelled: the shuttle's flip after a hit (a point mass from the first tick), contacts
+with the racket's rim or the arm's links (the shuttle passes through them), and bounces on
+the floor or off the net.
 """
 
 from __future__ import annotations
