@@ -2,9 +2,11 @@
 
 The stream is a stroke-like periodic reference with feed-forward acceleration (joint speeds up
 to ≈ 1.4 rad/s, accelerations up to ≈ 7 rad/s²), the kind the controller sends. Figures:
-per-cycle time of ``SafetyFilter.step`` with the brake keep-out check on (default) and off,
-and, in the same run, the bare Ruckig streaming idiom (``update`` + ``pass_to_input``) on the
-same targets. Goal: filter step ≤ 60 µs p99.
+per-cycle time of ``SafetyFilter.step`` as configured by default (keep-out on the trajectory to
+each target) and with ``check_brake`` (keep-out through each plan's brake too), and the bare
+Ruckig streaming idiom (``update`` + ``pass_to_input``) on the same targets. The three run
+interleaved in blocks of 250 cycles so that load from other processes hits them alike.
+Goal: default filter step ≤ 60 µs p99.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numpy as np
 from ruckig import InputParameter, OutputParameter, Ruckig
 
 from birdie.drivers.wam.limits import JointLimits
-from birdie.drivers.wam.safety import JointTarget, SafetyConfig, SafetyFilter
+from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget, SafetyConfig, SafetyFilter
 
 NAME = "safety_filter"
 
@@ -38,70 +40,101 @@ def reference(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def _summary(ns: np.ndarray) -> dict[str, float]:
-    us = ns / 1000.0
+def _summary(wall_ns: list[int], cpu_ns: list[int]) -> dict[str, float]:
+    """Wall-clock percentiles (what the loop sees) and thread-CPU percentiles (the work itself,
+    without the time other processes held the core) [µs]."""
+    wall = np.array(wall_ns) / 1000.0
+    cpu = np.array(cpu_ns) / 1000.0
     return {
-        "p50_us": round(float(np.percentile(us, 50)), 1),
-        "p99_us": round(float(np.percentile(us, 99)), 1),
-        "max_us": round(float(us.max()), 1),
+        "p50_us": round(float(np.percentile(wall, 50)), 1),
+        "p99_us": round(float(np.percentile(wall, 99)), 1),
+        "max_us": round(float(wall.max()), 1),
+        "cpu_p50_us": round(float(np.percentile(cpu, 50)), 1),
+        "cpu_p99_us": round(float(np.percentile(cpu, 99)), 1),
     }
 
 
-def _filter_run(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, *, check_brake: bool) -> dict:
-    filt = SafetyFilter(READY, SafetyConfig(check_brake=check_brake))
-    times = np.empty(len(q), dtype=np.int64)
-    for k in range(len(q)):
-        now = (k + 1) * 2_000_000
-        command = JointTarget(q[k], qd[k], now, k, qdd[k])
-        start = time.perf_counter_ns()
-        filt.step(now, command)
-        times[k] = time.perf_counter_ns() - start
-    guard = filt.guard
-    return {
-        **_summary(times),
-        "accepted": filt.counters["accepted"],
-        "rejected": int(
-            sum(filt.counters[r] for r in ("keep_out", "overshoot", "infeasible", "out_of_range"))
-        ),
-        "full_keepout_checks": guard.full_checks,
-        "certificate_hits": guard.certificate_hits,
-    }
+class _FilterRun:
+    """The safety filter on the stream, one block of cycles at a time."""
+
+    def __init__(self, *, check_brake: bool) -> None:
+        self.filter = SafetyFilter(READY, SafetyConfig(check_brake=check_brake))
+        self.times: list[int] = []
+        self.cpu: list[int] = []
+
+    def block(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, start: int, stop: int) -> None:
+        filt = self.filter
+        for k in range(start, stop):
+            now = (k + 1) * 2_000_000
+            command = JointTarget(q[k], qd[k], now, k, qdd[k])
+            begin, begin_cpu = time.perf_counter_ns(), time.thread_time_ns()
+            filt.step(now, command)
+            self.cpu.append(time.thread_time_ns() - begin_cpu)
+            self.times.append(time.perf_counter_ns() - begin)
+
+    def result(self) -> dict:
+        filt = self.filter
+        return {
+            **_summary(self.times, self.cpu),
+            "accepted": filt.counters["accepted"],
+            "rejected": int(sum(filt.counters[r] for r in REJECTION_REASONS)),
+            "full_keepout_checks": filt.guard.full_checks,
+            "certificate_hits": filt.guard.certificate_hits,
+        }
 
 
-def _ruckig_run(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> dict:
-    limits = JointLimits()
-    otg = Ruckig(7, DT)
-    inp = InputParameter(7)
-    out = OutputParameter(7)
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (
-        limits.velocity,
-        limits.acceleration,
-        limits.jerk,
-    )
-    inp.current_position = READY.tolist()
-    inp.current_velocity = [0.0] * 7
-    inp.current_acceleration = [0.0] * 7
-    times = np.empty(len(q), dtype=np.int64)
-    for k in range(len(q)):
-        start = time.perf_counter_ns()
-        inp.target_position = q[k].tolist()
-        inp.target_velocity = qd[k].tolist()
-        inp.target_acceleration = qdd[k].tolist()
-        otg.update(inp, out)
-        out.pass_to_input(inp)
-        times[k] = time.perf_counter_ns() - start
-    return _summary(times)
+class _RuckigRun:
+    """Bare Ruckig streaming (update + pass_to_input) on the same targets."""
+
+    def __init__(self) -> None:
+        limits = JointLimits()
+        self.otg = Ruckig(7, DT)
+        self.inp = InputParameter(7)
+        self.out = OutputParameter(7)
+        inp = self.inp
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = (
+            limits.velocity,
+            limits.acceleration,
+            limits.jerk,
+        )
+        inp.current_position = READY.tolist()
+        inp.current_velocity = [0.0] * 7
+        inp.current_acceleration = [0.0] * 7
+        self.times: list[int] = []
+        self.cpu: list[int] = []
+
+    def block(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, start: int, stop: int) -> None:
+        inp, out = self.inp, self.out
+        for k in range(start, stop):
+            begin, begin_cpu = time.perf_counter_ns(), time.thread_time_ns()
+            inp.target_position = q[k].tolist()
+            inp.target_velocity = qd[k].tolist()
+            inp.target_acceleration = qdd[k].tolist()
+            self.otg.update(inp, out)
+            out.pass_to_input(inp)
+            self.cpu.append(time.thread_time_ns() - begin_cpu)
+            self.times.append(time.perf_counter_ns() - begin)
+
+    def result(self) -> dict:
+        return _summary(self.times, self.cpu)
 
 
 def run(*, quick: bool) -> dict:
-    """Per-cycle times of the filter (brake check on/off) and of bare Ruckig, same stream."""
+    """Per-cycle times of the filter (default, and with the brake check) and of bare Ruckig."""
     n = 1500 if quick else 15000
     q, qd, qdd = reference(n)
+    runs = {
+        "filter_step": _FilterRun(check_brake=False),
+        "filter_step_check_brake": _FilterRun(check_brake=True),
+        "ruckig_update": _RuckigRun(),
+    }
+    block = 250
+    for start in range(0, n, block):
+        for bench in runs.values():
+            bench.block(q, qd, qdd, start, min(n, start + block))
     return {
         "cycles": n,
         "load_average_1min": round(os.getloadavg()[0], 2),
-        "filter_step": _filter_run(q, qd, qdd, check_brake=True),
-        "filter_step_no_brake_check": _filter_run(q, qd, qdd, check_brake=False),
-        "ruckig_update": _ruckig_run(q, qd, qdd),
+        **{name: bench.result() for name, bench in runs.items()},
         "goal_p99_us": 60.0,
     }

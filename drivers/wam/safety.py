@@ -4,10 +4,11 @@ Every accepted command (a joint position + velocity target, optionally an accele
 feed-forward, with stamp and sequence number) becomes a *plan*: a Ruckig trajectory from the
 state last sent to the target within the position, velocity, acceleration and jerk limits,
 followed by a brake to a standstill (Ruckig velocity interface, target velocity 0). The plan
-is checked before it is accepted — every joint stays inside its range over the whole plan
-(exact Ruckig extrema), the racket and the links stay out of the keep-out zones
-(:class:`~birdie.drivers.wam.keepout.PlanGuard`) — so running the active plan to its end is
-always safe. A command that fails a check is rejected with a reason and the active plan
+is checked before it is accepted: every joint stays inside its range over the whole plan
+(exact Ruckig extrema), and the racket and the links stay out of the keep-out zones on the
+way to the target (:class:`~birdie.drivers.wam.keepout.PlanGuard`; with
+``SafetyConfig.check_brake`` through the brake too, so running the active plan to its end is
+always safe). A command that fails a check is rejected with a reason and the active plan
 continues. Each plan starts from the exact state last sent, so position, velocity and
 acceleration stay continuous and the jerk bounded across switches.
 
@@ -113,11 +114,12 @@ class SafetyConfig:
     limits: joint limits the sent stream obeys.
     keepout: keep-out zones; None disables the Cartesian check (joint limits still apply).
     check_interval: longest keep-out sampling interval along a plan [s], > 0.
-    check_brake: keep-out-check the brake that ends each plan, not only the trajectory to the
-        target. Safer (whatever the controller does next, the arm stops clear) but costly at
-        speed: the brake spans up to ≈ 0.25 rad per joint, so the cheap certificate rarely
-        covers it and every cycle pays a sampled forward-kinematics check. Joint limits are
-        always checked over the brake.
+    check_brake: also keep-out-check the brake that ends each plan, not only the trajectory
+        to the target. Off by default: the brake spans up to ≈ 0.25 rad per joint at speed, so
+        the cheap certificates rarely cover it and every cycle then pays a sampled forward-
+        kinematics check (≈ 5× the cost; see ``birdie bench safety_filter``). Turn it on for
+        the real arm: then, whatever the controller does next, the arm stops clear of every
+        zone. Joint limits are always checked over the brake.
     """
 
     dt: float = 0.002
@@ -127,7 +129,7 @@ class SafetyConfig:
     limits: JointLimits = field(default_factory=JointLimits)
     keepout: KeepOutConfig | None = field(default_factory=KeepOutConfig)
     check_interval: float = 0.01
-    check_brake: bool = True
+    check_brake: bool = False
 
     def __post_init__(self) -> None:
         for name in ("dt", "max_age", "check_interval"):
