@@ -15,7 +15,8 @@ import numpy as np
 from birdie.bus.frames import NET_HEIGHT_POSTS, NET_X
 from birdie.simrig.cameras import Camera
 
-#: The hall around the court, an axis-aligned box (floor at z = 0) [m].
+#: The hall around the court, an axis-aligned box (floor at z = 0) [m]; it grows to hold a
+#: camera placed outside it.
 _HALL_MIN = (-6.0, -7.0, 0.0)
 _HALL_MAX = (13.0, 7.0, 6.0)
 #: Grey levels of the hall: moderate contrast (a hall lit for high-speed cameras), all far
@@ -79,12 +80,12 @@ def scene_background(camera: Camera, rng: np.random.Generator) -> np.ndarray:
     width, height = camera.width, camera.height
     rays = _world_rays(camera)
     origin = camera.position_world.astype(np.float32)
+    low = np.minimum(_HALL_MIN, origin - 1.0)
+    high = np.maximum(_HALL_MAX, origin + 1.0)
+    low[2] = 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
         exits = np.stack(
-            [
-                (np.where(rays[a] > 0, _HALL_MAX[a], _HALL_MIN[a]) - origin[a]) / rays[a]
-                for a in range(3)
-            ]
+            [(np.where(rays[a] > 0, high[a], low[a]) - origin[a]) / rays[a] for a in range(3)]
         )
     exits = np.where(np.isfinite(exits) & (exits > 0), exits, np.inf).astype(np.float32)
     surface = np.argmin(exits, axis=0)
