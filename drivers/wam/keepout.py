@@ -120,7 +120,6 @@ class KeepOut:
     def __init__(self, config: KeepOutConfig = KeepOutConfig()) -> None:
         self.config = config
         self._radii = np.array(config.point_radii)
-        self._head = config.racket.head_points()
         self._column_xy = np.array(config.base_position[:2])
         self._lever = self.lever_arms(config.racket)
 
@@ -139,9 +138,7 @@ class KeepOut:
 
     def points(self, q: np.ndarray) -> np.ndarray:
         """World link points for joint positions (n, 7): (n, 11, 3) [m]."""
-        batch = np.asarray(q, dtype=float).reshape(-1, kin.N_JOINTS)
-        frames = kin._frames_joint_major(batch, self.config.base_position)
-        return kin._points_joint_major(frames, self._head).transpose(1, 0, 2)
+        return kin.link_points(np.atleast_2d(q), self.config.base_position, self.config.racket)
 
     def zone_clearances(self, points: np.ndarray) -> np.ndarray:
         """Clearance of every point to every zone, (len(ZONES), n, 11) [m]; ``inf`` where a
