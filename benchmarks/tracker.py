@@ -14,17 +14,32 @@ Frames come from the rig's renderer (default cameras: textured background, σ = 
 
 ``cv2.setNumThreads(1)`` makes the figures per core; ``frames_per_cpu_s`` divides by this
 process's CPU time, which a loaded machine disturbs less than wall time. Also reported:
-the pipeline's per-frame processing time, and the centroid error of the detector and of
-the naive peer against the renderer's truth [px].
+the pipeline's per-frame processing time, the centroid error of the detector and of
+the naive peer against the renderer's truth [px], and the latency from an image put to
+the ``BallObservation`` through a real ``birdie tracker`` process on loopback.
 """
 
 from __future__ import annotations
 
+import os
+import signal
+import socket
+import subprocess
+import sys
 import time
 
 import cv2
 import numpy as np
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
+from birdie.benchmarks.cli import BenchmarkError
+from birdie.bus import keys
+from birdie.bus.frames import camera_frame
+from birdie.bus.pubsub import Publisher, Received, Subscriber
+from birdie.bus.schemas.birdie_pb2 import BallObservation
+from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.drivers.camera.calibration import CameraModel
 from birdie.drivers.camera.detect import MarkerDetector, SearchWindow
 from birdie.drivers.camera.pipeline import TrackerPipeline
@@ -189,6 +204,101 @@ def _measure(width: int, height: int, *, count: int, rounds: int) -> dict[str, o
     }
 
 
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _raw_image(frame: Frame) -> RawImage:
+    height, width = frame.image.shape
+    message = RawImage(
+        frame_id=camera_frame(frame.camera_id),
+        width=width,
+        height=height,
+        encoding="mono8",
+        step=width,
+        data=frame.image.tobytes(),
+    )
+    message.timestamp.FromNanoseconds(frame.stamp_ns)
+    return message
+
+
+def _node_latency(count: int) -> dict[str, object]:
+    """Image put -> BallObservation received, through a ``birdie tracker`` process on loopback.
+
+    Frames of both cameras are published at 200 Hz; the latency of a group is counted from
+    the put of its second image (the one that lets the tracker triangulate).
+    """
+    cameras, streams, _ = _render(640, 480, count + 9)
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    arrivals: dict[int, int] = {}
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+
+        def on_ball(received: Received[BallObservation]) -> None:
+            arrivals[received.message.stamp_ns] = time.time_ns()
+
+        balls = Subscriber(session, keys.TRACKER_BALL, BallObservation, on_ball)
+        images = {
+            c.camera_id: Publisher(session, keys.camera_image(c.camera_id), RawImage)
+            for c in cameras
+        }
+        calibrations = {
+            c.camera_id: Publisher(session, keys.camera_calibration(c.camera_id), CameraCalibration)
+            for c in cameras
+        }
+        tf = Publisher(session, keys.TF, FrameTransforms)
+        env = {**os.environ, "BIRDIE_ZENOH_ROUTER": endpoint}
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "birdie.launch.cli", "tracker"],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+        )
+        sent: dict[int, int] = {}
+        try:
+            deadline = time.monotonic() + 20.0
+            while not any(
+                r.ok is not None
+                for r in session.liveliness().get(keys.node_liveliness("tracker"), timeout=0.5)
+            ):
+                if time.monotonic() > deadline or proc.poll() is not None:
+                    raise BenchmarkError("the tracker node did not come up")
+            for _ in range(3):
+                messages = [c.to_foxglove() for c in cameras]
+                for camera, (calibration, _) in zip(cameras, messages, strict=True):
+                    calibrations[camera.camera_id].put(calibration)
+                tf.put(FrameTransforms(transforms=[transform for _, transform in messages]))
+                time.sleep(0.1)
+            messages = [[_raw_image(f) for f in pair] for pair in zip(*streams, strict=True)]
+            tick = time.perf_counter()
+            for pair, raw in zip(zip(*streams, strict=True), messages, strict=True):
+                for frame, message in zip(pair, raw, strict=True):
+                    sent[frame.stamp_ns] = time.time_ns()
+                    images[frame.camera_id].put(message, stamp_ns=frame.stamp_ns)
+                tick += 0.005
+                time.sleep(max(0.0, tick - time.perf_counter()))
+            time.sleep(0.5)
+        finally:
+            balls.close()
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+                proc.wait(timeout=5.0)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=5.0)
+    latencies = np.array([arrivals[s] - sent[s] for s in arrivals if s in sent]) / 1e6
+    if latencies.size == 0:
+        raise BenchmarkError("the tracker node published no observation")
+    return {
+        "observations": int(latencies.size),
+        "groups_sent": count + 9,
+        "p50_ms": round(float(np.percentile(latencies, 50)), 3),
+        "p99_ms": round(float(np.percentile(latencies, 99)), 3),
+    }
+
+
 def run(*, quick: bool) -> dict:
     """Frames/s of the detector and the naive peer at 640×480 and 1280×1024, one core."""
     threads = cv2.getNumThreads()
@@ -202,6 +312,7 @@ def run(*, quick: bool) -> dict:
             "640x480": _measure(640, 480, count=count, rounds=rounds),
             "1280x1024": _measure(1280, 1024, count=count, rounds=rounds),
             "goal_frames_per_s": {"640x480": 1500, "1280x1024": 400},
+            "node_latency_640x480": _node_latency(100 if quick else 400),
         }
     finally:
         cv2.setNumThreads(threads)
