@@ -172,7 +172,15 @@ def _extrema(trajectory: Trajectory, end: list[float]) -> tuple[list[float], lis
 
 class SafetyFilter:
     """Turns a stream of joint commands into a limit-respecting, keep-out-checked setpoint
-    stream; call :meth:`step` once per control cycle.
+    stream; call :meth:`step` once per control cycle with the newest command received.
+
+    After a watchdog stop the next accepted command resumes tracking (the driver's state
+    machine decides whether to pass commands on); after an e-stop only :meth:`reset_estop`
+    does. ``counters`` counts cycles (``steps``), ``accepted`` commands, every rejection
+    reason of :data:`REJECTION_REASONS`, ``watchdog_stops``, ``estops`` and ``stop_errors``
+    (Ruckig found no emergency brake; the plan's own checked brake was kept).
+    ``last_rejection`` / ``last_rejection_message`` say why the last refused command was
+    refused; ``last_calc_ns`` is the last cycle's computation time.
 
     initial_position: where the arm is (measured) [rad], (7,); the filter starts holding it.
     config: see :class:`SafetyConfig`.
