@@ -34,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--methods",
         default=None,
-        help="portfolio only: comma-separated methods (pg, npg, ppo, reps, rwr, npg-separated)",
+        help="portfolio only: comma-separated methods among pg, npg, ppo, reps, rwr, npg-separated, "
+        "npg-separated-crn (default: pg,npg,npg-separated,npg-separated-crn)",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
