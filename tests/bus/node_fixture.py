@@ -1,7 +1,7 @@
 """A node for the runtime tests: ``python node_fixture.py NAME ENDPOINT [hang|gil]``.
 
 hang: its shutdown never returns (the runtime must force the exit).
-gil: after start it holds the GIL in a C call for 3 s (token stays, heartbeat stops).
+gil: on a line on stdin it holds the GIL in a C call for 3 s (token stays, heartbeat stops).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ class FixtureNode(Node):
 
     def run(self, runtime: NodeRuntime) -> None:
         if self.mode == "gil":
-            time.sleep(0.5)
+            sys.stdin.readline()
             # libc sleep() through PyDLL keeps the GIL for the whole call.
             ctypes.PyDLL(None).sleep(3)
         while not runtime.wait(0.05):

@@ -23,6 +23,7 @@ FIXTURE = Path(__file__).with_name("node_fixture.py")
 def _start(name: str, endpoint: str, mode: str = "normal") -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, str(FIXTURE), name, endpoint, mode],
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -91,10 +92,16 @@ def test_gil_bound_node_keeps_token_but_heartbeat_stops() -> None:
         proc = _start("spinner", endpoint, "gil")
         try:
             assert proc.stdout.readline().strip() == "configured"
+            deadline = time.monotonic() + 15
+            while len(stamps) < 2 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert len(stamps) >= 2, "no heartbeat before the GIL hold"
+            proc.stdin.write("go\n")
+            proc.stdin.flush()
             time.sleep(1.5)
             assert _alive(session, "spinner")
             time.sleep(2.5)
             gaps = [(b - a) / 1e9 for a, b in itertools.pairwise(stamps)]
-            assert gaps and max(gaps) > 1.5
+            assert max(gaps) > 1.5
         finally:
             kill_group(proc)
