@@ -195,6 +195,8 @@ def test_fast_shuttles_never_tunnel_through_the_strings(face: float):
         for _ in range(100):
             rig.step(hold)
         result = rig.serve_result()
+        final = rig.truth().shuttle_position
+        assert float((final - bed.position) @ normal) > 0.0
         assert len(result.hits) == 1
         hit = result.hits[0]
         np.testing.assert_allclose(hit.normal, normal, atol=1e-9)
@@ -208,10 +210,6 @@ def test_fast_shuttles_never_tunnel_through_the_strings(face: float):
         expected = incoming * ((1 + rig.config.shuttle.restitution) / (1 + mass_ratio) - 1)
         assert away == pytest.approx(expected, rel=0.02)
         assert away < rig.config.shuttle.restitution * incoming
-        rig.reset(serve)
-        for _ in range(100):
-            rig.step(hold)
-        assert float((rig.truth().shuttle_position - bed.position) @ normal) > 0.0
 
 
 def test_shuttle_state_between_ticks_interpolates_the_flight():
