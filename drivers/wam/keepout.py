@@ -161,8 +161,9 @@ class KeepOut:
         racket_radii = self._radii[_RACKET]
         shoulder = points[..., _SHOULDER : _SHOULDER + 1, :]
         elbow = points[..., _UPPER_ARM_END : _UPPER_ARM_END + 1, :]
+        to_shoulder = racket - shoulder
         out[3][..., _RACKET] = (
-            np.linalg.norm(racket - shoulder, axis=-1)
+            np.sqrt(np.sum(to_shoulder * to_shoulder, axis=-1))
             - racket_radii
             - cfg.shoulder_radius
             - cfg.self_margin
@@ -275,18 +276,21 @@ class PlanGuard:
         counts = [max(1, math.ceil(seg.duration / self._check_interval)) for seg in segments]
         n = sum(counts)
         k = len(self._ahead)
-        q = np.empty((n + k, kin.N_JOINTS))
-        speed = np.empty(n)
+        positions: list[list[float]] = []
+        velocities: list[list[float]] = []
         half = np.empty(n)
         i = 0
         for seg, count in zip(segments, counts, strict=True):
             tau = 0.5 * seg.duration / count
+            half[i : i + count] = tau
+            i += count
             for m in range(count):
                 position, velocity, _ = seg.at_time((2 * m + 1) * tau)
-                q[i] = position
-                speed[i] = self._lever @ np.abs(velocity)
-                half[i] = tau
-                i += 1
+                positions.append(position)
+                velocities.append(velocity)
+        speed = np.abs(np.array(velocities)) @ self._lever
+        q = np.empty((n + k, kin.N_JOINTS))
+        q[:n] = positions
         _, end_velocity, end_acceleration = segments[-1].at_time(segments[-1].duration)
         q[n:] = (
             0.5 * (low + high)
@@ -321,7 +325,7 @@ def _box_distance(outside_a: np.ndarray, outside_b: np.ndarray) -> np.ndarray:
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance from points p (..., k, 3) to segments a→b (..., 1, 3), (..., k)."""
     ab = b - a
-    t = np.clip(
-        np.sum((p - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0.0, 1.0
-    )
-    return np.linalg.norm(p - a - t[..., None] * ab, axis=-1)
+    pa = p - a
+    t = np.clip(np.sum(pa * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0.0, 1.0)
+    gap = pa - t[..., None] * ab
+    return np.sqrt(np.sum(gap * gap, axis=-1))
