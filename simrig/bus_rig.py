@@ -97,6 +97,8 @@ class BusRig:
         self._command = JointCommand.hold(observation.position)
         self._mailbox: JointCommandMsg | None = None
         self._lock = threading.Lock()
+        self._command_arrived = threading.Condition(self._lock)
+        self.latest_command_stamp_ns = -1
         self.last_rejection = ""
         self.rejections = 0
         self.serve_id = -1
@@ -165,6 +167,15 @@ class BusRig:
                 self.counts["commands_superseded"] += 1
             self._mailbox = message
             self.counts["commands_received"] += 1
+            self.latest_command_stamp_ns = max(self.latest_command_stamp_ns, message.stamp_ns)
+            self._command_arrived.notify_all()
+
+    def wait_for_command(self, stamp_ns: int, timeout: float) -> bool:
+        """Wait until a command stamped >= ``stamp_ns`` [ns] has arrived, up to ``timeout`` [s]."""
+        with self._command_arrived:
+            return self._command_arrived.wait_for(
+                lambda: self.latest_command_stamp_ns >= stamp_ns, timeout
+            )
 
     def _step(self) -> Observation:
         with self._lock:

@@ -5,13 +5,19 @@ Ordering (DESIGN.md, "Time and modes"), for tick k of the rig's clock:
 1. the rig has stepped the physics to the end of tick k with the command it held;
 2. it publishes everything stamped <= tick k (joint state, camera frames, truth, scene),
    then ``Clock(k)``;
-3. every participant consumes what reached it before ``Clock(k)`` and acknowledges k
-   (``birdie/lockstep/ack/<name>``). The WAM driver's rig backend reads the state of tick k,
-   publishes its command *before* its acknowledgement (same session, same priority:
-   REAL_TIME, express, as its ack), then acknowledges k;
-4. :meth:`LockstepGate.wait` returns once all have acknowledged k; the rig then steps tick
-   k+1 with the newest command received (the one sent for tick k). No command arriving
-   means the last one is held.
+3. every participant consumes what was published for tick k and acknowledges k
+   (``birdie/lockstep/ack/<name>``). The WAM driver's rig backend (the command
+   participant, ``wam`` by default) waits for the joint state stamped ``Clock(k).stamp_ns``,
+   publishes its command for tick k *stamped with that same stamp*, then acknowledges k;
+4. :meth:`LockstepGate.wait` returns once all have acknowledged k; when the command
+   participant is one of them, the rig also waits until the command stamped for tick k has
+   arrived (a missing one is a fault like a missed acknowledgement), then steps tick k+1
+   with it. Without a command participant the newest command received is held.
+
+Why the stamp: zenoh-python runs each subscriber's callback on its own thread, so a
+message on one key may be delivered after a later message on another key of the same
+sender. Participants therefore match data to a tick by its stamp, never by arrival order
+across keys; the command's stamp makes the rig's side exact.
 
 So the same seed and the same command stream give the same ticks, whatever the load.
 

@@ -59,6 +59,7 @@ class SimRigNode(Node):
         self.name = "simrig"
         self.exit_code = 0
         self.gate: LockstepGate | None = None
+        self._commander = config.lockstep and config.command_participant in config.participants
         self._faults: dict[str, tuple[str, float]] = {}
         self._seen_rejections = 0
         self._last_status = -float("inf")
@@ -154,6 +155,19 @@ class SimRigNode(Node):
                     self.exit_code = EXIT_MISSED_ACK
                     return
                 continue
+            if self._commander and not bus.wait_for_command(
+                bus.stamp_ns, self.config.ack_timeout_s
+            ):
+                self._fault(
+                    "lockstep",
+                    f"{self.config.command_participant} acknowledged tick {bus.tick} but its "
+                    f"command stamped {bus.stamp_ns} ns did not arrive within "
+                    f"{self.config.ack_timeout_s} s",
+                )
+                sys.stderr.write(f"{self.name}: fault: {self._faults['lockstep'][0]}\n")
+                self._maybe_status(force=True)
+                self.exit_code = EXIT_MISSED_ACK
+                return
             if bus.finished:
                 return
             bus.advance()

@@ -40,6 +40,9 @@ class SimRigNodeConfig:
         ``--serve-mode``). cameras: the camera set, or None to run physics and truth only.
     lockstep: advance a tick only when every participant acknowledged it (else real time).
     participants: lockstep participant names (key-safe, distinct), e.g. tracker, estimator, wam.
+    command_participant: the participant that commands the arm (the WAM driver's rig
+        backend). When it is a participant, each tick k needs its command stamped with
+        Clock(k).stamp_ns before tick k+1 is stepped (see :mod:`birdie.simrig.lockstep`).
     serves: number of serves before the node exits 0 (0: serve forever).
     serve_interval_s: sim time between serve launches [s], > 0 (a serve still in flight
         delays the next until it lands). first_serve_s: sim time of the first launch [s], >= 0.
@@ -63,6 +66,7 @@ class SimRigNodeConfig:
     cameras: CameraSetConfig | None = None
     lockstep: bool = False
     participants: tuple[str, ...] = ()
+    command_participant: str = "wam"
     serves: int = 0
     serve_interval_s: float = 4.0
     first_serve_s: float = 1.0
