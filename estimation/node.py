@@ -17,7 +17,8 @@ wall time elapsed since it arrived. A change of track state is published at once
 Lockstep (``lockstep: true``): tick T is acknowledged once the upstream participant (the
 tracker, ``upstream``) has acknowledged T and every observation that arrived before that
 acknowledgement has been processed; with ``upstream: ""`` the rig's Clock message plays
-that role. The upstream must publish its observations before its acknowledgement, at the
+that role. Tick 0 (the initial state, before any frame) is acknowledged on the rig's
+Clock: the upstream may have acknowledged it before this node subscribed. The upstream must publish its observations before its acknowledgement, at the
 same priority, for the barrier to be exact.
 
 Parameters: ``lockstep``, ``participant``, ``upstream``, ``status_hz``,
@@ -152,7 +153,7 @@ class EstimatorNode(Node):
     def _on_clock(self, clock: Clock) -> None:
         with self._cond:
             self._tick_stamps[clock.tick] = clock.stamp_ns
-            if not self.config.upstream:
+            if not self.config.upstream or clock.tick == 0:
                 self._closing.append((clock.tick, self._received))
             self._cond.notify()
 

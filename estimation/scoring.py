@@ -5,7 +5,8 @@ command, tests and offline analysis of an MCAP file score a run the same way:
 
 - intercept errors at fixed lead times before the true plane crossing (the prediction used
   is the latest valid one made from an estimate stamped at least that long before it);
-- observation errors against the truth interpolated to each observation's stamp;
+- observation errors against the truth interpolated to each observation's stamp, and the
+  fraction of in-flight truth samples that were observed (detection rate);
 - false tracks: tracks confirmed outside every serve's flight.
 """
 
@@ -100,6 +101,30 @@ def observation_errors_mm(
         f = (obs.stamp_ns - stamps[left]) / (stamps[right] - stamps[left])
         errors.append(_distance_mm(obs, positions[left] + f * (positions[right] - positions[left])))
     return np.array(errors)
+
+
+def detection_rate(
+    observations: Iterable[birdie_pb2.BallObservation],
+    truth: Sequence[birdie_pb2.ShuttleTruth],
+    *,
+    tolerance_ns: int,
+    radius_m: float = 0.05,
+) -> float:
+    """Fraction of in-flight truth samples with an observation within tolerance_ns [ns] of
+    their stamp and radius_m [m] of their position (nan without in-flight truth)."""
+    flying = [t for t in truth if t.in_flight]
+    if not flying:
+        return math.nan
+    by_stamp = sorted(observations, key=lambda o: o.stamp_ns)
+    stamps = np.array([o.stamp_ns for o in by_stamp], dtype=np.int64)
+    found = 0
+    for sample in flying:
+        lo = int(np.searchsorted(stamps, sample.stamp_ns - tolerance_ns, side="left"))
+        hi = int(np.searchsorted(stamps, sample.stamp_ns + tolerance_ns, side="right"))
+        position = np.array((sample.position.x, sample.position.y, sample.position.z))
+        if any(_distance_mm(o, position) <= radius_m * 1e3 for o in by_stamp[lo:hi]):
+            found += 1
+    return found / len(flying)
 
 
 def false_tracks(

@@ -11,6 +11,7 @@ from birdie.bus.schemas import birdie_pb2
 from birdie.estimation.scoring import (
     InterceptError,
     PlaneCrossing,
+    detection_rate,
     false_tracks,
     intercept_errors,
     intercept_report,
@@ -60,6 +61,21 @@ def test_observation_errors_interpolate_the_in_flight_truth():
         observations.append(msg)
     errors = observation_errors_mm(observations, truth)
     np.testing.assert_allclose(errors, [3.0, 0.0])
+
+
+def test_detection_rate_counts_observed_in_flight_samples():
+    """Two of three in-flight samples have an observation close in time and space."""
+    truth, observations = [], []
+    for stamp_ms, x in ((0, 1.0), (5, 2.0), (10, 3.0)):
+        msg = birdie_pb2.ShuttleTruth(stamp_ns=stamp_ms * MS, in_flight=True)
+        msg.position.x = x
+        truth.append(msg)
+    for stamp_ms, x in ((1, 1.01), (5, 2.5), (9, 3.0)):
+        msg = birdie_pb2.BallObservation(stamp_ns=stamp_ms * MS)
+        msg.position.x = x
+        observations.append(msg)
+    assert detection_rate(observations, truth, tolerance_ns=2 * MS) == pytest.approx(2 / 3)
+    assert np.isnan(detection_rate(observations, [], tolerance_ns=MS))
 
 
 def test_false_tracks_are_confirmed_outside_every_flight():
