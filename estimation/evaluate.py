@@ -245,14 +245,15 @@ class _Streams:
 
 
 def _start(env: dict[str, str], argv: list[str], out: Path, name: str) -> subprocess.Popen:
-    log = (out / f"{name}.log").open("w", encoding="utf-8")
-    return subprocess.Popen(
-        [sys.executable, "-m", "birdie.launch.cli", *argv],
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
+    """Start ``birdie ARGV...`` in its own process group, output to DIR/NAME.log."""
+    with (out / f"{name}.log").open("w", encoding="utf-8") as log:
+        return subprocess.Popen(
+            [sys.executable, "-m", "birdie.launch.cli", *argv],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
