@@ -188,8 +188,24 @@ class ContextualGaussianPolicy:
         return fisher
 
     def natural_direction(self, gradient: np.ndarray, contexts: np.ndarray) -> np.ndarray:
-        """F⁻¹ g (least squares where the contexts leave M's Fisher block singular)."""
-        return np.linalg.lstsq(self.fisher(contexts), gradient, rcond=1e-10)[0]
+        """F⁻¹ g using the Fisher's block structure.
+
+        For the mean block (E_s[φφᵀ] ⊗ Σ⁻¹)⁻¹ vec(G) = vec(E_s[φφᵀ]⁺ G Σ), with a least-squares
+        pseudo-inverse where fewer contexts than features leave E_s[φφᵀ] singular.
+        """
+        values = np.asarray(gradient, dtype=float)
+        if values.shape != (self.n_params,):
+            raise ShapeError(f"gradient must have shape ({self.n_params},), got {values.shape}")
+        phi = self.features(self._contexts(contexts, None))
+        second_moment = phi.T @ phi / phi.shape[0]
+        n_mean = self.mean_weights.size
+        mean_gradient = values[:n_mean].reshape(self.mean_weights.shape)
+        mean_direction = np.linalg.lstsq(
+            second_moment, mean_gradient @ self.covariance, rcond=1e-10
+        )[0]
+        cov_fisher = cov.covariance_fisher(self.cholesky, self.covariance_type)
+        cov_direction = np.linalg.solve(cov_fisher, values[n_mean:])
+        return np.concatenate([mean_direction.ravel(), cov_direction])
 
     def fit(
         self,

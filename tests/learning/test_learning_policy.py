@@ -197,3 +197,13 @@ def test_policy_and_learners_import_without_matplotlib_or_tqdm():
         "assert 'matplotlib' not in sys.modules and 'tqdm' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_natural_direction_solves_the_fisher_system():
+    """The block-structured F⁻¹g satisfies F (F⁻¹g) = g when there are more contexts than features."""
+    policy = _policy(23, "full", n_features=6)
+    s = _contexts(40, seed=24)
+    g = np.random.default_rng(25).normal(size=policy.n_params)
+    np.testing.assert_allclose(
+        policy.fisher(s) @ policy.natural_direction(g, s), g, rtol=1e-8, atol=1e-10
+    )
