@@ -103,6 +103,10 @@ class Estimator:
         self.predictor = InterceptPredictor(config.flight, config.intercept)
         self.malformed = 0
         self.last_error = ""
+        # A rejected observation leaves the fused estimate as it was: its intercept is reused
+        # (a burst of distractors must not cost one prediction each).
+        self._predicted_for: tuple[int, TrackState, int] | None = None
+        self._prediction = birdie_pb2.Intercept()
 
     def observe(self, msg: birdie_pb2.BallObservation) -> EstimatorOutput | None:
         """Fuse one observation; None (counted in `malformed`) when it is not usable."""
@@ -140,13 +144,17 @@ class Estimator:
             )
             return EstimatorOutput(association, estimate, intercept)
         estimate = current.to_msg()
-        if current.state in (TrackState.CONFIRMED, TrackState.LOST):
+        key = (current.track_id, current.state, current.n_updates)
+        if key == self._predicted_for:
+            intercept = self._prediction
+        elif current.state in (TrackState.CONFIRMED, TrackState.LOST):
             prediction = self.predictor.predict(
                 current.mean, current.covariance, stamp_ns=current.stamp_ns
             )
             intercept = prediction.to_msg(
                 track_id=current.track_id, source_stamp_ns=current.source_stamp_ns
             )
+            self._predicted_for, self._prediction = key, intercept
         else:
             intercept = birdie_pb2.Intercept(
                 stamp_ns=current.stamp_ns,

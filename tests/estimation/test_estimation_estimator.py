@@ -116,3 +116,17 @@ def test_malformed_observations_are_counted_and_dropped():
     assert estimator.tracker.counters.observations == 0
     filled = Estimator(EstimatorConfig(observation_std_m=0.003))
     assert filled.observe(bare) is not None
+
+
+def test_rejected_observations_reuse_the_last_prediction():
+    """A distractor rejected by the track's gate returns the same Intercept as the last
+    fused observation (no new prediction), while the estimate counts the rejection."""
+    rng = np.random.default_rng(2)
+    serve = random_serve(rng)
+    estimator = Estimator(EstimatorConfig())
+    for t in np.arange(0.0, 0.2, 0.005):
+        last = estimator.observe(_msg(t, serve.position(t)))
+    distractor = estimator.observe(_msg(0.2, serve.position(0.2) + np.array([0.0, 0.3, 0.0])))
+    assert distractor.association is Association.TRACK_REJECTED
+    assert distractor.intercept is last.intercept
+    assert distractor.estimate.n_rejected == last.estimate.n_rejected + 1
