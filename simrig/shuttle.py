@@ -258,6 +258,13 @@ class RacketContact(Protocol):
         ...
 
 
+def _hermite_midpoint(a: tuple[float, ...], b: tuple[float, ...], span: float) -> tuple[float, ...]:
+    """State halfway between states a and b, span [s] apart, on their cubic Hermite curve."""
+    position = [(a[i] + b[i]) / 2 + span / 8 * (a[i + 3] - b[i + 3]) for i in range(3)]
+    velocity = [1.5 * (b[i] - a[i]) / span - (a[i + 3] + b[i + 3]) / 4 for i in range(3)]
+    return (*position, *velocity)
+
+
 def _lerp(a: tuple[float, ...], b: tuple[float, ...], f: float) -> np.ndarray:
     return np.array([a[i] + f * (b[i] - a[i]) for i in range(len(a))])
 
@@ -270,7 +277,9 @@ class ShuttleFlight:
     shoulder: world position of the WAM's frame 0 [m] (3,); reach: largest distance of any
     string-bed point from it [m]. Call :meth:`advance` once per control tick; within reach
     + 0.4 m of the shoulder it sweeps the string bed (a tick moves shuttle and racket
-    relative to each other by well under 0.4 m: 200 m/s).
+    relative to each other by well under 0.4 m: 200 m/s). Where nothing can happen within
+    two ticks it coasts: one RK4 step over both, the tick between read from their cubic
+    Hermite curve (half the integration cost; both well inside a micrometre of the ODE).
     """
 
     def __init__(
@@ -292,7 +301,10 @@ class ShuttleFlight:
         self._shoulder = shoulder
         self._x_hit = config.x_hit
         self._net_x = config.net_x
-        self._near_radius_sq = (reach + config.shuttle.radius + 0.4) ** 2
+        self._near_radius = reach + config.shuttle.radius + 0.4
+        self._near_radius_sq = self._near_radius**2
+        self._coast_end: tuple[float, ...] | None = None
+        self._coast_mid: tuple[float, ...] | None = None
         self._bed_prev: tuple[float, ...] | None = None
         self.active = True
         self.hits: list[HitEvent] = []
@@ -304,6 +316,10 @@ class ShuttleFlight:
     @property
     def state(self) -> tuple[float, ...]:
         """(px, py, pz, vx, vy, vz) now [m, m/s]."""
+        if self._coast_end is not None:
+            if self._coast_mid is None:
+                self._coast_mid = _hermite_midpoint(self._state, self._coast_end, 2.0 * self._h)
+            return self._coast_mid
         return self._state
 
     @property
@@ -317,7 +333,16 @@ class ShuttleFlight:
         if not self.active:
             return
         t0, h = self._time, self._h
+        if self._coast_end is not None:
+            self._state, self._coast_end, self._coast_mid = self._coast_end, None, None
+            self._time = t0 + h
+            return
         s0 = self._state
+        if self._far_from_everything(s0):
+            self._coast_end = flight_step(s0, 2.0 * h, self._g, self._inv_length)
+            self._time = t0 + h
+            self._bed_prev = None
+            return
         s1 = flight_step(s0, h, self._g, self._inv_length)
         start, start_time, pre_end, pre_fraction = s0, t0, s1, 1.0
         o = self._shoulder
@@ -342,6 +367,22 @@ class ShuttleFlight:
             self._check_net(start, start_time)
         if self._state[2] <= 0.0:
             self._check_floor(start, start_time)
+
+    def _far_from_everything(self, s: tuple[float, ...]) -> bool:
+        """Whether nothing can happen to the shuttle within the next two ticks: free flight
+        moves it by at most (|v| + 2 g h) 2h, which keeps it clear of the floor, the net's
+        plane, the hitting plane (until crossed) and the racket's neighbourhood."""
+        px, py, pz, vx, vy, vz = s
+        span = 2.0 * self._h
+        reach = (math.sqrt(vx * vx + vy * vy + vz * vz) + self._g * span) * span + 1e-3
+        if pz <= reach or abs(px - self._net_x) <= reach:
+            return False
+        if self.crossing is None and px - self._x_hit <= reach:
+            return False
+        o = self._shoulder
+        dx, dy, dz = px - o[0], py - o[1], pz - o[2]
+        clear = self._near_radius + reach
+        return dx * dx + dy * dy + dz * dz > clear * clear
 
     def _hit(
         self,
