@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from ruckig import RuckigError
 
 from birdie.drivers.wam.errors import SafetyConfigError
-from birdie.drivers.wam.keepout import KeepOut
+from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig
 from birdie.drivers.wam.limits import JointLimits
 from birdie.drivers.wam.safety import (
     REJECTION_REASONS,
@@ -358,6 +358,48 @@ def test_keep_out_refusal_leaves_the_arm_holding() -> None:
     later = [filt.step(_now(7 + i)) for i in range(20)]
     for s in [*steps, refused, *later]:
         np.testing.assert_allclose(s.setpoint.position, READY, atol=1e-12)
+
+
+def test_target_reaching_into_the_net_is_refused() -> None:
+    """With the net within reach (x = 1.2 m), a target that swings the arm forward and down
+    into it is refused as keep-out naming the net, and the arm holds."""
+    filt = SafetyFilter(READY, SafetyConfig(keepout=KeepOutConfig(net_x=1.2)))
+    into_net = np.array([0.0, 1.4, 0.0, 0.0, 0.0, 0.0, 0.0])
+    step = filt.step(_now(0), _target(into_net, k=0, seq=1))
+    assert step.rejection == "keep_out" and "net" in filt.last_rejection_message
+    np.testing.assert_allclose(step.setpoint.position, READY, atol=1e-12)
+
+
+SWING_START = np.array([0.0, 1.4, 0.0, 1.2, 0.0, 0.0, 0.0])
+
+
+def _swing_target() -> tuple[np.ndarray, np.ndarray]:
+    """A wrist target just clear of the floor margin, moving on towards it at 2.5 rad/s."""
+    target = SWING_START.copy()
+    target[5] = 0.05
+    velocity = np.zeros(7)
+    velocity[5] = 2.5
+    return target, velocity
+
+
+def test_brake_check_refuses_a_target_whose_brake_enters_a_zone() -> None:
+    """With check_brake, a target that is clear but whose stop after it would dip the racket
+    into the floor margin is refused, and the arm holds."""
+    filt = SafetyFilter(SWING_START, SafetyConfig(check_brake=True))
+    step = filt.step(_now(0), _target(*_swing_target(), k=0, seq=1))
+    assert step.rejection == "keep_out" and "floor" in filt.last_rejection_message
+    np.testing.assert_allclose(step.setpoint.position, SWING_START, atol=1e-12)
+
+
+def test_default_checks_only_the_way_to_the_target() -> None:
+    """By default (no brake check) the same target is accepted: the keep-out check covers the
+    trajectory to each target, and the stop after the last one can end inside a margin (here
+    with the watchdog set long enough not to cut the plan short)."""
+    filt = SafetyFilter(SWING_START, SafetyConfig(watchdog_timeout=5.0))
+    assert filt.step(_now(0), _target(*_swing_target(), k=0, seq=1)).accepted
+    final = [filt.step(_now(k)) for k in range(1, 1000)][-1]
+    assert final.mode is FilterMode.HOLD
+    assert KeepOut().first_violation(final.setpoint.position[None]).zone == "floor"
 
 
 def test_rejected_commands_do_not_feed_the_watchdog() -> None:
