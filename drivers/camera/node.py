@@ -16,24 +16,15 @@ Lockstep (``lockstep: true``): the node acknowledges tick T of the rig's clock o
 processed (or dropped) every frame that reached it before the tick's Clock message, so the
 rig must publish a tick's images before its Clock, at the same priority.
 
-Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, default
-["0", "1"]), ``lockstep``, ``participant``, ``queue_frames``, ``status_hz``,
-``stale_after_s``, ``fault_hold_s``, and pipeline settings ``threshold``,
-``background_frames``, ``gate_px``, ``gate_chi2``, ``min_sigma_px`` (pixel σ floor: 0.1 px
-by default, conservative for a lab; about 0.02-0.03 px makes the covariance consistent on
-the rig's rendered frames), ``marker_radius_m`` (0.03; 0 turns the size check off),
-``search_window_px``, ``sync_tolerance_ms``.
+Parameters: see :mod:`birdie.drivers.camera.node_config`.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
@@ -54,92 +45,11 @@ from birdie.bus.schemas.birdie_pb2 import (
     DriverStatus,
 )
 from birdie.drivers.camera.calibration import CameraModel
-from birdie.drivers.camera.detect import DetectorConfig
-from birdie.drivers.camera.errors import CameraConfigError, CameraError
-from birdie.drivers.camera.pipeline import FrameOutcome, PipelineConfig, TrackerPipeline
+from birdie.drivers.camera.errors import CameraError
+from birdie.drivers.camera.node_config import TrackerNodeConfig
+from birdie.drivers.camera.pipeline import FrameOutcome, TrackerPipeline
 from birdie.drivers.camera.source import Frame, QueueSource, frame_from_raw_image
-from birdie.drivers.camera.triangulate import Observation3D, TriangulationConfig
-
-_PIPELINE_PARAMS = (
-    "threshold",
-    "background_frames",
-    "gate_px",
-    "gate_chi2",
-    "min_sigma_px",
-    "marker_radius_m",
-    "search_window_px",
-    "sync_tolerance_ms",
-)
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrackerNodeConfig:
-    """Tracker node settings.
-
-    cameras: ids of the cameras to track with (>= 2). lockstep: acknowledge rig ticks.
-    participant: lockstep participant name. queue_frames: frame queue capacity (>= 1).
-    status_hz: status rate [Hz] (> 0). stale_after_s: a camera silent this long while
-    another delivers is reported stopped [s] (> 0). fault_hold_s: a fault stays in the
-    status this long after it last happened [s] (> 0). pipeline: processing settings.
-    """
-
-    cameras: tuple[str, ...] = ("0", "1")
-    lockstep: bool = False
-    participant: str = "tracker"
-    queue_frames: int = 8
-    status_hz: float = 2.0
-    stale_after_s: float = 1.0
-    fault_hold_s: float = 2.0
-    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
-
-    def __post_init__(self) -> None:
-        if len(set(self.cameras)) != len(self.cameras) or len(self.cameras) < 2:
-            raise CameraConfigError(
-                f"`cameras` must list >= 2 distinct ids, got {list(self.cameras)}"
-            )
-        for camera_id in self.cameras:
-            try:
-                keys.camera_image(camera_id)
-            except ValueError as exc:
-                raise CameraConfigError(f"`cameras`: {exc}") from exc
-        checks = [
-            ("queue_frames", self.queue_frames >= 1, ">= 1"),
-            ("status_hz", self.status_hz > 0, "> 0"),
-            ("stale_after_s", self.stale_after_s > 0, "> 0"),
-            ("fault_hold_s", self.fault_hold_s > 0, "> 0"),
-        ]
-        for name, ok, allowed in checks:
-            if not ok:
-                raise CameraConfigError(f"`{name}` = {getattr(self, name)!r} must be {allowed}")
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> TrackerNodeConfig:
-        """Settings from node parameters; unknown names raise CameraConfigError listing the known ones."""
-        own = {f.name for f in dataclasses.fields(cls)} - {"pipeline"}
-        unknown = sorted(set(params) - own - set(_PIPELINE_PARAMS))
-        if unknown:
-            raise CameraConfigError(
-                f"unknown tracker parameter(s) {unknown}; known: {sorted(own | set(_PIPELINE_PARAMS))}"
-            )
-        values = {name: params[name] for name in own if name in params}
-        if "cameras" in values:
-            values["cameras"] = tuple(str(c) for c in values["cameras"])
-        detector = DetectorConfig(
-            **{k: params[k] for k in ("threshold", "background_frames") if k in params}
-        )
-        triangulation = TriangulationConfig(
-            **{
-                k: params[k]
-                for k in ("gate_px", "gate_chi2", "min_sigma_px", "marker_radius_m")
-                if k in params
-            }
-        )
-        pipeline: dict[str, Any] = {"detector": detector, "triangulation": triangulation}
-        if "search_window_px" in params:
-            pipeline["search_window_px"] = params["search_window_px"]
-        if "sync_tolerance_ms" in params:
-            pipeline["sync_tolerance_ns"] = round(float(params["sync_tolerance_ms"]) * 1e6)
-        return cls(**values, pipeline=PipelineConfig(**pipeline))
+from birdie.drivers.camera.triangulate import Observation3D
 
 
 def detections_message(outcome: FrameOutcome) -> BallDetections:
@@ -184,6 +94,7 @@ class TrackerNode(Node):
         self._faults: dict[str, tuple[str, float]] = {}
         self._last_frame: dict[str, float] = {}
         self._first_frame: float | None = None
+        self._groups_seen = (0, 0)
         self.name = "tracker"
         self._ticks: deque[tuple[int, int]] = deque()
         self._taken = 0
@@ -360,12 +271,14 @@ class TrackerNode(Node):
         values = dict(self.counts)
         values["queue_received"] = self.queue.received
         values["queue_dropped"] = self.queue.dropped
+        values["queue_pending"] = len(self.queue)
         if self.pipeline is not None:
             values.update(self.pipeline.counters.as_dict())
         return values
 
     def status_message(self) -> DriverStatus:
-        """The tracker's current DriverStatus."""
+        """The tracker's current DriverStatus (the unpaired-groups check covers the groups
+        closed since the previous call)."""
         now = time.monotonic()
         with self._lock:
             faults = [
@@ -383,6 +296,19 @@ class TrackerNode(Node):
                 silent = now - self._last_frame.get(camera_id, self._first_frame)
                 if silent > self.config.stale_after_s:
                     faults.append((now, f"camera {camera_id}: no frame for {silent:.1f} s"))
+        if self.pipeline is not None:
+            counters = self.pipeline.counters
+            groups = counters.groups - self._groups_seen[0]
+            incomplete = counters.incomplete_groups - self._groups_seen[1]
+            self._groups_seen = (counters.groups, counters.incomplete_groups)
+            if groups >= 10 and incomplete > self.config.incomplete_fault_fraction * groups:
+                faults.append(
+                    (
+                        now,
+                        f"{incomplete} of {groups} frame groups missed a camera: cameras "
+                        "unsynchronised beyond sync_tolerance_ms, or dropping frames",
+                    )
+                )
         faults.sort()
         if self.pipeline is None:
             state, summary = (

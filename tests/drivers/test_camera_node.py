@@ -123,6 +123,10 @@ def only_camera_1_silent(faults: list[str]) -> bool:
     return bool(silent) and all(text.startswith("camera 1") for text in silent)
 
 
+def camera_1_stopped(faults: list[str]) -> bool:
+    return only_camera_1_silent(faults) and mentions("missed a camera")(faults)
+
+
 def position_of(message: BallObservation) -> np.ndarray:
     return np.array([message.position.x, message.position.y, message.position.z])
 
@@ -131,7 +135,8 @@ def position_of(message: BallObservation) -> np.ndarray:
 def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
     """The node says it waits for calibration until it has one, turns published rig frames
     into observations within 5 mm (p50) of the truth, reports a wrong-size image, a wrong
-    encoding and a camera that stopped as faults in its status while it keeps tracking,
+    encoding and a camera that stopped (silent, its groups unpaired) as faults in its
+    status while it keeps tracking,
     accounts for every frame it received (processed, dropped or rejected), and exits 0 on
     SIGINT."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -171,10 +176,10 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
             received = [m.message for m in balls.drain()]
             counted = detections.drain()
             final = status.drain()[-1].message
-            for index in range(110, 230):
+            for index in range(110, 300):
                 rig.publish_frame(index, cameras=("0",))
                 time.sleep(0.005)
-            stopped = status_where(status, only_camera_1_silent, 2.0)
+            stopped = status_where(status, camera_1_stopped, 2.0)
             stop(proc)
         finally:
             kill_group(proc)
@@ -191,11 +196,11 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
     counters = {c.name: c.value for c in final.counters}
     assert counters["queue_received"] == 2 * 110 + 1
     accounted = ("queue_dropped", "frames", "duplicate_frames", "stale_frames", "bad_frames")
-    accounted += ("frames_without_calibration",)
+    accounted += ("frames_without_calibration", "queue_pending")
     assert sum(counters[name] for name in accounted) == counters["queue_received"], counters
     assert counters["bad_frames"] == 1 and counters["bad_images"] == 1
     assert len(counted) >= 55, len(counted)
-    assert only_camera_1_silent(list(stopped.faults)), stopped.faults
+    assert camera_1_stopped(list(stopped.faults)), stopped.faults
 
 
 def run_lockstep(seed: int, ticks: int) -> tuple[list[BallObservation], list[int], dict]:

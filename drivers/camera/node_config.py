@@ -1,0 +1,109 @@
+"""Settings of the tracker node, and how they are read from node parameters.
+
+Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, default
+["0", "1"]), ``lockstep``, ``participant``, ``queue_frames``, ``status_hz``,
+``stale_after_s``, ``fault_hold_s``, ``incomplete_fault_fraction``, and pipeline settings
+``threshold``, ``background_frames``, ``gate_px``, ``gate_chi2``, ``min_sigma_px``
+(pixel σ floor: 0.1 px by default, conservative for a lab; about 0.02-0.03 px makes the
+covariance consistent on the rig's rendered frames), ``marker_radius_m`` (0.03; 0 turns
+the size check off), ``search_window_px``, ``sync_tolerance_ms``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from birdie.bus import keys
+from birdie.drivers.camera.detect import DetectorConfig
+from birdie.drivers.camera.errors import CameraConfigError
+from birdie.drivers.camera.pipeline import PipelineConfig
+from birdie.drivers.camera.triangulate import TriangulationConfig
+
+_PIPELINE_PARAMS = (
+    "threshold",
+    "background_frames",
+    "gate_px",
+    "gate_chi2",
+    "min_sigma_px",
+    "marker_radius_m",
+    "search_window_px",
+    "sync_tolerance_ms",
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackerNodeConfig:
+    """Tracker node settings.
+
+    cameras: ids of the cameras to track with (>= 2). lockstep: acknowledge rig ticks.
+    participant: lockstep participant name. queue_frames: frame queue capacity (>= 1).
+    status_hz: status rate [Hz] (> 0). stale_after_s: a camera silent this long while
+    another delivers is reported stopped [s] (> 0). fault_hold_s: a fault stays in the
+    status this long after it last happened [s] (> 0). incomplete_fault_fraction: when
+    more than this fraction of the frame groups closed since the last status (at least
+    10) missed a camera, the status reports that the cameras do not pair (unsynchronised
+    beyond the sync tolerance, or dropping frames), in (0, 1]. pipeline: processing settings.
+    """
+
+    cameras: tuple[str, ...] = ("0", "1")
+    lockstep: bool = False
+    participant: str = "tracker"
+    queue_frames: int = 8
+    status_hz: float = 2.0
+    stale_after_s: float = 1.0
+    fault_hold_s: float = 2.0
+    incomplete_fault_fraction: float = 0.5
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+
+    def __post_init__(self) -> None:
+        if len(set(self.cameras)) != len(self.cameras) or len(self.cameras) < 2:
+            raise CameraConfigError(
+                f"`cameras` must list >= 2 distinct ids, got {list(self.cameras)}"
+            )
+        for camera_id in self.cameras:
+            try:
+                keys.camera_image(camera_id)
+            except ValueError as exc:
+                raise CameraConfigError(f"`cameras`: {exc}") from exc
+        checks = [
+            ("queue_frames", self.queue_frames >= 1, ">= 1"),
+            ("status_hz", self.status_hz > 0, "> 0"),
+            ("stale_after_s", self.stale_after_s > 0, "> 0"),
+            ("fault_hold_s", self.fault_hold_s > 0, "> 0"),
+            ("incomplete_fault_fraction", 0 < self.incomplete_fault_fraction <= 1, "in (0, 1]"),
+        ]
+        for name, ok, allowed in checks:
+            if not ok:
+                raise CameraConfigError(f"`{name}` = {getattr(self, name)!r} must be {allowed}")
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> TrackerNodeConfig:
+        """Settings from node parameters; unknown names raise CameraConfigError listing the known ones."""
+        own = {f.name for f in dataclasses.fields(cls)} - {"pipeline"}
+        unknown = sorted(set(params) - own - set(_PIPELINE_PARAMS))
+        if unknown:
+            raise CameraConfigError(
+                f"unknown tracker parameter(s) {unknown}; known: {sorted(own | set(_PIPELINE_PARAMS))}"
+            )
+        values = {name: params[name] for name in own if name in params}
+        if "cameras" in values:
+            values["cameras"] = tuple(str(c) for c in values["cameras"])
+        detector = DetectorConfig(
+            **{k: params[k] for k in ("threshold", "background_frames") if k in params}
+        )
+        triangulation = TriangulationConfig(
+            **{
+                k: params[k]
+                for k in ("gate_px", "gate_chi2", "min_sigma_px", "marker_radius_m")
+                if k in params
+            }
+        )
+        pipeline: dict[str, Any] = {"detector": detector, "triangulation": triangulation}
+        if "search_window_px" in params:
+            pipeline["search_window_px"] = params["search_window_px"]
+        if "sync_tolerance_ms" in params:
+            pipeline["sync_tolerance_ns"] = round(float(params["sync_tolerance_ms"]) * 1e6)
+        return cls(**values, pipeline=PipelineConfig(**pipeline))
