@@ -89,7 +89,8 @@ class Plan:
         return MotionState(out[0], out[1], out[2])
 
     def on_grid(self, dt: float) -> MotionState:
-        """States every ``dt`` seconds from ``dt`` to the end (the end included)."""
+        """States every ``dt`` seconds from ``dt`` on, then the end itself (so the last interval
+        may be shorter than ``dt``; stream with :meth:`Smoother.step` for a uniform grid)."""
         if not (math.isfinite(dt) and dt > 0.0):
             raise SmoothingError(f"`dt` must be > 0 [s], got {dt}")
         n = max(1, math.ceil(self.duration / dt - 1e-9))

@@ -161,8 +161,8 @@ def _set_limits(inp: InputParameter, limits: JointLimits) -> None:
 def _extrema(trajectory: Trajectory, end: list[float]) -> tuple[list[float], list[float]]:
     """Per-joint minimum and maximum position of a trajectory ending at ``end``, 7 each.
 
-    Ruckig 0.19 reports 0 as the minimum of a zero-duration trajectory, so that case is the
-    end point itself.
+    Ruckig 0.19's bounds of a zero-duration trajectory include 0 whatever the position, so
+    that case is the end point itself.
     """
     if trajectory.duration <= 0.0:
         return end, end

@@ -9,6 +9,7 @@ from ruckig import ControlInterface, RuckigError
 
 from birdie.control.smoothing import MotionState, Smoother, SmoothingError
 from birdie.drivers.wam.limits import JointLimits
+from birdie.drivers.wam.safety import JointTarget, SafetyFilter
 
 DT = 0.002
 READY = np.array([0.0, 0.6, 0.0, 1.6, 0.0, 0.4, 0.0])
@@ -155,3 +156,36 @@ def test_bad_input_is_refused() -> None:
         smoother.stream(np.zeros((5, 7)), np.zeros((4, 7)))
     with pytest.raises(SmoothingError, match="dt"):
         Smoother(_rest(READY), dt=0.0)
+
+
+def test_the_driver_filter_accepts_and_reproduces_the_smoothed_stream() -> None:
+    """A join into a moving start state, a jumpy reference and a retract, all streamed on the
+    2 ms grid and sent with their acceleration as feed-forward, are accepted by the driver's
+    safety filter, which sends exactly the smoothed states (within 1e-9 rad)."""
+    rng = np.random.default_rng(4)
+    smoother = Smoother(_rest(READY))
+    start = READY + np.array([0.3, -0.2, 0.3, -0.3, 0.2, 0.3, -0.2])
+    start_velocity = np.array([0.5, -0.4, 0.0, -0.6, 0.0, 0.8, 0.0])
+    states = []
+    for _ in range(400):
+        step = smoother.step(start, start_velocity)
+        states.append(step.state)
+        if step.reached:
+            break
+    assert step.reached
+    jumps = np.repeat(start + rng.uniform(-0.3, 0.3, size=(4, 7)), 100, axis=0)
+    states.extend(smoother.step(target, np.zeros(7)).state for target in jumps)
+    for _ in range(600):
+        step = smoother.step(READY)
+        states.append(step.state)
+        if step.reached:
+            break
+    assert step.reached
+    filt = SafetyFilter(READY)
+    for k, state in enumerate(states):
+        now = (k + 1) * 2_000_000
+        sent = filt.step(
+            now, JointTarget(state.position, state.velocity, now, k, state.acceleration)
+        )
+        assert sent.accepted, filt.last_rejection_message
+        np.testing.assert_allclose(sent.setpoint.position, state.position, atol=1e-9)
