@@ -30,9 +30,6 @@ POSITION = slice(0, 3)
 VELOCITY = slice(3, 6)
 DRAG = 6
 
-#: Initial velocity block [∂v/∂v | ∂v/∂k] (3×4, row-major) of a step's variational state.
-_VELOCITY_BLOCK_IDENTITY = (1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0)
-
 
 class FlowResult(NamedTuple):
     """A state propagated over a time span, with its state-transition matrix."""
@@ -123,16 +120,16 @@ def rk4_step(
     """
     half = 0.5 * h
     vx, vy, vz = v
-    m1 = _VELOCITY_BLOCK_IDENTITY
-    a1, r1 = _rates(v, k, gravity, m1)
+    # Stage blocks are M_i = [I | 0] + c_i r_{i-1}, so the sums below fold the identity in.
+    a1, r1 = _rates_at_identity(v, k, gravity)
     v2 = (vx + half * a1[0], vy + half * a1[1], vz + half * a1[2])
-    m2 = [m + half * r for m, r in zip(m1, r1)]  # noqa: B905 (hot loop; lengths fixed)
+    m2 = _identity_plus([half * r for r in r1])
     a2, r2 = _rates(v2, k, gravity, m2)
     v3 = (vx + half * a2[0], vy + half * a2[1], vz + half * a2[2])
-    m3 = [m + half * r for m, r in zip(m1, r2)]  # noqa: B905
+    m3 = _identity_plus([half * r for r in r2])
     a3, r3 = _rates(v3, k, gravity, m3)
     v4 = (vx + h * a3[0], vy + h * a3[1], vz + h * a3[2])
-    m4 = [m + h * r for m, r in zip(m1, r3)]  # noqa: B905
+    m4 = _identity_plus([h * r for r in r3])
     a4, r4 = _rates(v4, k, gravity, m4)
     sixth = h / 6.0
     new_p = (
@@ -145,14 +142,18 @@ def rk4_step(
         vy + sixth * (a1[1] + 2.0 * (a2[1] + a3[1]) + a4[1]),
         vz + sixth * (a1[2] + 2.0 * (a2[2] + a3[2]) + a4[2]),
     )
-    position_block = [
-        sixth * (b1 + 2.0 * (b2 + b3) + b4)
-        for b1, b2, b3, b4 in zip(m1, m2, m3, m4)  # noqa: B905
-    ]
-    velocity_block = [
-        b + sixth * (c1 + 2.0 * (c2 + c3) + c4)
-        for b, c1, c2, c3, c4 in zip(m1, r1, r2, r3, r4)  # noqa: B905
-    ]
+    # h/6 (M1 + 2 M2 + 2 M3 + M4) = h [I | 0] + h²/6 (r1 + r2 + r3)
+    c = h * sixth
+    position_block = [c * (b1 + b2 + b3) for b1, b2, b3 in zip(r1, r2, r3)]  # noqa: B905
+    position_block[0] += h
+    position_block[5] += h
+    position_block[10] += h
+    velocity_block = _identity_plus(
+        [
+            sixth * (c1 + 2.0 * (c2 + c3) + c4)
+            for c1, c2, c3, c4 in zip(r1, r2, r3, r4)  # noqa: B905 (hot loop; lengths fixed)
+        ]
+    )
     return new_p, new_v, position_block + velocity_block  # type: ignore[return-value]
 
 
@@ -163,8 +164,36 @@ def stm_from_blocks(blocks: list[float]) -> np.ndarray:
     return stm
 
 
+def _identity_plus(block: list[float]) -> list[float]:
+    """block (3×4 row-major) + [I | 0], in place."""
+    block[0] += 1.0
+    block[5] += 1.0
+    block[10] += 1.0
+    return block
+
+
+def _rates_at_identity(
+    v: tuple[float, float, float], k: float, gravity: float
+) -> tuple[tuple[float, float, float], list[float]]:
+    """_rates with M = [I | 0]: the rate is [D | ∂a/∂k] itself."""
+    vx, vy, vz = v
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    ks = k * speed
+    if speed > 0.0:
+        c = -k / speed
+        d01, d02, d12 = c * vx * vy, c * vx * vz, c * vy * vz
+        rate = [
+            c * vx * vx - ks, d01, d02, -speed * vx,
+            d01, c * vy * vy - ks, d12, -speed * vy,
+            d02, d12, c * vz * vz - ks, -speed * vz,
+        ]  # fmt: skip
+    else:
+        rate = [0.0] * 12
+    return (-ks * vx, -ks * vy, -ks * vz - gravity), rate
+
+
 def _rates(
-    v: tuple[float, float, float], k: float, gravity: float, m: tuple[float, ...] | list[float]
+    v: tuple[float, float, float], k: float, gravity: float, m: list[float]
 ) -> tuple[tuple[float, float, float], list[float]]:
     """Acceleration (3,) and d/dt of the 3×4 block M = [∂v/∂v0 | ∂v/∂k0]: D M + [0 | ∂a/∂k].
 
