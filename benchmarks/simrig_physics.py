@@ -5,8 +5,8 @@ a free ball on a floor, MuJoCo's default Euler integrator at 1 ms — the issue'
 time figure. The rig is measured three ways: MuJoCo alone on the rig's model (2 steps per
 control tick), the full ``Rig.step`` with a shuttle in flight (command check, servo,
 shuttle RK4 and contacts, readings), and whole serves with a scripted controller in the
-loop (episodes/s). Measurements alternate between peer and rig and report medians, so a
-loaded machine slows both alike.
+loop (episodes/s). Measurements alternate between peer and rig and report medians, by the
+wall clock and by this process's CPU time (a shared machine's load inflates the first).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -42,34 +43,44 @@ PEER_MJCF = """
 """
 
 
-def _peer_rtf(model: mujoco.MjModel, data: mujoco.MjData, steps: int) -> float:
-    start = time.perf_counter()
-    mujoco.mj_step(model, data, steps)
-    return steps * model.opt.timestep / (time.perf_counter() - start)
+def _timed(work: Callable[[], float]) -> tuple[float, float]:
+    """(wall, cpu) real-time factors of ``work``, which returns the simulated time [s]."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    simulated = work()
+    return simulated / (time.perf_counter() - wall), simulated / (time.process_time() - cpu)
 
 
-def _rig_mujoco_rtf(rig: Rig, ticks: int) -> float:
+def _peer(model: mujoco.MjModel, data: mujoco.MjData, steps: int) -> Callable[[], float]:
+    def work() -> float:
+        mujoco.mj_step(model, data, steps)
+        return steps * model.opt.timestep
+
+    return work
+
+
+def _rig_mujoco(rig: Rig, ticks: int) -> Callable[[], float]:
     model, data, substeps = rig.scene.model, rig.scene.data, rig.config.substeps
-    start = time.perf_counter()
-    for _ in range(ticks):
-        mujoco.mj_step(model, data, substeps)
-    return ticks * rig.config.control_period / (time.perf_counter() - start)
+
+    def work() -> float:
+        for _ in range(ticks):
+            mujoco.mj_step(model, data, substeps)
+        return ticks * rig.config.control_period
+
+    return work
 
 
-def _rig_step_rtf(rig: Rig, ticks: int) -> float:
+def _rig_steps(rig: Rig, ticks: int) -> Callable[[], float]:
+    """Ticks of Rig.step holding home; serves relaunched (without resetting) as they land."""
     hold = JointCommand.hold(rig.config.arm.home_position)
-    elapsed = 0.0
-    done = 0
-    while done < ticks:
-        rig.reset()
-        start = time.perf_counter()
-        n = 0
-        while not rig.done and done + n < ticks:
+
+    def work() -> float:
+        for _ in range(ticks):
+            if rig.done:
+                rig.launch()
             rig.step(hold)
-            n += 1
-        elapsed += time.perf_counter() - start
-        done += n
-    return ticks * rig.config.control_period / elapsed
+        return ticks * rig.config.control_period
+
+    return work
 
 
 class _ScriptedSwing:
@@ -87,11 +98,11 @@ class _ScriptedSwing:
         )
 
 
-def _episodes(rig: Rig, count: int) -> tuple[float, dict[str, int], float]:
+def _episodes(rig: Rig, count: int) -> tuple[float, float, dict[str, int], float]:
     controller = _ScriptedSwing(rig.config.arm.home_position)
     outcomes: dict[str, int] = {}
     sim_time = 0.0
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     for _ in range(count):
         rig.reset()
         launch = rig.time
@@ -101,43 +112,48 @@ def _episodes(rig: Rig, count: int) -> tuple[float, dict[str, int], float]:
         sim_time += rig.time - launch
         outcome = str(rig.serve_result().outcome)
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
-    wall = time.perf_counter() - start
-    return count / wall, outcomes, sim_time / count
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return count / wall, count / cpu, outcomes, sim_time / count
 
 
 def run(*, quick: bool) -> dict:
     """Measure and return the figures (see the module docstring)."""
-    repeats = 3 if quick else 7
-    peer_steps = 2000 if quick else 20000
-    ticks = 1000 if quick else 10000
+    repeats = 3 if quick else 9
+    peer_steps = 2000 if quick else 10000
+    ticks = 1000 if quick else 5000
     peer_model = mujoco.MjModel.from_xml_string(PEER_MJCF)
     peer_data = mujoco.MjData(peer_model)
     rig = Rig(RigConfig(seed=1))
     rig.reset()
-    peer, mujoco_only, full = [], [], []
+    figures: dict[str, list[tuple[float, float]]] = {"peer": [], "mujoco": [], "rig": []}
     for _ in range(repeats):
-        peer.append(_peer_rtf(peer_model, peer_data, peer_steps))
-        mujoco_only.append(_rig_mujoco_rtf(rig, ticks // 2))
-        full.append(_rig_step_rtf(rig, ticks))
-    episodes_per_s, outcomes, episode_sim = _episodes(Rig(RigConfig(seed=2)), 5 if quick else 40)
-    peer_rtf = statistics.median(peer)
-    full_rtf = statistics.median(full)
-    physics_steps_per_tick = rig.config.substeps
+        figures["peer"].append(_timed(_peer(peer_model, peer_data, peer_steps)))
+        figures["mujoco"].append(_timed(_rig_mujoco(rig, ticks // 2)))
+        figures["rig"].append(_timed(_rig_steps(rig, ticks)))
+    per_wall, per_cpu, outcomes, episode_sim = _episodes(Rig(RigConfig(seed=2)), 5 if quick else 40)
+    median = {
+        k: tuple(statistics.median(v[i] for v in values) for i in (0, 1))
+        for k, values in figures.items()
+    }
+    period = rig.config.control_period
     return {
         "timestep_s": rig.config.timestep,
-        "control_period_s": rig.config.control_period,
-        "peer_bare_arm_ball_rtf": round(peer_rtf, 1),
-        "peer_steps_per_s": round(peer_rtf / peer_model.opt.timestep),
-        "rig_mujoco_only_rtf": round(statistics.median(mujoco_only), 1),
-        "rig_step_rtf": round(full_rtf, 1),
-        "rig_physics_steps_per_s": round(
-            full_rtf / rig.config.control_period * physics_steps_per_tick
-        ),
-        "rig_step_us": round(rig.config.control_period / full_rtf * 1e6, 2),
-        "rig_vs_peer": round(full_rtf / peer_rtf, 3),
-        "rig_step_rtf_all": [round(v, 1) for v in full],
-        "peer_rtf_all": [round(v, 1) for v in peer],
-        "episodes_per_s_scripted": round(episodes_per_s, 2),
+        "control_period_s": period,
+        "peer_bare_arm_ball_rtf": round(median["peer"][0], 1),
+        "peer_bare_arm_ball_rtf_cpu": round(median["peer"][1], 1),
+        "rig_mujoco_only_rtf": round(median["mujoco"][0], 1),
+        "rig_mujoco_only_rtf_cpu": round(median["mujoco"][1], 1),
+        "rig_step_rtf": round(median["rig"][0], 1),
+        "rig_step_rtf_cpu": round(median["rig"][1], 1),
+        "rig_physics_steps_per_s": round(median["rig"][0] / rig.config.timestep),
+        "rig_step_us": round(period / median["rig"][0] * 1e6, 2),
+        "rig_step_us_cpu": round(period / median["rig"][1] * 1e6, 2),
+        "rig_vs_peer": round(median["rig"][0] / median["peer"][0], 3),
+        "rig_vs_peer_cpu": round(median["rig"][1] / median["peer"][1], 3),
+        "rig_step_rtf_all": [round(w, 1) for w, _ in figures["rig"]],
+        "peer_rtf_all": [round(w, 1) for w, _ in figures["peer"]],
+        "episodes_per_s_scripted": round(per_wall, 2),
+        "episodes_per_s_scripted_cpu": round(per_cpu, 2),
         "episode_sim_s_mean": round(episode_sim, 3),
         "episode_outcomes": outcomes,
     }
