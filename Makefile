@@ -4,7 +4,7 @@
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
-OUT ?= out
+OUT := out
 
 .PHONY: demo test lint bench
 
@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml
 demo: $(VENV)/.installed
 	$(VENV)/bin/birdie launch launch/files/demo.toml --record $(OUT)/demo.mcap --duration 5
 	$(VENV)/bin/birdie info $(OUT)/demo.mcap
-	BIRDIE_DEMO_MCAP=$(OUT)/demo.mcap $(VENV)/bin/birdie launch launch/files/demo_replay.toml --duration 6
+	$(VENV)/bin/birdie launch launch/files/demo_replay.toml --duration 6
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q -m "not slow"
