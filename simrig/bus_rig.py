@@ -107,6 +107,7 @@ class BusRig:
         self._launch_ns = round(config.first_serve_s * 1e9)
         self._launched_ns = 0
         self.finished = False
+        self._static_stamp_ns: int | None = None
         self.counts = {
             "ticks": 0,
             "commands_received": 0,
@@ -198,9 +199,12 @@ class BusRig:
 
     # --- publishing ---
     def publish_static(self) -> None:
-        """Calibrations, camera transforms and the static scene, all stamped at the epoch
-        (identical bytes every time, so a consumer sees no change when they are re-sent)."""
-        stamp = self.epoch_ns
+        """Calibrations, camera transforms and the static scene, all stamped with the epoch
+        of their first sending (identical bytes every time, so a consumer sees no change
+        when they are re-sent, even after a real-time re-anchoring)."""
+        if self._static_stamp_ns is None:
+            self._static_stamp_ns = self.epoch_ns
+        stamp = self._static_stamp_ns
         for renderer, pub in zip(self.renderers, self.calibration_pubs, strict=True):
             pub.put(renderer.camera.calibration_message(stamp), stamp_ns=stamp)
         if self.renderers:

@@ -166,8 +166,10 @@ class SimRigNode(Node):
                 )
                 sys.stderr.write(f"{self.name}: fault: {self._faults['lockstep'][0]}\n")
                 self._maybe_status(force=True)
-                self.exit_code = EXIT_MISSED_ACK
-                return
+                if self.config.stop_on_missed_ack:
+                    self.exit_code = EXIT_MISSED_ACK
+                    return
+                continue
             if bus.finished:
                 return
             bus.advance()

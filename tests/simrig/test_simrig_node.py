@@ -20,7 +20,14 @@ from scipy.spatial.transform import Rotation
 from birdie.bus import keys
 from birdie.bus.joint_states import from_joint_states
 from birdie.bus.pubsub import Publisher, Subscriber
-from birdie.bus.schemas.birdie_pb2 import Clock, DriverStatus, JointCommand, ServeOutcome
+from birdie.bus.schemas.birdie_pb2 import (
+    Clock,
+    DriverState,
+    DriverStatus,
+    Heartbeat,
+    JointCommand,
+    ServeOutcome,
+)
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.simrig.bus_rig import BusRig
 from birdie.simrig.config import HOME_POSITION, RigConfig
@@ -283,3 +290,36 @@ def test_node_publishes_calibrations_images_clock_state_and_rejects_bad_commands
     positions = np.array([[j.position for j in s.joints] for s in got_states])
     assert positions.shape[1] == 7 and np.all(np.isfinite(positions))
     assert np.max(np.abs(positions - np.array(HOME_POSITION))) < 0.02
+
+
+@pytest.mark.integration
+def test_a_rig_that_cannot_keep_real_time_says_so() -> None:
+    """Two cameras at 2 kHz are more rendering than real time allows: the status reports the
+    lag as a fault with missed deadlines and re-anchorings counted, and the heartbeat carries
+    the missed deadlines (the rig never slows down silently)."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+        status = Subscriber(session, keys.SIMRIG_STATUS, DriverStatus, queue_size=100)
+        heartbeats = Subscriber(session, keys.node_heartbeat("simrig"), Heartbeat, queue_size=100)
+        params = '{"max_lag_s": 0.05, "status_hz": 5.0, "camera": {"exposure_s": 0.0002}}'
+        proc = start_rig(endpoint, "--camera-rate", "2000", "--params-json", params)
+        try:
+            report = None
+            deadline = time.monotonic() + 40.0
+            while time.monotonic() < deadline and report is None:
+                received = status.recv(timeout=0.2)
+                if received is not None and any("behind" in f for f in received.message.faults):
+                    report = received.message
+            beat = None
+            deadline = time.monotonic() + 5.0
+            while report is not None and beat is None and time.monotonic() < deadline:
+                received = heartbeats.recv(timeout=0.2)
+                if received is not None and received.message.missed_deadlines > 0:
+                    beat = received.message
+        finally:
+            kill_group(proc)
+    assert report is not None, "the lag was never reported"
+    counters = {c.name: c.value for c in report.counters}
+    assert counters["missed_deadlines"] > 0 and counters["resyncs"] >= 1
+    assert report.state == DriverState.DRIVER_FAULT
+    assert beat is not None and beat.missed_deadlines > 0
