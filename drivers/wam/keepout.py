@@ -251,7 +251,10 @@ class PlanGuard:
         self._check_interval = check_interval
         self._ahead = np.linspace(0.0, horizon, certificates)[:, None]
         self._centres = np.zeros((certificates, kin.N_JOINTS))
+        self._centre_lists = self._centres.tolist()
         self._radii = np.full(certificates, -1.0)
+        self._lever_list = self._lever.tolist()
+        self._last_hit = 0
         self.full_checks = 0
         self.certificate_hits = 0
 
@@ -259,17 +262,35 @@ class PlanGuard:
         """Drop the certificates: the next plan gets a full check."""
         self._radii[:] = -1.0
 
-    def check(self, segments: tuple, low: np.ndarray, high: np.ndarray) -> Violation | None:
+    def check(self, segments: tuple, low: list[float], high: list[float]) -> Violation | None:
         """None when the plan stays out of every zone, else the first violation found.
 
         segments: ``ruckig.Trajectory`` objects executed one after the other.
-        low, high: per-joint minimum and maximum over all segments [rad], (7,).
+        low, high: per-joint minimum and maximum over all segments [rad], 7 each.
         """
-        reach = np.maximum(np.abs(low - self._centres), np.abs(high - self._centres)) @ self._lever
-        if (reach <= self._radii).any():
+        # The ball that covered the last plan most likely covers this one: test it in plain
+        # Python (7 numbers) before the vectorised test over all balls.
+        last = self._last_hit
+        if self._radii[last] > 0.0:
+            centre = self._centre_lists[last]
+            reach = 0.0
+            for j in range(kin.N_JOINTS):
+                reach += self._lever_list[j] * max(
+                    abs(low[j] - centre[j]), abs(high[j] - centre[j])
+                )
+            if reach <= self._radii[last]:
+                self.certificate_hits += 1
+                return None
+        low_a, high_a = np.array(low), np.array(high)
+        reach_all = (
+            np.maximum(np.abs(low_a - self._centres), np.abs(high_a - self._centres)) @ self._lever
+        )
+        inside = np.nonzero(reach_all <= self._radii)[0]
+        if len(inside):
+            self._last_hit = int(inside[0])
             self.certificate_hits += 1
             return None
-        return self._full_check(segments, low, high)
+        return self._full_check(segments, low_a, high_a)
 
     def _full_check(self, segments: tuple, low: np.ndarray, high: np.ndarray) -> Violation | None:
         self.full_checks += 1
@@ -311,7 +332,9 @@ class PlanGuard:
                 clearance=float(margin[worst]),
             )
         self._centres = q[n:]
+        self._centre_lists = self._centres.tolist()
         self._radii = clear[n:]
+        self._last_hit = 0
         return None
 
 

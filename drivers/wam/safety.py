@@ -330,7 +330,10 @@ class SafetyFilter:
                 f"{acceleration.shape} must all be (7,)",
             )
         p, v, a = position.tolist(), velocity.tolist(), acceleration.tolist()
-        if not all(math.isfinite(x) for x in (*p, *v, *a)):
+        # One sum is finite when every term is (a finite sum that overflowed gets the full test).
+        if not math.isfinite(sum(p) + sum(v) + sum(a)) and not all(
+            map(math.isfinite, (*p, *v, *a))
+        ):
             raise CommandRejected(
                 "non_finite", "position, velocity and acceleration must be finite"
             )
@@ -406,7 +409,7 @@ class SafetyFilter:
                 high = [max(x, y) for x, y in zip(high, brake_high, strict=True)]
             else:
                 segments = (self._candidate,)
-            violation = self._guard.check(segments, np.array(low), np.array(high))
+            violation = self._guard.check(segments, low, high)
             if violation is not None:
                 raise CommandRejected(
                     "keep_out",
