@@ -13,8 +13,10 @@ behind, the oldest frame is dropped and counted, never queued without bound. Bad
 stops) becomes a fault in the status message; the node keeps running.
 
 Lockstep (``lockstep: true``): the node acknowledges tick T of the rig's clock once it has
-processed (or dropped) every frame that reached it before the tick's Clock message, so the
-rig must publish a tick's images before its Clock, at the same priority.
+processed every frame stamped up to T's stamp: those that arrived before the Clock, and
+those each camera's frame period says are due (the Clock may overtake the images, since
+Zenoh delivers each subscription on its own thread); a due frame that never comes (the rig
+dropped it) holds the tick back at most ``lockstep_frame_wait_s``.
 
 Parameters: see :mod:`birdie.drivers.camera.node_config`.
 """
@@ -27,6 +29,7 @@ import time
 from collections import deque
 from typing import Any
 
+import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
@@ -80,6 +83,39 @@ def observation_message(observation: Observation3D, *, source_stamp_ns: int) -> 
     return message
 
 
+class FrameCadence:
+    """Per camera: the last processed frame stamp and the frame period, to know what is due.
+
+    The period is the median of the last 8 intervals between consecutive frames [ns]; a
+    stamp going backwards (a clock reset) forgets the camera's intervals.
+    """
+
+    def __init__(self) -> None:
+        self._last: dict[str, int] = {}
+        self._intervals: dict[str, deque[int]] = {}
+
+    def note(self, camera_id: str, stamp_ns: int) -> None:
+        """Record a processed frame of ``camera_id`` stamped ``stamp_ns`` [ns]."""
+        intervals = self._intervals.setdefault(camera_id, deque(maxlen=8))
+        last = self._last.get(camera_id)
+        if last is not None:
+            if stamp_ns > last:
+                intervals.append(stamp_ns - last)
+            elif stamp_ns < last:
+                intervals.clear()
+        self._last[camera_id] = stamp_ns
+
+    def period_ns(self, camera_id: str) -> int | None:
+        """The camera's frame period [ns], None before two frames."""
+        intervals = self._intervals.get(camera_id)
+        return int(np.median(intervals)) if intervals else None
+
+    def due_by(self, camera_id: str, stamp_ns: int) -> bool:
+        """Whether a frame of the camera newer than the last processed one is due by ``stamp_ns``."""
+        period = self.period_ns(camera_id)
+        return period is not None and self._last[camera_id] + period <= stamp_ns
+
+
 class TrackerNode(Node):
     """The camera tracker node (see the module docstring)."""
 
@@ -96,7 +132,8 @@ class TrackerNode(Node):
         self._first_frame: float | None = None
         self._groups_seen = (0, 0)
         self.name = "tracker"
-        self._ticks: deque[tuple[int, int]] = deque()
+        self._ticks: deque[tuple[int, int, int, float]] = deque()
+        self.cadence = FrameCadence()
         self._taken = 0
         self.counts = {
             "bad_images": 0,
@@ -105,6 +142,7 @@ class TrackerNode(Node):
             "calibration_errors": 0,
             "pipeline_errors": 0,
             "published_observations": 0,
+            "lockstep_late_acks": 0,
         }
         self._frame_ids = {camera_frame(c): c for c in config.cameras}
 
@@ -180,7 +218,7 @@ class TrackerNode(Node):
 
     def _on_tick(self, clock: Any) -> None:
         with self._lock:
-            self._ticks.append((clock.tick, self.queue.received))
+            self._ticks.append((clock.tick, clock.stamp_ns, self.queue.received, time.monotonic()))
 
     # --- run ---
     def run(self, runtime: NodeRuntime) -> None:
@@ -201,6 +239,7 @@ class TrackerNode(Node):
         self.queue.close()
 
     def _process(self, frame: Frame) -> None:
+        self.cadence.note(frame.camera_id, frame.stamp_ns)
         now = time.monotonic()
         self._last_frame[frame.camera_id] = now
         if self._first_frame is None:
@@ -251,13 +290,29 @@ class TrackerNode(Node):
         return self.pipeline
 
     def _acknowledge(self) -> None:
+        """Acknowledge the ticks whose frames are all processed.
+
+        Tick k (stamp T) is done when every frame that arrived before its Clock has been
+        taken from the queue and no camera has a frame due by T (its last processed stamp
+        plus its frame period <= T): Zenoh delivers each subscription on its own thread,
+        so the Clock can overtake the images it follows. A frame that does not come within
+        ``lockstep_frame_wait_s`` (dropped by the rig) no longer holds the tick back.
+        """
         if self.participant is None:
             return
         done = self._taken + self.queue.dropped
         latest = None
+        now = time.monotonic()
         with self._lock:
-            while self._ticks and self._ticks[0][1] <= done:
-                latest = self._ticks.popleft()[0]
+            while self._ticks:
+                tick, stamp_ns, received, arrived = self._ticks[0]
+                due = any(self.cadence.due_by(c, stamp_ns) for c in self.config.cameras)
+                if received > done or due:
+                    if now - arrived <= self.config.lockstep_frame_wait_s:
+                        break
+                    self.counts["lockstep_late_acks"] += 1
+                self._ticks.popleft()
+                latest = tick
         if latest is not None:
             self.participant.ack(latest)
 

@@ -2,7 +2,8 @@
 
 Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, default
 ["0", "1"]), ``lockstep``, ``participant``, ``queue_frames``, ``status_hz``,
-``stale_after_s``, ``fault_hold_s``, ``incomplete_fault_fraction``, and pipeline settings
+``stale_after_s``, ``fault_hold_s``, ``incomplete_fault_fraction``,
+``lockstep_frame_wait_s``, and pipeline settings
 ``threshold``, ``background_frames``, ``gate_px``, ``gate_chi2``, ``min_sigma_px``
 (pixel σ floor: 0.1 px by default, conservative for a lab; about 0.02-0.03 px makes the
 covariance consistent on the rig's rendered frames), ``marker_radius_m`` (0.03; 0 turns
@@ -45,7 +46,9 @@ class TrackerNodeConfig:
     status this long after it last happened [s] (> 0). incomplete_fault_fraction: when
     more than this fraction of the frame groups closed since the last status (at least
     10) missed a camera, the status reports that the cameras do not pair (unsynchronised
-    beyond the sync tolerance, or dropping frames), in (0, 1]. pipeline: processing settings.
+    beyond the sync tolerance, or dropping frames), in (0, 1]. lockstep_frame_wait_s: how
+    long a tick waits for a camera frame its period says is due [s] (> 0).
+    pipeline: processing settings.
     """
 
     cameras: tuple[str, ...] = ("0", "1")
@@ -56,6 +59,7 @@ class TrackerNodeConfig:
     stale_after_s: float = 1.0
     fault_hold_s: float = 2.0
     incomplete_fault_fraction: float = 0.5
+    lockstep_frame_wait_s: float = 0.5
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
     def __post_init__(self) -> None:
@@ -74,6 +78,7 @@ class TrackerNodeConfig:
             ("stale_after_s", self.stale_after_s > 0, "> 0"),
             ("fault_hold_s", self.fault_hold_s > 0, "> 0"),
             ("incomplete_fault_fraction", 0 < self.incomplete_fault_fraction <= 1, "in (0, 1]"),
+            ("lockstep_frame_wait_s", self.lockstep_frame_wait_s > 0, "> 0"),
         ]
         for name, ok, allowed in checks:
             if not ok:

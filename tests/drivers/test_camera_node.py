@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -18,7 +19,7 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from birdie.bus import keys
-from birdie.bus.pubsub import Publisher, Subscriber
+from birdie.bus.pubsub import Publisher, Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import (
     BallDetections,
     BallObservation,
@@ -29,7 +30,8 @@ from birdie.bus.schemas.birdie_pb2 import (
 )
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.drivers.camera.errors import CameraConfigError
-from birdie.drivers.camera.node import TrackerNodeConfig
+from birdie.drivers.camera.node import FrameCadence
+from birdie.drivers.camera.node_config import TrackerNodeConfig
 from birdie.simrig.camera_config import default_camera_set
 from birdie.simrig.render import renderers_for, to_raw_image
 from tests.conftest import free_tcp_port, kill_group
@@ -203,36 +205,59 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
     assert camera_1_stopped(list(stopped.faults)), stopped.faults
 
 
-def run_lockstep(seed: int, ticks: int) -> tuple[list[BallObservation], list[int], dict]:
-    """Drive a lockstep tracker tick by tick, waiting for each acknowledgement like the rig."""
+def run_lockstep(
+    seed: int, ticks: int, *, clock_first: bool = False
+) -> tuple[list[BallObservation], list[int], dict]:
+    """Drive a lockstep tracker tick by tick, waiting for each acknowledgement like the rig.
+
+    clock_first: send each tick's Clock 20 ms before its frames (a Clock that overtook
+    them); an acknowledgement must then still come after the frames.
+    """
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
         balls = Subscriber(session, keys.TRACKER_BALL, BallObservation, queue_size=1000)
-        acks = Subscriber(session, keys.lockstep_ack("tracker"), LockstepAck, queue_size=1000)
+        arrivals: list[tuple[int, float]] = []
+        arrived = threading.Condition()
+
+        def on_ack(received: Received[LockstepAck]) -> None:
+            with arrived:
+                arrivals.append((received.message.tick, time.monotonic()))
+                arrived.notify_all()
+
+        acks = Subscriber(session, keys.lockstep_ack("tracker"), LockstepAck, on_ack)
         status = Subscriber(session, keys.TRACKER_STATUS, DriverStatus, queue_size=100)
         clock = Publisher(session, keys.SIMRIG_CLOCK, Clock)
         rig = RigStandIn(session, seed=seed)
         proc = start_tracker(endpoint, {"lockstep": True, "queue_frames": 4, "status_hz": 20.0})
-        acknowledged = []
         try:
             wait_alive(session, "tracker")
             for _ in range(3):
                 rig.publish_calibration()
                 time.sleep(0.1)
             for tick in range(ticks):
-                stamp = rig.publish_frame(tick)
-                clock.put(Clock(tick=tick, stamp_ns=stamp, period_ns=5_000_000, lockstep=True))
-                deadline = time.monotonic() + 5.0
-                while not acknowledged or acknowledged[-1] < tick:
-                    ack = acks.recv(timeout=max(0.0, deadline - time.monotonic()))
-                    assert ack is not None, f"tick {tick} was not acknowledged"
-                    acknowledged.append(ack.message.tick)
+                stamp = rig.renderers[0].camera.mid_exposure_ns(tick)
+                tick_clock = Clock(tick=tick, stamp_ns=stamp, period_ns=5_000_000, lockstep=True)
+                if clock_first:
+                    clock.put(tick_clock)
+                    time.sleep(0.02)
+                publishing = time.monotonic()
+                rig.publish_frame(tick)
+                if not clock_first:
+                    clock.put(tick_clock)
+                with arrived:
+                    done = arrived.wait_for(lambda k=tick: any(t >= k for t, _ in arrivals), 5.0)
+                assert done, f"tick {tick} was not acknowledged"
+                # From tick 2 on the node knows the frame period (two frames seen).
+                when = min(moment for t, moment in arrivals if t >= tick)
+                assert tick < 2 or when >= publishing, f"tick {tick} acknowledged before its frames"
             time.sleep(0.3)
             observations = [m.message for m in balls.drain()]
             counters = {c.name: c.value for c in status.drain()[-1].message.counters}
             stop(proc)
+            acks.close()
         finally:
             kill_group(proc)
+    acknowledged = [tick for tick, _ in arrivals]
     for observation in observations:
         assert np.linalg.norm(position_of(observation) - rig.truth[observation.stamp_ns]) < 0.02
     return observations, acknowledged, counters
@@ -250,6 +275,28 @@ def test_lockstep_acknowledges_every_tick_and_is_deterministic() -> None:
     for message in (*first, *second):
         message.source_stamp_ns = 0  # wall-clock arrival time differs between runs
     assert [m.SerializeToString() for m in first] == [m.SerializeToString() for m in second]
+
+
+@pytest.mark.integration
+def test_lockstep_waits_for_frames_overtaken_by_the_clock() -> None:
+    """When a tick's Clock arrives before its frames, the node acknowledges the tick only
+    after those frames (their camera's period says they are due), with no late acks."""
+    observations, acked, counters = run_lockstep(seed=6, ticks=20, clock_first=True)
+    assert acked[-1] == 19 and counters["lockstep_late_acks"] == 0
+    assert counters["frames"] == 40 and observations
+
+
+def test_frame_cadence_knows_what_is_due() -> None:
+    """After two frames the cadence expects the next one a period later, and forgets the
+    period when the clock goes back."""
+    cadence = FrameCadence()
+    cadence.note("0", 1_000)
+    assert not cadence.due_by("0", 10**9)
+    cadence.note("0", 6_000)
+    assert cadence.period_ns("0") == 5_000
+    assert not cadence.due_by("0", 10_999) and cadence.due_by("0", 11_000)
+    cadence.note("0", 0)
+    assert cadence.period_ns("0") is None and not cadence.due_by("0", 10**9)
 
 
 def test_node_parameters_are_validated() -> None:
