@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
             f"launch {spec.name!r} from {spec.source}: router {router} "
             f"({'hosted here' if host else 'external'}), start order " + ", ".join(spec.start_order)
         )
-        with _stop_on_signals(supervisor):
+        with stop_on_signals(supervisor):
             result = supervisor.run()
     return result.exit_code
 
@@ -132,7 +132,7 @@ def _open(args: argparse.Namespace, router: str, host: bool) -> Iterator[zenoh.S
 
 
 @contextlib.contextmanager
-def _stop_on_signals(supervisor: Supervisor) -> Iterator[None]:
+def stop_on_signals(supervisor: Supervisor) -> Iterator[None]:
     """While running, SIGINT/SIGTERM/SIGHUP ask the supervisor for an ordered stop."""
 
     def on_signal(signum: int, _frame: object) -> None:

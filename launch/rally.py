@@ -1,0 +1,238 @@
+"""``birdie rally``: the main job — serve shuttles to the simulated WAM and return them.
+
+Starts the full sim graph of ``launch/files/rally.toml`` through the launcher (rig, camera
+tracker, estimator, WAM driver on the rig backend, hitting controller, recorder), shows
+progress, stops the graph after the last serve's outcome, and writes
+
+- ``DIR/rally.json``: ``serves``, ``returned``, ``return_rate``, ``in_target``,
+  ``outcomes`` (count per outcome), ``racket_speed_at_hit`` {mean, std} over hits,
+  ``latency_ms`` {camera_to_command {p50, p99, n}}, ``mode`` and the run's settings;
+- ``DIR/rally.mcap``: every key but the camera images (``--record-images`` adds them).
+
+Outcomes come from the rig's truth (``birdie/simrig/truth/outcome``): this command is an
+evaluation, one of the consumers truth exists for. ``camera_to_command`` is the wall time
+from a camera frame's arrival at the tracker (``source_stamp_ns``, carried through the
+observation, intercept and command) to the arrival of the first command planned from it
+here, so it is an upper bound on the in-graph latency.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from collections import Counter
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from birdie.bus import keys
+from birdie.bus.pubsub import Received, Subscriber
+from birdie.bus.schemas.birdie_pb2 import JointCommand, Outcome, ServeOutcome
+from birdie.bus.session import RouterHost
+from birdie.launch.commands import stop_on_signals
+from birdie.launch.errors import LaunchError
+from birdie.launch.output import OutputMux
+from birdie.launch.spec import RECORDER_NODE, LaunchSpec, load_launch_file
+from birdie.launch.supervisor import Supervisor
+
+DEFAULT_LAUNCH = Path(__file__).with_name("files") / "rally.toml"
+RECORDED = (
+    f"{keys.ROOT}/simrig/**",
+    f"{keys.ROOT}/tracker/**",
+    f"{keys.ROOT}/estimator/**",
+    f"{keys.ROOT}/wam/**",
+    f"{keys.ROOT}/controller/**",
+    f"{keys.ROOT}/lockstep/**",
+    f"{keys.ROOT}/heartbeat/**",
+    keys.EPISODE,
+    keys.POLICY,
+    keys.CAMERA_CALIBRATIONS,
+    keys.TF,
+)
+RETURNED = (Outcome.OUTCOME_RETURNED, Outcome.OUTCOME_IN_TARGET)
+
+
+class RallyError(LaunchError):
+    """The rally could not be set up (bad options, launch file without the rig)."""
+
+
+class RallyMonitor:
+    """Collects serve outcomes and command latencies while the graph runs."""
+
+    def __init__(self, serves: int) -> None:
+        self.serves = serves
+        self.outcomes: dict[int, ServeOutcome] = {}
+        self.latencies_ms: list[float] = []
+        self.done = threading.Event()
+        self._last_source = 0
+        self._lock = threading.Lock()
+
+    def on_outcome(self, received: Received[ServeOutcome]) -> None:
+        with self._lock:
+            self.outcomes[received.message.serve_id] = received.message
+            if self.serves and len(self.outcomes) >= self.serves:
+                self.done.set()
+
+    def on_command(self, received: Received[JointCommand]) -> None:
+        source = received.message.source_stamp_ns
+        if source > 0 and source != self._last_source:
+            self._last_source = source
+            self.latencies_ms.append((received.recv_ns - source) / 1e6)
+
+    def returned(self) -> int:
+        with self._lock:
+            return sum(o.outcome in RETURNED for o in self.outcomes.values())
+
+    def summary(self) -> dict[str, Any]:
+        """The rally.json numbers."""
+        with self._lock:
+            outcomes = list(self.outcomes.values())
+        names = Counter(Outcome.Name(o.outcome).removeprefix("OUTCOME_").lower() for o in outcomes)
+        speeds = np.array([o.racket_speed_at_hit for o in outcomes if o.racket_speed_at_hit > 0])
+        lat = np.array(self.latencies_ms)
+        returned = sum(o.outcome in RETURNED for o in outcomes)
+        return {
+            "serves": len(outcomes),
+            "returned": returned,
+            "return_rate": returned / len(outcomes) if outcomes else 0.0,
+            "in_target": sum(o.outcome == Outcome.OUTCOME_IN_TARGET for o in outcomes),
+            "outcomes": dict(sorted(names.items())),
+            "racket_speed_at_hit": {
+                "mean": float(speeds.mean()) if speeds.size else 0.0,
+                "std": float(speeds.std()) if speeds.size else 0.0,
+                "n": int(speeds.size),
+            },
+            "latency_ms": {
+                "camera_to_command": {
+                    "p50": float(np.percentile(lat, 50)) if lat.size else 0.0,
+                    "p99": float(np.percentile(lat, 99)) if lat.size else 0.0,
+                    "n": int(lat.size),
+                }
+            },
+        }
+
+
+def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchSpec:
+    """The launch with the rig's serve options and the recorder of this run."""
+    try:
+        rig = base.node("simrig")
+    except LaunchError as exc:
+        raise RallyError(f"{base.source} has no node named 'simrig': {exc}") from exc
+    rig_args = [
+        "--serves",
+        str(args.serves),
+        "--seed",
+        str(args.seed),
+        "--serve-mode",
+        args.serve_mode,
+    ]
+    params = dict(rig.params)
+    if args.lockstep:
+        rig_args += ["--lockstep"]
+    nodes = []
+    for node in base.nodes:
+        node_params = dict(node.params)
+        if "lockstep" in node_params or node is rig:
+            node_params["lockstep"] = bool(args.lockstep)
+        if node.name == "controller" and args.policy:
+            node_params["policy"] = str(Path(args.policy).resolve())
+        if node is rig:
+            node = replace(node, argv=(*node.argv, *rig_args), params={**params, **node_params})
+        else:
+            node = replace(node, params=node_params)
+        nodes.append(node)
+    spec = replace(base, nodes=tuple(nodes))
+    recorded = (*RECORDED, keys.CAMERA_IMAGES) if args.record_images else RECORDED
+    spec = spec.with_recorder(out / "rally.mcap")
+    recorder = spec.node(RECORDER_NODE)
+    recorder = replace(
+        recorder, argv=(*recorder.argv, *recorded), program=recorder.program + " (rally keys)"
+    )
+    return replace(
+        spec, nodes=tuple(recorder if n.name == RECORDER_NODE else n for n in spec.nodes)
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--serves", type=int, default=20, help="serves to play (>= 1)")
+    parser.add_argument("--seed", type=int, default=0, help="rig seed (serves, camera noise)")
+    parser.add_argument("--out", default="out/rally", help="output directory")
+    parser.add_argument(
+        "--lockstep", action="store_true", help="lockstep (deterministic, slower than real time)"
+    )
+    parser.add_argument("--serve-mode", choices=("random", "fixed"), default="random")
+    parser.add_argument(
+        "--policy", help="policy file for the controller (default: the shipped policy)"
+    )
+    parser.add_argument("--launch", default=str(DEFAULT_LAUNCH), help="launch file of the graph")
+    parser.add_argument("--router", default="tcp/127.0.0.1:7447", help="router endpoint to host")
+    parser.add_argument("--record-images", action="store_true", help="also record camera images")
+    parser.add_argument(
+        "--timeout", type=float, default=None, help="wall-clock limit [s] (default 60 + 20/serve)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.serves < 1:
+        raise RallyError(f"--serves must be >= 1, got {args.serves}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    spec = rally_spec(load_launch_file(args.launch), args, out)
+    timeout = args.timeout or 60.0 + 20.0 * args.serves * (3.0 if args.lockstep else 1.0)
+    monitor = RallyMonitor(args.serves)
+    output = OutputMux()
+    with RouterHost(args.router) as host:
+        session = host.session
+        Subscriber(session, keys.SIMRIG_TRUTH_OUTCOME, ServeOutcome, monitor.on_outcome)
+        Subscriber(session, keys.WAM_COMMAND, JointCommand, monitor.on_command)
+        supervisor = Supervisor(spec, session=session, router=args.router, output=output)
+        watcher = threading.Thread(
+            target=_watch, args=(monitor, supervisor, timeout, output), daemon=True
+        )
+        watcher.start()
+        with stop_on_signals(supervisor):
+            result = supervisor.run()
+    summary = monitor.summary()
+    summary.update(
+        mode="lockstep" if args.lockstep else "realtime",
+        serve_mode=args.serve_mode,
+        seed=args.seed,
+        serves_requested=args.serves,
+        launch_exit_code=result.exit_code,
+        stop_reason=result.stop_reason,
+    )
+    (out / "rally.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(
+        json.dumps({k: summary[k] for k in ("serves", "returned", "return_rate", "in_target")}),
+        flush=True,
+    )
+    print(f"rally: wrote {out / 'rally.json'} and {out / 'rally.mcap'}", file=sys.stderr)
+    complete = summary["serves"] == args.serves
+    return 0 if complete and result.exit_code == 0 else 1
+
+
+def _watch(
+    monitor: RallyMonitor, supervisor: Supervisor, timeout: float, output: OutputMux
+) -> None:
+    start = time.monotonic()
+    shown = -1
+    while not monitor.done.wait(1.0):
+        if time.monotonic() - start > timeout:
+            supervisor.request_stop(f"rally timeout after {timeout:.0f} s")
+            return
+        count = len(monitor.outcomes)
+        if count != shown:
+            output.launcher(
+                f"rally: {count}/{monitor.serves} serves, {monitor.returned()} returned"
+            )
+            shown = count
+    output.launcher(
+        f"rally: {monitor.serves}/{monitor.serves} serves, {monitor.returned()} returned"
+    )
+    time.sleep(1.0)
+    supervisor.request_stop("all serves played")
