@@ -59,6 +59,7 @@ class SimRigNode(Node):
         self.name = "simrig"
         self.exit_code = 0
         self.gate: LockstepGate | None = None
+        self.missing_commands = 0
         self._commander = config.lockstep and config.command_participant in config.participants
         self._faults: dict[str, tuple[str, float]] = {}
         self._seen_rejections = 0
@@ -164,6 +165,7 @@ class SimRigNode(Node):
                     f"command stamped {bus.stamp_ns} ns did not arrive within "
                     f"{self.config.ack_timeout_s} s",
                 )
+                self.missing_commands += 1
                 sys.stderr.write(f"{self.name}: fault: {self._faults['lockstep'][0]}\n")
                 self._maybe_status(force=True)
                 if self.config.stop_on_missed_ack:
@@ -209,6 +211,7 @@ class SimRigNode(Node):
             values["missed_deadlines"] = self._rate.missed
         if self.gate is not None:
             values["lockstep_missed_acks"] = len(self.gate.missed)
+            values["lockstep_missing_commands"] = self.missing_commands
             values["lockstep_unknown_acks"] = self.gate.barrier.unknown_acks
             values["lockstep_wait_us_mean"] = round(
                 1e6 * self.gate.wait_s_total / max(1, self.gate.waits)

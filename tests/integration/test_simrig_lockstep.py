@@ -56,10 +56,14 @@ def scripted_command(tick: int, stamp_ns: int) -> JointCommand:
 
 
 class ScriptedWam:
-    """Acknowledges every tick after sending its command, until ``stop_after`` (None: never)."""
+    """Acknowledges every tick after sending its command (unless ``commands`` is False),
+    until ``stop_after`` (None: never)."""
 
-    def __init__(self, session: zenoh.Session, stop_after: int | None = None) -> None:
+    def __init__(
+        self, session: zenoh.Session, stop_after: int | None = None, commands: bool = True
+    ) -> None:
         self.stop_after = stop_after
+        self.commands = commands
         self.states: set[int] = set()
         self._arrived = threading.Condition()
         self._state = Subscriber(session, keys.SIMRIG_WAM_STATE, JointStates, self._on_state)
@@ -95,7 +99,8 @@ class ScriptedWam:
                 with self._arrived:
                     if not self._arrived.wait_for(lambda s=stamp: s in self.states, 2.0):
                         self.missing_state += 1
-                self.command.put(scripted_command(tick, stamp))
+                if self.commands:
+                    self.command.put(scripted_command(tick, stamp))
                 self.participant.ack(tick)
             last = clock.tick
 
@@ -217,3 +222,24 @@ def test_a_missed_acknowledgement_is_a_reported_fault() -> None:
     assert any("wam did not acknowledge tick 41" in f for f in faults), faults
     counters = {c.name: c.value for c in statuses[-1].counters}
     assert counters["lockstep_missed_acks"] == 1
+
+
+@pytest.mark.integration
+def test_an_acknowledgement_without_its_command_is_a_reported_fault() -> None:
+    """When the command participant acknowledges tick 0 without a command stamped for it,
+    the rig does not step: it reports the missing command and exits with status 3."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+        wam = ScriptedWam(session, commands=False)
+        proc = start_rig(
+            endpoint, "--lockstep", "--participants", "wam", "--no-cameras", "--ack-timeout", "0.5"
+        )
+        try:
+            _, err = proc.communicate(timeout=45)
+        finally:
+            kill_group(proc)
+            last_tick = wam.clock.tick
+            wam.close()
+    assert proc.returncode == 3, err
+    assert "wam acknowledged tick 0 but its command stamped 0 ns did not arrive" in err
+    assert last_tick == 0
