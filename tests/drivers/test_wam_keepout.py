@@ -11,7 +11,7 @@ from ruckig import InputParameter, Ruckig, Trajectory
 
 from birdie.drivers.wam import kinematics as kin
 from birdie.drivers.wam.errors import KeepOutError
-from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig, PlanGuard
+from birdie.drivers.wam.keepout import PARTS, KeepOut, KeepOutConfig, PlanGuard
 from birdie.drivers.wam.limits import JointLimits
 
 READY = np.array([0.0, 0.6, 0.0, 1.6, 0.0, 0.4, 0.0])
@@ -32,7 +32,7 @@ def test_upright_and_ready_poses_are_clear() -> None:
 
 def test_racket_into_the_floor_is_found() -> None:
     """Shoulder down 110° with the elbow bent down puts the racket below the floor margin:
-    the violation names the floor and a racket point."""
+    the violation names the floor and a racket part."""
     q = np.array([0.0, 1.9, 0.0, 1.2, 0.0, 0.0, 0.0])
     violation = KeepOut().first_violation(q[None])
     assert violation is not None
@@ -62,20 +62,44 @@ def test_folding_the_racket_onto_the_upper_arm_is_self_collision() -> None:
     assert violation.link.startswith("racket")
 
 
-def test_column_zone_is_a_capped_cylinder() -> None:
-    """Points just inside / outside the base column's radius and top give clearances of the
-    expected sign and size."""
-    cfg = KeepOutConfig(point_radii=(0.0,) * 11, column_margin=0.0)
-    keepout = KeepOut(cfg)
+def _points_with(**placed: tuple[float, float, float]) -> np.ndarray:
+    """Link points (1, 11, 3) far above everything except the ones given by name."""
     points = np.zeros((1, 11, 3))
-    points[0, :, 2] = 5.0  # everything else far above
-    points[0, 4] = [cfg.column_radius + 0.05, 0.0, 0.3]
-    points[0, 5] = [0.0, 0.0, cfg.column_top + 0.07]
-    points[0, 6] = [0.1, 0.0, 0.3]
-    zones = keepout.zone_clearances(points)[2, 0]
-    assert zones[4] == pytest.approx(0.05)
-    assert zones[5] == pytest.approx(0.07)
-    assert zones[6] == pytest.approx(-min(cfg.column_radius - 0.1, cfg.column_top - 0.3))
+    points[0, :, 0] = 0.5
+    points[0, :, 2] = 5.0
+    for name, xyz in placed.items():
+        points[0, kin.POINT_INDEX[name]] = xyz
+    return points
+
+
+def test_column_zone_catches_a_segment_through_it() -> None:
+    """A forearm whose ends are both outside the base column but which passes through it is
+    inside the column zone; raised above the column's top it is clear by its height above
+    the top less its radius and margin."""
+    cfg = KeepOutConfig(column_margin=0.0)
+    keepout = KeepOut(cfg)
+    forearm = keepout.zone_clearances(
+        _points_with(elbow=(-0.4, 0.0, 0.5), wrist=(0.4, 0.0, 0.5), upper_arm_end=(-0.4, 0.0, 0.5))
+    )[2, 0, PARTS.index("forearm")]
+    assert forearm == pytest.approx(-cfg.column_radius - cfg.segment_radii[3])
+    above = keepout.zone_clearances(
+        _points_with(
+            elbow=(-0.4, 0.0, cfg.column_top + 0.3), wrist=(0.4, 0.0, cfg.column_top + 0.3)
+        )
+    )[2, 0, PARTS.index("forearm")]
+    assert above == pytest.approx(0.3 - cfg.segment_radii[3])
+
+
+def test_net_zone_catches_a_segment_across_it() -> None:
+    """A racket shaft straddling the net plane below the net's top is inside the net zone
+    although both its ends are outside the net's slab."""
+    cfg = KeepOutConfig(net_margin=0.0)
+    shaft = KeepOut(cfg).zone_clearances(
+        _points_with(
+            tool_plate=(cfg.net_x - 0.3, 0.0, 1.0), racket_throat=(cfg.net_x + 0.3, 0.0, 1.0)
+        )
+    )[1, 0, PARTS.index("racket_shaft")]
+    assert shaft == pytest.approx(-cfg.net_half_thickness - cfg.segment_radii[5])
 
 
 def test_lever_arms_bound_point_motion() -> None:
@@ -158,7 +182,7 @@ def test_config_is_validated() -> None:
     """Negative margins, wrong-size radii and a non-positive check interval are refused."""
     with pytest.raises(KeepOutError, match="floor_margin"):
         KeepOutConfig(floor_margin=-0.1)
-    with pytest.raises(KeepOutError, match="point_radii"):
-        KeepOutConfig(point_radii=(0.1,) * 3)
+    with pytest.raises(KeepOutError, match="segment_radii"):
+        KeepOutConfig(segment_radii=(0.1,) * 3)
     with pytest.raises(KeepOutError, match="check_interval"):
         PlanGuard(KeepOut(), acceleration_bound=np.ones(7), check_interval=0.0)
