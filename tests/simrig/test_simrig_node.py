@@ -176,6 +176,20 @@ def test_a_run_of_serves_ends_after_the_last_outcome() -> None:
     assert outcomes[0].stamp_ns < 10**15 + starts[1] + 2_000_000
 
 
+def test_two_rigs_with_the_same_seed_publish_identical_frames() -> None:
+    """Same seed, same (absent) commands: the frames of a serve are byte-identical, so in
+    lockstep the images are as reproducible as the truth; another seed changes them."""
+    runs = []
+    for seed in (3, 3, 4):
+        rig, store = bus_rig({"first_serve_s": 0.0, "seed": seed, "scene_hz": 0})
+        rig.begin()
+        for _ in range(30):
+            rig.advance()
+        runs.append([m.data for m, _ in store[keys.camera_image("0")]])
+    assert len(runs[0]) == 12 and runs[0] == runs[1]
+    assert runs[0] != runs[2]
+
+
 # --- scene update ---
 def test_scene_update_orientations_match_scipy() -> None:
     """quaternion() agrees with scipy's from_matrix (up to sign) on random rotations, and
