@@ -15,6 +15,7 @@ from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from birdie.bus import keys
@@ -188,6 +189,51 @@ def test_two_rigs_with_the_same_seed_publish_identical_frames() -> None:
         runs.append([m.data for m, _ in store[keys.camera_image("0")]])
     assert len(runs[0]) == 12 and runs[0] == runs[1]
     assert runs[0] != runs[2]
+
+
+def test_frames_show_the_shuttle_where_an_independent_flight_puts_it_at_their_stamp() -> None:
+    """At zero noise and exposure, the marker centroid of each published frame lies within
+    0.15 px of the projection of the served shuttle at the frame's stamp, integrated
+    independently (scipy DOP853 of the same drag ODE from the ServeStart message)."""
+    rig, store = bus_rig(
+        {
+            "first_serve_s": 0.01,
+            "seed": 5,
+            "scene_hz": 0,
+            "camera": {"noise_sigma": 0.0, "exposure_s": 0.0},
+        }
+    )
+    rig.begin()
+    for _ in range(300):
+        rig.advance()
+    start = store[keys.SIMRIG_TRUTH_SERVE][0][0]
+    length, gravity = RigConfig().shuttle.aero_length, RigConfig().gravity
+
+    def drag(_: float, s: np.ndarray) -> np.ndarray:
+        v = s[3:]
+        return np.concatenate([v, [0.0, 0.0, -gravity] - np.linalg.norm(v) * v / length])
+
+    launch = [start.position.x, start.position.y, start.position.z]
+    launch += [start.velocity.x, start.velocity.y, start.velocity.z]
+    flight = solve_ivp(
+        drag, (0.0, 0.6), launch, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True
+    )
+    errors = []
+    for renderer in rig.renderers:
+        camera = renderer.camera
+        background = renderer.background.astype(float)
+        for image, stamp in store[keys.camera_image(camera.camera_id)]:
+            t = (stamp - start.stamp_ns) * 1e-9
+            if t <= 0.0:
+                continue
+            expected = camera.project(flight.sol(t)[:3][None, :]).pixels[0]
+            pixels = np.frombuffer(image.data, np.uint8).reshape(480, 640).astype(float)
+            alpha = np.clip((pixels - background) / (250.0 - background), 0.0, 1.0)
+            rows, cols = np.nonzero(alpha > 0.0)
+            weights = alpha[rows, cols]
+            centroid = np.array([cols @ weights, rows @ weights]) / weights.sum()
+            errors.append(float(np.linalg.norm(centroid - expected)))
+    assert len(errors) >= 200 and max(errors) < 0.15, max(errors)
 
 
 # --- scene update ---
