@@ -241,24 +241,31 @@ class KeepOut:
 
 
 class PlanGuard:
-    """Keep-out check of a safety-filter plan: a chain of Ruckig trajectories (the approach to
-    a target and the brake after it) whose per-joint extrema are known.
+    """Keep-out check of a safety-filter plan: the Ruckig trajectory to a target (the
+    *approach*, whose per-joint extrema are known) and optionally the brake after it.
 
-    Fast path: the last full check left *certificates*, configurations q_k with clearance
-    r_k, so every q with ``Σ_j L_j |q_j − q_k,j| ≤ r_k`` is clear; a plan whose joint box (the
-    per-joint extrema of all its segments, which contain the whole path) fits in one of those
-    balls passes without forward kinematics. The certificates sit at the box centre and at
-    ``certificates − 1`` points extrapolated along the plan's end state over ``horizon``
-    seconds, so a smoothly streamed reference keeps hitting them for many cycles.
+    Full check: each trajectory of duration T is sampled at the midpoints of ``ceil(T /
+    check_interval)`` equal intervals; a sample with joint velocity v covers its interval
+    (half-width τ) when its clearance is at least ``Σ_j L_j (|v_j| τ + a_j τ² / 2)`` (a_j: the
+    acceleration bound) — a bound on how far any point of the robot can move in τ.
 
-    Full check: each segment of duration T is sampled at the midpoints of ``ceil(T /
-    check_interval)`` equal intervals; a sample at time t_i with joint velocity v_i covers its
-    interval (half-width τ) when its clearance is at least ``Σ_j L_j (|v_ij| τ + a_j τ² / 2)``
-    (a_j: acceleration bound) — a bound on how far any point of the robot can move in τ.
+    Fast paths, so that a smoothly streamed reference rarely pays for forward kinematics:
+
+    - approach: the last full check left *certificates*, configurations q_k with clearance
+      r_k, so every q with ``Σ_j L_j |q_j − q_k,j| ≤ r_k`` is clear; an approach whose joint
+      box fits in one of those balls is clear. They sit at the approach box's centre and at
+      ``certificates − 1`` points extrapolated along the approach's end state over
+      ``horizon`` seconds.
+    - brake: the last full check's brake samples q_i with clearances c_i form a *tube*; a new
+      brake sampled at as many midpoints, q'_i with velocities v'_i, is clear when
+      ``Σ_j L_j |q'_ij − q_ij| + Σ_j L_j (|v'_ij| τ' + a_j τ'² / 2) ≤ c_i`` for every i —
+      the clearance is 1-Lipschitz in the weighted distance, so q'_i keeps at least
+      ``c_i − Σ L |q' − q|`` and covers its own interval. No forward kinematics, a few
+      ``at_time`` calls.
 
     keepout: the zones.
     acceleration_bound: joint acceleration bound [rad/s²], (7,).
-    check_interval: longest sampling interval along a segment [s], > 0.
+    check_interval: longest sampling interval along a trajectory [s], > 0.
     certificates: number of certificate balls kept, >= 1.
     horizon: how far ahead the last certificate is extrapolated [s], >= 0.
     """
@@ -280,29 +287,42 @@ class PlanGuard:
             raise KeepOutError(f"`horizon` must be >= 0 [s], got {horizon}")
         self.keepout = keepout
         self._lever = keepout.lever
+        self._lever_list = self._lever.tolist()
         self._lever_acc = float(self._lever @ np.asarray(acceleration_bound, dtype=float))
         self._check_interval = check_interval
         self._ahead = np.linspace(0.0, horizon, certificates)[:, None]
         self._centres = np.zeros((certificates, kin.N_JOINTS))
         self._centre_lists = self._centres.tolist()
         self._radii = np.full(certificates, -1.0)
-        self._lever_list = self._lever.tolist()
         self._last_hit = 0
+        self._tube_q = np.zeros((0, kin.N_JOINTS))
+        self._tube_clear = np.zeros(0)
         self.full_checks = 0
         self.certificate_hits = 0
 
     def forget(self) -> None:
-        """Drop the certificates: the next plan gets a full check."""
+        """Drop the certificates and the tube: the next plan gets a full check."""
         self._radii[:] = -1.0
+        self._tube_q = np.zeros((0, kin.N_JOINTS))
+        self._tube_clear = np.zeros(0)
 
-    def check(self, segments: tuple, low: list[float], high: list[float]) -> Violation | None:
+    def check(
+        self, approach: object, low: list[float], high: list[float], brake: object | None = None
+    ) -> Violation | None:
         """None when the plan stays out of every zone, else the first violation found.
 
-        segments: ``ruckig.Trajectory`` objects executed one after the other.
-        low, high: per-joint minimum and maximum over all segments [rad], 7 each.
+        approach: the ``ruckig.Trajectory`` to the target.
+        low, high: its per-joint minimum and maximum [rad], 7 each.
+        brake: the ``ruckig.Trajectory`` braking after the approach, checked too when given.
         """
-        # The ball that covered the last plan most likely covers this one: test it in plain
-        # Python (7 numbers) before the vectorised test over all balls.
+        if self._ball_covers(low, high) and (brake is None or self._tube_covers(brake)):
+            self.certificate_hits += 1
+            return None
+        return self._full_check(approach, np.array(low), np.array(high), brake)
+
+    def _ball_covers(self, low: list[float], high: list[float]) -> bool:
+        # The ball that covered the last approach most likely covers this one: test it in
+        # plain Python (7 numbers) before the vectorised test over all balls.
         last = self._last_hit
         if self._radii[last] > 0.0:
             centre = self._centre_lists[last]
@@ -312,8 +332,7 @@ class PlanGuard:
                     abs(low[j] - centre[j]), abs(high[j] - centre[j])
                 )
             if reach <= self._radii[last]:
-                self.certificate_hits += 1
-                return None
+                return True
         low_a, high_a = np.array(low), np.array(high)
         reach_all = (
             np.maximum(np.abs(low_a - self._centres), np.abs(high_a - self._centres)) @ self._lever
@@ -321,36 +340,40 @@ class PlanGuard:
         inside = np.nonzero(reach_all <= self._radii)[0]
         if len(inside):
             self._last_hit = int(inside[0])
-            self.certificate_hits += 1
-            return None
-        return self._full_check(segments, low_a, high_a)
+            return True
+        return False
 
-    def _full_check(self, segments: tuple, low: np.ndarray, high: np.ndarray) -> Violation | None:
+    def _tube_covers(self, brake: object) -> bool:
+        if brake.duration <= 0.0:
+            return True  # it ends where the approach does, inside the approach's box
+        m = len(self._tube_q)
+        if m == 0:
+            return False
+        positions, velocities, tau = _midpoint_samples(brake, m)
+        need = np.abs(positions - self._tube_q) @ self._lever
+        need += np.abs(velocities) @ self._lever * tau + 0.5 * self._lever_acc * tau * tau
+        return bool((need <= self._tube_clear).all())
+
+    def _full_check(
+        self, approach: object, low: np.ndarray, high: np.ndarray, brake: object | None
+    ) -> Violation | None:
         self.full_checks += 1
-        counts = [max(1, math.ceil(seg.duration / self._check_interval)) for seg in segments]
-        n = sum(counts)
-        k = len(self._ahead)
-        positions: list[list[float]] = []
-        velocities: list[list[float]] = []
-        half = np.empty(n)
-        i = 0
-        for seg, count in zip(segments, counts, strict=True):
-            tau = 0.5 * seg.duration / count
-            half[i : i + count] = tau
-            i += count
-            for m in range(count):
-                position, velocity, _ = seg.at_time((2 * m + 1) * tau)
-                positions.append(position)
-                velocities.append(velocity)
-        speed = np.abs(np.array(velocities)) @ self._lever
-        q = np.empty((n + k, kin.N_JOINTS))
-        q[:n] = positions
-        _, end_velocity, end_acceleration = segments[-1].at_time(segments[-1].duration)
+        segments = [approach] if brake is None or brake.duration <= 0.0 else [approach, brake]
+        parts = [
+            _midpoint_samples(seg, max(1, math.ceil(seg.duration / self._check_interval)))
+            for seg in segments
+        ]
+        n = sum(len(part[0]) for part in parts)
+        q = np.empty((n + len(self._ahead), kin.N_JOINTS))
+        q[:n] = np.concatenate([part[0] for part in parts])
+        _, end_velocity, end_acceleration = approach.at_time(approach.duration)
         q[n:] = (
             0.5 * (low + high)
             + self._ahead * np.array(end_velocity)
             + 0.5 * self._ahead**2 * np.array(end_acceleration)
         )
+        speed = np.abs(np.concatenate([part[1] for part in parts])) @ self._lever
+        half = np.concatenate([np.full(len(part[0]), part[2]) for part in parts])
         zones = self.keepout.zone_clearances(self.keepout.points(q))
         clear = np.minimum(zones[:3].min(axis=(0, 2)), 0.5 * zones[3:].min(axis=(0, 2)))
         margin = clear[:n] - (speed * half + 0.5 * self._lever_acc * half * half)
@@ -359,16 +382,31 @@ class PlanGuard:
             self.forget()
             zone, link = np.unravel_index(np.argmin(zones[:, worst, :]), zones[:, worst, :].shape)
             return Violation(
-                zone=ZONES[zone],
-                link=PARTS[link],
-                sample=worst,
-                clearance=float(margin[worst]),
+                zone=ZONES[zone], link=PARTS[link], sample=worst, clearance=float(margin[worst])
             )
         self._centres = q[n:]
         self._centre_lists = self._centres.tolist()
         self._radii = clear[n:]
         self._last_hit = 0
+        if len(segments) == 2:
+            first = len(parts[0][0])
+            self._tube_q = q[first:n].copy()
+            self._tube_clear = clear[first:n].copy()
+        else:
+            self._tube_q = np.zeros((0, kin.N_JOINTS))
+            self._tube_clear = np.zeros(0)
         return None
+
+
+def _midpoint_samples(trajectory: object, count: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Positions and velocities (count, 7) at the midpoints of ``count`` equal intervals of a
+    Ruckig trajectory, and the intervals' half-width τ [s]."""
+    tau = 0.5 * trajectory.duration / count
+    positions = np.empty((count, kin.N_JOINTS))
+    velocities = np.empty((count, kin.N_JOINTS))
+    for m in range(count):
+        positions[m], velocities[m], _ = trajectory.at_time((2 * m + 1) * tau)
+    return positions, velocities, tau
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -115,11 +115,13 @@ class SafetyConfig:
     keepout: keep-out zones; None disables the Cartesian check (joint limits still apply).
     check_interval: longest keep-out sampling interval along a plan [s], > 0.
     check_brake: also keep-out-check the brake that ends each plan, not only the trajectory
-        to the target. Off by default: the brake spans up to ≈ 0.25 rad per joint at speed, so
-        the cheap certificates rarely cover it and every cycle then pays a sampled forward-
-        kinematics check (≈ 5× the cost; see ``birdie bench safety_filter``). Turn it on for
-        the real arm: then, whatever the controller does next, the arm stops clear of every
-        zone. Joint limits are always checked over the brake.
+        to the target. Then, whatever the controller does next, the arm stops clear of every
+        zone. Off by default for its cost while streaming fast: each cycle samples the new
+        brake against the last checked one (the guard's tube test), and the brake's extent at
+        speed (up to ≈ 0.25 rad per joint) forces a full forward-kinematics check every few
+        tens of cycles — ≈ 2.5× the default's median cycle and a p99 set by those full checks
+        (``birdie bench safety_filter``). Turn it on for the real arm. Joint limits are always
+        checked over the brake.
     """
 
     dt: float = 0.002
@@ -403,13 +405,12 @@ class SafetyFilter:
                     f"joint {j} would leave its range on the way to the target or braking after it",
                 )
         if self._guard is not None:
-            if self.config.check_brake:
-                segments = (self._candidate, self._candidate_brake)
-                low = [min(x, y) for x, y in zip(low, brake_low, strict=True)]
-                high = [max(x, y) for x, y in zip(high, brake_high, strict=True)]
-            else:
-                segments = (self._candidate,)
-            violation = self._guard.check(segments, low, high)
+            violation = self._guard.check(
+                self._candidate,
+                low,
+                high,
+                self._candidate_brake if self.config.check_brake else None,
+            )
             if violation is not None:
                 raise CommandRejected(
                     "keep_out",

@@ -157,10 +157,10 @@ def test_guard_passes_a_clear_move_and_then_uses_its_certificate() -> None:
     certificate without forward kinematics."""
     guard = _guard()
     first = _approach(READY, READY + 0.01)
-    assert guard.check((first,), *_box(first)) is None
+    assert guard.check(first, *_box(first)) is None
     assert (guard.full_checks, guard.certificate_hits) == (1, 0)
     second = _approach(READY + 0.01, READY + 0.02)
-    assert guard.check((second,), *_box(second)) is None
+    assert guard.check(second, *_box(second)) is None
     assert (guard.full_checks, guard.certificate_hits) == (1, 1)
 
 
@@ -174,7 +174,7 @@ def test_guard_samples_cover_the_whole_trajectory() -> None:
     trajectory = _approach(start, target)
     path = np.array([trajectory.at_time(t)[0] for t in np.linspace(0.0, trajectory.duration, 400)])
     assert keepout.clearance(path).world.min() < 0.0
-    violation = _guard().check((trajectory,), *_box(trajectory))
+    violation = _guard().check(trajectory, *_box(trajectory))
     assert violation is not None and violation.zone == "floor"
 
 

@@ -436,3 +436,32 @@ def test_config_is_validated() -> None:
         SafetyConfig(max_age=-1.0)
     with pytest.raises(SafetyConfigError, match="position"):
         SafetyFilter(np.zeros(6))
+
+
+@pytest.mark.parametrize("cut", [60, 140, 220, 300, 380])
+def test_with_brake_check_a_stream_into_the_floor_never_ends_inside(cut: int) -> None:
+    """With check_brake, a streamed wrist swing heading for the floor (commands re-checked
+    every cycle, mostly through the cheap tube test) is refused in time: wherever the stream
+    stops, every state the arm is then sent, up to its standstill, is clear of every zone."""
+    filt = SafetyFilter(SWING_START, SafetyConfig(check_brake=True, watchdog_timeout=5.0))
+    keepout = KeepOut()
+    sent = []
+    w = 1.5  # rad/s, reached smoothly: q6 = start + w (t − sin(ωt)/ω) with ω = w / 0.75
+    omega = w / 0.75
+    for k in range(cut):
+        t = (k + 1) * DT
+        q = SWING_START.copy()
+        v = np.zeros(7)
+        a = np.zeros(7)
+        q[5] += w * (t - np.sin(omega * t) / omega)
+        v[5] = w * (1.0 - np.cos(omega * t))
+        a[5] = w * omega * np.sin(omega * t)
+        sent.append(
+            filt.step(_now(k), _target(q, v, k=k, seq=k + 1, acceleration=a)).setpoint.position
+        )
+    sent.extend(filt.step(_now(k)).setpoint.position for k in range(cut, cut + 600))
+    assert filt.mode is FilterMode.HOLD
+    assert keepout.first_violation(np.array(sent)) is None
+    if cut >= 300:
+        assert filt.counters["keep_out"] > 0
+    assert filt.guard.certificate_hits > filt.guard.full_checks
