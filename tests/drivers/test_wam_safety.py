@@ -249,6 +249,7 @@ def test_estop_brakes_holds_and_latches_until_reset() -> None:
     filt = SafetyFilter(start)
     steps = _cruise(filt, 150)
     filt.estop()
+    assert filt.estop_latched
     steps.append(filt.step(_now(150)))
     assert steps[-1].mode is FilterMode.ESTOP
     steps.extend(filt.step(_now(151 + i)) for i in range(300))
@@ -257,7 +258,7 @@ def test_estop_brakes_holds_and_latches_until_reset() -> None:
     assert refused.rejection == "estop"
     np.testing.assert_array_equal(refused.setpoint.position, steps[-1].setpoint.position)
     filt.reset_estop()
-    assert filt.mode is FilterMode.HOLD
+    assert not filt.estop_latched and filt.mode is FilterMode.HOLD
     accepted = filt.step(_now(452), _target(READY, k=452, seq=1001))
     assert accepted.accepted and accepted.mode is FilterMode.TRACKING
     _assert_within_limits(*_stack([*steps, refused, accepted], start))
