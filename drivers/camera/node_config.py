@@ -7,7 +7,8 @@ Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, defa
 ``threshold``, ``background_frames``, ``gate_px``, ``gate_chi2``, ``min_sigma_px``
 (pixel σ floor: 0.1 px by default, conservative for a lab; about 0.02-0.03 px makes the
 covariance consistent on the rig's rendered frames), ``marker_radius_m`` (0.03; 0 turns
-the size check off), ``search_window_px``, ``sync_tolerance_ms``.
+the size check off), ``search_window_px``, ``sync_tolerance_ms``, ``association``
+("nearest" for synchronised cameras, "interpolate" for free-running ones).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ _PIPELINE_PARAMS = (
     "marker_radius_m",
     "search_window_px",
     "sync_tolerance_ms",
+    "association",
 )
 
 
@@ -107,8 +109,9 @@ class TrackerNodeConfig:
             }
         )
         pipeline: dict[str, Any] = {"detector": detector, "triangulation": triangulation}
-        if "search_window_px" in params:
-            pipeline["search_window_px"] = params["search_window_px"]
+        for name in ("search_window_px", "association"):
+            if name in params:
+                pipeline[name] = params[name]
         if "sync_tolerance_ms" in params:
             pipeline["sync_tolerance_ns"] = round(float(params["sync_tolerance_ms"]) * 1e6)
         return cls(**values, pipeline=PipelineConfig(**pipeline))

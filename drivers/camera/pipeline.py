@@ -1,8 +1,8 @@
 """The tracker's per-frame processing, without the bus: frames in, detections and 3D out.
 
 :class:`TrackerPipeline` owns one :class:`~birdie.drivers.camera.detect.MarkerDetector`
-per calibrated camera and a :class:`~birdie.drivers.camera.triangulate.FrameSynchronizer`
-across them. Per frame it
+per calibrated camera and an associator across them
+(:mod:`birdie.drivers.camera.association`). Per frame it
 
 * drops duplicates (the newest seq again) and stale frames (an older seq, not newer in
   time), counts the frames missing between two seqs as dropped, and takes a lower seq
@@ -25,6 +25,11 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 
+from birdie.drivers.camera.association import (
+    FrameSynchronizer,
+    InterpolatingAssociator,
+    SyncGroup,
+)
 from birdie.drivers.camera.calibration import CameraModel
 from birdie.drivers.camera.detect import (
     DetectionResult,
@@ -34,13 +39,7 @@ from birdie.drivers.camera.detect import (
 )
 from birdie.drivers.camera.errors import CalibrationError, CameraConfigError, FrameFormatError
 from birdie.drivers.camera.source import Frame
-from birdie.drivers.camera.triangulate import (
-    FrameSynchronizer,
-    Observation3D,
-    SyncGroup,
-    TriangulationConfig,
-    triangulate_best,
-)
+from birdie.drivers.camera.triangulate import Observation3D, TriangulationConfig, triangulate_best
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -52,6 +51,11 @@ class PipelineConfig:
     max_wait_ns: a group waits at most this long (in stamps) for missing cameras [ns].
     search_window_px: half size of the predicted search window [px], >= 4; 0 disables it.
     track_timeout_ns: a track older than this gives no search window [ns], > 0.
+    association: "nearest" (synchronised cameras: frames within sync_tolerance_ns) or
+        "interpolate" (free-running cameras: the other cameras' candidates interpolated to
+        each frame of the first camera, at up to one frame period of extra latency).
+    interpolation_max_px: largest motion of a candidate between two frames for
+        interpolation [px], > 0.
     """
 
     detector: DetectorConfig = field(default_factory=DetectorConfig)
@@ -60,6 +64,8 @@ class PipelineConfig:
     max_wait_ns: int = 20_000_000
     search_window_px: int = 40
     track_timeout_ns: int = 30_000_000
+    association: str = "nearest"
+    interpolation_max_px: float = 40.0
 
     def __post_init__(self) -> None:
         if self.sync_tolerance_ns < 0 or self.max_wait_ns <= self.sync_tolerance_ns:
@@ -70,6 +76,14 @@ class PipelineConfig:
         if self.search_window_px != 0 and self.search_window_px < 4:
             raise CameraConfigError(
                 f"PipelineConfig.search_window_px = {self.search_window_px} must be 0 (off) or >= 4"
+            )
+        if self.association not in ("nearest", "interpolate"):
+            raise CameraConfigError(
+                f"PipelineConfig.association = {self.association!r} must be 'nearest' or 'interpolate'"
+            )
+        if self.interpolation_max_px <= 0:
+            raise CameraConfigError(
+                f"PipelineConfig.interpolation_max_px = {self.interpolation_max_px} must be > 0"
             )
         if self.track_timeout_ns <= 0:
             raise CameraConfigError(
@@ -145,9 +159,22 @@ class TrackerPipeline:
             )
             for camera in cameras
         }
-        self._sync: FrameSynchronizer[DetectionResult] = FrameSynchronizer(
-            ids, tolerance_ns=self.config.sync_tolerance_ns, max_wait_ns=self.config.max_wait_ns
-        )
+        config = self.config
+        if config.association == "interpolate":
+            self._sync: FrameSynchronizer[DetectionResult] | InterpolatingAssociator = (
+                InterpolatingAssociator(
+                    ids,
+                    reference=ids[0],
+                    tolerance_ns=config.sync_tolerance_ns,
+                    max_wait_ns=config.max_wait_ns,
+                    max_pair_px=config.interpolation_max_px,
+                    max_pairs=config.triangulation.max_candidates_per_camera,
+                )
+            )
+        else:
+            self._sync = FrameSynchronizer(
+                ids, tolerance_ns=config.sync_tolerance_ns, max_wait_ns=config.max_wait_ns
+            )
         self._last: dict[str, tuple[int, int]] = {}
         self._track: list[Observation3D] = []
         self.counters = PipelineCounters()

@@ -1,8 +1,7 @@
 """From per-camera marker candidates to one 3D observation with covariance.
 
-* :class:`FrameSynchronizer` groups per-camera results whose mid-exposure stamps lie
-  within a tolerance (cameras deliver in order; a camera that has moved past a group, or
-  a group older than ``max_wait_ns``, closes it incomplete).
+(Which frames go together is decided in :mod:`birdie.drivers.camera.association`.)
+
 * :func:`triangulate` solves one choice of pixels: linear DLT on undistorted normalized
   points (any number of views; for two it equals ``cv2.triangulatePoints``), then
   Gauss-Newton on the distorted-pixel reprojection error, weighted by each pixel's σ.
@@ -18,16 +17,14 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Generic, NamedTuple, TypeVar
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from birdie.drivers.camera.calibration import CameraModel
 from birdie.drivers.camera.errors import CameraConfigError
-
-Item = TypeVar("Item")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -345,91 +342,3 @@ def _sized(
             if not config.min_visible_fraction <= fraction <= config.max_size_ratio:
                 return False
     return True
-
-
-@dataclass
-class SyncGroup(Generic[Item]):
-    """Per-camera items whose stamps lie within the tolerance of ``stamp_ns`` [ns].
-
-    items: camera id -> item; stamps: camera id -> that item's stamp [ns];
-    complete: every expected camera is present.
-    """
-
-    stamp_ns: int
-    items: dict[str, Item] = field(default_factory=dict)
-    stamps: dict[str, int] = field(default_factory=dict)
-    complete: bool = False
-
-
-class FrameSynchronizer(Generic[Item]):
-    """Groups per-camera items by stamp; every item ends up in exactly one emitted group.
-
-    camera_ids: the cameras expected in a complete group.
-    tolerance_ns: largest stamp difference within a group [ns], >= 0.
-    max_wait_ns: a group is closed, incomplete, once any camera delivers an item this much
-        newer [ns] (a camera that stopped does not stall the others), > tolerance_ns.
-    """
-
-    def __init__(self, camera_ids: Sequence[str], *, tolerance_ns: int, max_wait_ns: int) -> None:
-        if tolerance_ns < 0 or max_wait_ns <= tolerance_ns:
-            raise CameraConfigError(
-                f"synchronizer needs tolerance_ns >= 0 and max_wait_ns > tolerance_ns, "
-                f"got {tolerance_ns} and {max_wait_ns}"
-            )
-        self.camera_ids = frozenset(camera_ids)
-        self.tolerance_ns = tolerance_ns
-        self.max_wait_ns = max_wait_ns
-        self._pending: list[SyncGroup[Item]] = []
-        self._latest: dict[str, int] = {}
-
-    @property
-    def pending(self) -> int:
-        """Groups still waiting for cameras."""
-        return len(self._pending)
-
-    def add(self, camera_id: str, stamp_ns: int, item: Item) -> list[SyncGroup[Item]]:
-        """Add one camera's item; returns the groups this closes, oldest first.
-
-        A stamp more than ``max_wait_ns`` older than the camera's previous one means the
-        clock was reset (a new sim run): every pending group is closed first.
-        """
-        reset: list[SyncGroup[Item]] = []
-        previous = self._latest.get(camera_id)
-        if previous is not None and stamp_ns < previous - self.max_wait_ns:
-            reset = self.flush()
-            self._latest.clear()
-        self._latest[camera_id] = stamp_ns
-        target = None
-        for group in self._pending:
-            if camera_id not in group.items and abs(group.stamp_ns - stamp_ns) <= self.tolerance_ns:
-                target = group
-                break
-        if target is None:
-            target = SyncGroup(stamp_ns=stamp_ns)
-            self._pending.append(target)
-            self._pending.sort(key=lambda g: g.stamp_ns)
-        target.items[camera_id] = item
-        target.stamps[camera_id] = stamp_ns
-        return reset + self._close(newest_ns=stamp_ns)
-
-    def flush(self) -> list[SyncGroup[Item]]:
-        """Close every pending group (end of stream), oldest first."""
-        closed, self._pending = self._pending, []
-        for group in closed:
-            group.complete = self.camera_ids <= group.items.keys()
-        return closed
-
-    def _close(self, *, newest_ns: int) -> list[SyncGroup[Item]]:
-        last_final = -1
-        for index, group in enumerate(self._pending):
-            missing = self.camera_ids - group.items.keys()
-            passed = all(
-                self._latest.get(c, -(2**62)) > group.stamp_ns + self.tolerance_ns for c in missing
-            )
-            if not missing or passed or newest_ns - group.stamp_ns > self.max_wait_ns:
-                last_final = index
-        # Cameras deliver in order: once a group closes, every older group is final too.
-        closed, self._pending = self._pending[: last_final + 1], self._pending[last_final + 1 :]
-        for group in closed:
-            group.complete = self.camera_ids <= group.items.keys()
-        return closed

@@ -9,7 +9,6 @@ from camera_synth import CAMERAS, opencv_pixels
 
 from birdie.drivers.camera.errors import CameraConfigError
 from birdie.drivers.camera.triangulate import (
-    FrameSynchronizer,
     PixelObservation,
     TriangulationConfig,
     dlt,
@@ -127,46 +126,12 @@ def test_too_few_views() -> None:
     assert triangulate_best(views, stamp_ns=0) == (None, "too_few_views")
 
 
-def test_synchronizer_groups_by_stamp() -> None:
-    """Items within tolerance form a group emitted when the last camera arrives; others do not mix."""
-    sync: FrameSynchronizer[str] = FrameSynchronizer(
-        ["a", "b"], tolerance_ns=1000, max_wait_ns=50_000
-    )
-    assert sync.add("a", 10_000, "a0") == []
-    (group,) = sync.add("b", 10_400, "b0")
-    assert group.complete and group.items == {"a": "a0", "b": "b0"}
-    assert group.stamps == {"a": 10_000, "b": 10_400}
-    assert sync.add("a", 15_000, "a1") == []
-    (passed,) = sync.add("b", 17_000, "b1")
-    assert passed.items == {"a": "a1"} and not passed.complete
-    assert sync.pending == 1
-
-
-def test_synchronizer_closes_incomplete_groups() -> None:
-    """A camera that moved past a group closes it incomplete; a stopped camera is waited for max_wait_ns."""
-    sync: FrameSynchronizer[str] = FrameSynchronizer(
-        ["a", "b"], tolerance_ns=1000, max_wait_ns=20_000
-    )
-    assert sync.add("a", 0, "a0") == []
-    (missed,) = sync.add("b", 5_000, "b1")
-    assert missed.items == {"a": "a0"} and not missed.complete
-    (complete,) = sync.add("a", 5_100, "a1")
-    assert complete.items == {"b": "b1", "a": "a1"} and complete.complete
-    sync.add("a", 10_000, "a2")
-    assert sync.add("a", 25_000, "a3") == []
-    (stalled,) = sync.add("a", 30_001, "a4")
-    assert stalled.items == {"a": "a2"} and not stalled.complete
-    assert [g.items for g in sync.flush()] == [{"a": "a3"}, {"a": "a4"}]
-
-
 def test_config_out_of_range_is_rejected() -> None:
-    """Bad triangulation and synchronizer settings raise CameraConfigError naming the field."""
+    """Bad triangulation settings raise CameraConfigError naming the field."""
     with pytest.raises(CameraConfigError, match="gate_px"):
         TriangulationConfig(gate_px=0)
     with pytest.raises(CameraConfigError, match="min_views"):
         TriangulationConfig(min_views=1)
-    with pytest.raises(CameraConfigError, match="max_wait_ns"):
-        FrameSynchronizer(["a"], tolerance_ns=10, max_wait_ns=10)
 
 
 def test_chi2_gate_rejects_what_the_pixel_sigma_cannot_explain() -> None:
@@ -212,15 +177,3 @@ def test_partly_hidden_marker_gives_no_point() -> None:
     assert triangulate_best(views, stamp_ns=0, config=unchecked).reason == "ok"
     views["b"] = (b, [PixelObservation(*opencv_pixels(b, point), 0.1, full[1])])
     assert triangulate_best(views, stamp_ns=0).reason == "ok"
-
-
-def test_synchronizer_survives_a_clock_reset() -> None:
-    """Stamps that jump back (a new sim run) close what was pending, and new frames pair again."""
-    sync: FrameSynchronizer[str] = FrameSynchronizer(
-        ["a", "b"], tolerance_ns=1000, max_wait_ns=20_000
-    )
-    sync.add("a", 1_000_000, "old")
-    (flushed,) = sync.add("a", 0, "a0")
-    assert flushed.items == {"a": "old"} and not flushed.complete
-    (group,) = sync.add("b", 0, "b0")
-    assert group.complete and group.items == {"a": "a0", "b": "b0"}
