@@ -242,12 +242,18 @@ class BusRig:
         self._schedule[name] = (period, next_ns + period * (1 + (self.tick_ns - next_ns) // period))
         return True
 
-    def _publish_tick(self, observation: Observation) -> None:
+    def publish_state(self, observation: Observation | None = None) -> None:
+        """The joint readings of the current tick (default: read them from the rig again)."""
+        reading = self.rig.observation() if observation is None else observation
         stamp = self.stamp_ns
         self.state_pub.put(
-            to_joint_states(stamp, observation.position, observation.velocity, observation.torque),
+            to_joint_states(stamp, reading.position, reading.velocity, reading.torque),
             stamp_ns=stamp,
         )
+
+    def _publish_tick(self, observation: Observation) -> None:
+        stamp = self.stamp_ns
+        self.publish_state(observation)
         self._serve_events()
         if self._due("latch"):
             self.publish_static()

@@ -22,9 +22,9 @@ across keys; the command's stamp makes the rig's side exact.
 So the same seed and the same command stream give the same ticks, whatever the load.
 
 Tick 0 (the initial state) waits up to ``start_timeout_s`` for the participants to join,
-re-sending the static messages and ``Clock(0)`` every ``rejoin_s``, since a participant
-whose subscription was not yet known to the router when they were first sent would never
-see them. Every later tick waits ``ack_timeout_s``; a participant that has not acknowledged
+re-sending the static messages, tick 0's joint state and ``Clock(0)`` every ``rejoin_s``,
+since a participant whose subscription was not yet known to the router when they were
+first sent would never see them. Every later tick waits ``ack_timeout_s``; a participant that has not acknowledged
 by then is a fault: reported (counted, in the status, on stderr), and by default the run
 ends with exit status 3. A tick is never skipped.
 """

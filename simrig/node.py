@@ -141,6 +141,7 @@ class SimRigNode(Node):
 
         def resend() -> None:
             bus.publish_static()
+            bus.publish_state()
             bus.publish_clock()
 
         bus.begin()
