@@ -124,9 +124,9 @@ class InterceptPredictor:
         """Crossing of x = x_hit from the state mean (7,) with covariance (7, 7) at stamp_ns."""
         mean = as_state("mean", mean)
         covariance = np.asarray(covariance, dtype=float)
-        if covariance.shape != (STATE_DIM, STATE_DIM):
+        if covariance.shape != (STATE_DIM, STATE_DIM) or not np.all(np.isfinite(covariance)):
             raise StateError(
-                f"covariance must be ({STATE_DIM}, {STATE_DIM}), got {covariance.shape}"
+                f"covariance must be a finite ({STATE_DIM}, {STATE_DIM}) matrix, got shape {covariance.shape}"
             )
         cfg = self.config
         gravity = self.model.gravity
