@@ -175,6 +175,7 @@ def test_a_run_of_serves_ends_after_the_last_outcome() -> None:
     assert all(isinstance(m, ServeOutcome) and m.landing_point.z == 0.0 for m in outcomes)
     assert all(m.outcome != 0 for m in outcomes)
     assert outcomes[0].stamp_ns < 10**15 + starts[1] + 2_000_000
+    assert rig.counts["serves_delayed"] == 1  # a flight lasts longer than the 1 s interval
 
 
 def test_two_rigs_with_the_same_seed_publish_identical_frames() -> None:
