@@ -1,0 +1,269 @@
+"""Make the default hitting policy and its stroke ProMP (``python -m birdie.control.make_default_policy``).
+
+How (an IK-derived mapping fit as a linear-Gaussian policy over random Fourier features, no
+reinforcement learning):
+
+1. Contexts: ``n_contexts`` serves of the default serve distribution, each flown to the
+   hitting plane with the rig's drag model (the exact crossing [p, v]).
+2. θ per context by inverse kinematics on the DH model: the string-bed centre at p, its
+   normal turned ``elevation_deg`` up from the horizontal direction towards the target
+   centre (least squares with a soft joint-range cost, warm-started from the nearest
+   solved context); q̇_hit by a linear programme: the largest racket speed along the
+   normal with every |q̇_i| ≤ ``speed_fraction`` of the smoother's velocity limit.
+3. The stroke: the demonstrations of ``control/demos`` hit at 1–2.5 m/s along a nearly
+   horizontal normal, too slowly to clear the net (the return needs ≈ 4 m/s along a normal
+   ≈ 45° up), and conditioning their ProMP on θ this far from them asks ≈ 3× the velocity
+   limits. So new strokes are made with ``make_demos.stroke`` (quintic rest → hit → rest):
+   backswing q_start = q_hit − q̇_hit · t_hit / 2 (velocity rising as 3s² − 2s³ to q̇_hit
+   at the hit), and a ProMP is learned from them (same basis, hit phase 0.7, 1.2 s).
+4. Policy: ridge regression of θ − θ₀ on φ(s) (``ContextualGaussianPolicy.fit``), θ₀ the
+   mean θ, exploration covariance the residual covariance plus ``exploration_std``².
+
+Writes ``control/demos/default_policy.json`` and ``control/demos/default_stroke.npz`` and
+prints the fit error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares, linprog
+
+from birdie.control.default_policy import DEFAULT_STROKE_PATH
+from birdie.control.demos import DEFAULT_BASIS
+from birdie.control.demos.make_demos import SEED_POSTURE, stroke
+from birdie.control.errors import ControlError
+from birdie.control.policy import DEFAULT_POLICY_PATH
+from birdie.control.promp import ProMP, learn_promp
+from birdie.control.rollout import truth_intercept
+from birdie.drivers.wam.kinematics import joint_frames, racket_pose
+from birdie.drivers.wam.limits import JointLimits
+from birdie.learning.features import RandomFourierFeatures
+from birdie.learning.policy import ContextualGaussianPolicy, PolicyInfo
+from birdie.simrig.config import RigConfig
+from birdie.simrig.rig import Rig
+
+#: Distance kept from each end of the smoother's joint range by a whole stroke [rad].
+RANGE_MARGIN = 0.05
+
+
+@dataclass(frozen=True, kw_only=True)
+class MakerConfig:
+    """Settings of the default-policy maker.
+
+    elevation_deg: string-bed normal above the horizontal at the hit, at z = 1 m [deg].
+    elevation_slope_deg_per_m: change of that elevation per metre of hit height [deg/m]
+        (higher hits need less lift, and the wrist cannot tilt the bed up as far there).
+    speed_fraction: share of each joint's velocity limit q̇_hit may use, in (0, 1].
+    n_contexts: serves sampled for the fit. n_features: random Fourier features.
+    exploration_std: added exploration standard deviation of θ [rad, rad/s].
+    duration_s, hit_phase: the stroke's duration [s] and hit phase.
+    normal_weight: weight of the normal error against the position error [m per unit].
+    bandwidth_factor: RFF bandwidth as a share of the contexts' average pairwise distance
+        (the contexts fill a 2-D surface of the 6-D space: the full distance underfits).
+    ridge: ridge term of the fit.
+    seed: generator seed (serves, features).
+    """
+
+    elevation_deg: float = 45.0
+    elevation_slope_deg_per_m: float = -20.0
+    speed_fraction: float = 0.9
+    n_contexts: int = 300
+    n_features: int = 150
+    exploration_std: float = 0.02
+    duration_s: float = 1.2
+    hit_phase: float = 0.7
+    normal_weight: float = 0.15
+    bandwidth_factor: float = 0.3
+    ridge: float = 1e-9
+    seed: int = 0
+
+
+class HitSolver:
+    """Hitting postures and velocities on the DH model within joint limits.
+
+    limits: the limits a stroke must respect (the smoother's). config: the maker's settings.
+    """
+
+    def __init__(self, limits: JointLimits, config: MakerConfig) -> None:
+        self.limits = limits.arrays()
+        self.config = config
+        low, high = self.limits.position_min, self.limits.position_max
+        self._middle, self._half = 0.5 * (low + high), 0.5 * (high - low)
+
+    def normal(self, point: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Unit normal (3,) towards target (x, y) [m] from point (3,), elevated by elevation_deg."""
+        horizontal = np.array([target[0] - point[0], target[1] - point[1], 0.0])
+        horizontal /= np.linalg.norm(horizontal)
+        config = self.config
+        elevation = math.radians(
+            config.elevation_deg + config.elevation_slope_deg_per_m * (point[2] - 1.0)
+        )
+        return math.cos(elevation) * horizontal + np.array([0.0, 0.0, math.sin(elevation)])
+
+    def _residual(self, q: np.ndarray, point: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        pose = racket_pose(joint_frames(q))
+        scaled = (q - self._middle) / self._half
+        return np.concatenate(
+            [
+                pose.centre - point,
+                self.config.normal_weight * (pose.normal - normal),
+                0.05 * scaled**4,
+            ]
+        )
+
+    def posture(self, point: np.ndarray, normal: np.ndarray, seed: np.ndarray) -> np.ndarray:
+        """q (7,) [rad] with the string-bed centre at point (3,) [m] and the normal (3,)."""
+        low, high = self.limits.position_min + 0.05, self.limits.position_max - 0.05
+        start = np.clip(seed, low + 1e-6, high - 1e-6)
+        fit = least_squares(
+            self._residual, start, args=(point, normal), bounds=(low, high), xtol=1e-12, ftol=1e-12
+        )
+        return fit.x
+
+    def position_jacobian(self, q: np.ndarray, step: float = 1e-6) -> np.ndarray:
+        """d centre / d q (3, 7) by central differences."""
+        offsets = step * np.eye(7)
+        plus = racket_pose(joint_frames(q + offsets)).centre
+        minus = racket_pose(joint_frames(q - offsets)).centre
+        return ((plus - minus) / (2.0 * step)).T
+
+    def fastest(self, q: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, float]:
+        """q̇ (7,) [rad/s] giving the largest racket speed [m/s] along direction (3,), unit."""
+        jacobian = self.position_jacobian(q)
+        bound = self.config.speed_fraction * self.limits.velocity
+        # Backswing q − q̇·t_hit/2 and follow-through q + q̇·t_follow/2 inside the range.
+        config = self.config
+        t_hit = config.hit_phase * config.duration_s
+        t_follow = config.duration_s - t_hit
+        room_low = q - (self.limits.position_min + RANGE_MARGIN)
+        room_high = (self.limits.position_max - RANGE_MARGIN) - q
+        upper = np.minimum(bound, np.minimum(2.0 * room_low / t_hit, 2.0 * room_high / t_follow))
+        lower = np.maximum(-bound, -np.minimum(2.0 * room_high / t_hit, 2.0 * room_low / t_follow))
+        lower, upper = np.minimum(lower, 0.0), np.maximum(upper, 0.0)
+        cost = np.zeros(8)
+        cost[-1] = -1.0
+        solution = linprog(
+            cost,
+            A_eq=np.hstack([jacobian, -direction[:, None]]),
+            b_eq=np.zeros(3),
+            bounds=[(lo, hi) for lo, hi in zip(lower, upper, strict=True)] + [(0.0, None)],
+        )
+        if not solution.success:
+            raise ControlError(f"no hitting velocity along {direction} at q = {q.round(3)}")
+        return solution.x[:7], float(solution.x[-1])
+
+
+def sample_contexts(rig_config: RigConfig, n: int) -> np.ndarray:
+    """Exact plane crossings [p, v] (n, 6) of n serves of the rig's serve machine."""
+    rig = Rig(rig_config)
+    contexts = []
+    for _ in range(n):
+        rig.reset()
+        view = truth_intercept(rig, rig_config.x_hit)
+        if view is not None:
+            contexts.append(view.context)
+    return np.array(contexts)
+
+
+def solve_thetas(contexts: np.ndarray, solver: HitSolver, target: np.ndarray) -> np.ndarray:
+    """θ (n, 14) per context, each IK warm-started from its nearest solved neighbour."""
+    order = np.argsort(contexts[:, 2])[::-1]
+    thetas = np.zeros((len(contexts), 14))
+    solved: list[int] = []
+    for index in order:
+        point = contexts[index, :3]
+        seed = SEED_POSTURE
+        if solved:
+            near = min(solved, key=lambda j: float(np.linalg.norm(contexts[j, :3] - point)))
+            seed = thetas[near, :7]
+        normal = solver.normal(point, target)
+        q = solver.posture(point, normal, seed)
+        qd, _ = solver.fastest(q, racket_pose(joint_frames(q)).normal)
+        thetas[index] = np.concatenate([q, qd])
+        solved.append(int(index))
+    return thetas
+
+
+def stroke_of(theta: np.ndarray, config: MakerConfig, times: np.ndarray) -> np.ndarray:
+    """Joint positions (n, 7) of the rest → hit → rest stroke through θ."""
+    q_hit, qd_hit = theta[:7], theta[7:]
+    t_hit = config.hit_phase * config.duration_s
+    q_start = q_hit - 0.5 * qd_hit * t_hit
+    q, _, _ = stroke(
+        q_start, q_hit, qd_hit, hit_phase=config.hit_phase, duration=config.duration_s, times=times
+    )
+    return q
+
+
+def make(
+    config: MakerConfig, rig_config: RigConfig, limits: JointLimits
+) -> tuple[ContextualGaussianPolicy, ProMP, dict]:
+    """The policy, its stroke ProMP, and fit figures."""
+    rng = np.random.default_rng(config.seed)
+    contexts = sample_contexts(rig_config, config.n_contexts)
+    solver = HitSolver(limits, config)
+    thetas = solve_thetas(contexts, solver, np.array(rig_config.target_centre))
+    times = np.linspace(0.0, config.duration_s, round(config.duration_s * 100) + 1)
+    strokes = [stroke_of(theta, config, times) for theta in thetas]
+    promp = learn_promp([times] * len(strokes), strokes, basis=DEFAULT_BASIS)
+    spread = RandomFourierFeatures.from_contexts(contexts, 1, rng).bandwidth
+    features = RandomFourierFeatures.from_contexts(
+        contexts, config.n_features, rng, bandwidth=config.bandwidth_factor * spread
+    )
+    offset = thetas.mean(axis=0)
+    start = ContextualGaussianPolicy.initial(features, offset, 1.0)
+    fitted = start.fit(thetas, np.ones(len(thetas)), contexts, ridge=config.ridge)
+    residual = thetas - fitted.mean(contexts)
+    covariance = np.cov(residual.T) + config.exploration_std**2 * np.eye(14)
+    policy = ContextualGaussianPolicy(
+        features=features,
+        mean_weights=fitted.mean_weights,
+        cholesky=np.linalg.cholesky(covariance),
+        theta_offset=offset,
+        info=PolicyInfo(name="default", version=1, algorithm="ik-rff-fit"),
+    )
+    centres = racket_pose(joint_frames(policy.mean(contexts)[:, :7])).centre
+    speeds = [solver.fastest(t[:7], racket_pose(joint_frames(t[:7])).normal)[1] for t in thetas]
+    figures = {
+        "contexts": len(contexts),
+        "theta_rms_residual": float(np.sqrt(np.mean(residual**2))),
+        "centre_error_m_p95": float(
+            np.percentile(np.linalg.norm(centres - contexts[:, :3], axis=1), 95)
+        ),
+        "racket_speed_m_s": (
+            float(np.min(speeds)),
+            float(np.median(speeds)),
+            float(np.max(speeds)),
+        ),
+    }
+    return policy, promp, figures
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--elevation", type=float, default=MakerConfig.elevation_deg)
+    parser.add_argument("--speed-fraction", type=float, default=MakerConfig.speed_fraction)
+    parser.add_argument("--contexts", type=int, default=MakerConfig.n_contexts)
+    parser.add_argument("--policy", type=Path, default=DEFAULT_POLICY_PATH)
+    parser.add_argument("--stroke", type=Path, default=DEFAULT_STROKE_PATH)
+    args = parser.parse_args()
+    config = MakerConfig(
+        seed=args.seed,
+        elevation_deg=args.elevation,
+        speed_fraction=args.speed_fraction,
+        n_contexts=args.contexts,
+    )
+    policy, promp, figures = make(config, RigConfig(), JointLimits.wam(scale=0.95))
+    policy.save(args.policy)
+    promp.save(args.stroke)
+    print(f"wrote {args.policy} and {args.stroke}: {figures}")
+
+
+if __name__ == "__main__":
+    main()
