@@ -65,6 +65,7 @@ class SimRigNode(Node):
         self._seen_rejections = 0
         self._last_status = -float("inf")
         self._cpu_start = 0.0
+        self._thread_cpu_start = 0.0
         self._wall_start = 0.0
         self._rate: Rate | None = None
         self.realtime = {"catchup_ticks": 0, "resyncs": 0, "max_lag_us": 0}
@@ -95,6 +96,7 @@ class SimRigNode(Node):
     def run(self, runtime: NodeRuntime) -> None:
         """Run serves until the last outcome, a stop request, or a lockstep fault."""
         self._cpu_start = time.process_time()
+        self._thread_cpu_start = time.thread_time()
         self._wall_start = time.monotonic()
         if self.gate is not None:
             self._run_lockstep(runtime)
@@ -202,6 +204,10 @@ class SimRigNode(Node):
         sim_s = self.bus.tick_ns * 1e-9
         return (time.process_time() - self._cpu_start) / sim_s if sim_s > 0 else 0.0
 
+    def _loop_cpu_per_sim_s(self, sim_s: float) -> float:
+        """CPU time of the calling (rig-loop) thread per second of sim time [s/s]."""
+        return (time.thread_time() - self._thread_cpu_start) / sim_s if sim_s > 0 else 0.0
+
     def counters(self) -> dict[str, int]:
         """Rig, real-time and lockstep counters by name."""
         values = dict(self.bus.counts)
@@ -226,7 +232,8 @@ class SimRigNode(Node):
         counts = self.bus.counts
         text = (
             f"{'lockstep' if self.gate is not None else 'real time'}: {sim_s:.2f} s sim in "
-            f"{wall_s:.2f} s wall, CPU {self.cpu_per_sim_s():.3f} s per sim s, "
+            f"{wall_s:.2f} s wall, CPU {self.cpu_per_sim_s():.3f} s per sim s "
+            f"({self._loop_cpu_per_sim_s(sim_s):.3f} in the rig loop), "
             f"{counts['frames_published']} frames, {counts['serves_landed']} serves landed, "
             f"{counts['commands_rejected']} commands rejected"
         )

@@ -83,6 +83,17 @@ def observation_message(observation: Observation3D, *, source_stamp_ns: int) -> 
     return message
 
 
+def _same_content(previous: Any, message: Any) -> bool:
+    """Whether two calibration or transform messages agree apart from their timestamp."""
+    if previous is None:
+        return False
+    stamped = [type(message)(), type(message)()]
+    for copy, source in zip(stamped, (previous, message), strict=True):
+        copy.CopyFrom(source)
+        copy.ClearField("timestamp")
+    return stamped[0].SerializeToString() == stamped[1].SerializeToString()
+
+
 class FrameCadence:
     """Per camera: the last processed frame stamp and the frame period, to know what is due.
 
@@ -174,11 +185,7 @@ class TrackerNode(Node):
         if camera_id is None:
             return
         with self._lock:
-            previous = self._calibrations.get(camera_id)
-            if (
-                previous is None
-                or previous.SerializeToString() != received.message.SerializeToString()
-            ):
+            if not _same_content(self._calibrations.get(camera_id), received.message):
                 self._calibrations[camera_id] = received.message
                 self._dirty = True
 
@@ -188,11 +195,7 @@ class TrackerNode(Node):
                 camera_id = self._frame_ids.get(transform.child_frame_id)
                 if camera_id is None:
                     continue
-                previous = self._transforms.get(camera_id)
-                if (
-                    previous is None
-                    or previous.SerializeToString() != transform.SerializeToString()
-                ):
+                if not _same_content(self._transforms.get(camera_id), transform):
                     self._transforms[camera_id] = transform
                     self._dirty = True
 
