@@ -61,7 +61,7 @@ class TrackerNodeConfig:
     stale_after_s: float = 1.0
     fault_hold_s: float = 2.0
     incomplete_fault_fraction: float = 0.5
-    lockstep_frame_wait_s: float = 0.5
+    lockstep_frame_wait_s: float = 0.1
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
     def __post_init__(self) -> None:
