@@ -86,7 +86,11 @@ class RandomFourierFeatures:
             raise ShapeError(
                 f"contexts must be finite (n ≥ 2, input_dim), got shape {values.shape}"
             )
-        if isinstance(n_features, bool) or not isinstance(n_features, int) or n_features < 1:
+        if (
+            isinstance(n_features, bool)
+            or not isinstance(n_features, int | np.integer)
+            or n_features < 1
+        ):
             raise InvalidParameterError(f"`n_features` must be an integer ≥ 1, got {n_features!r}")
         offset = values.mean(axis=0)
         spread = values.std(axis=0)
