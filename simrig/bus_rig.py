@@ -9,7 +9,8 @@ the same priority and batching as the images, so a participant that has seen Clo
 seen everything stamped up to tick k.
 
 Per tick (period ``rig.control_period``, 2 ms by default): the raw joint readings
-(foxglove.JointStates: position, velocity, servo torque). Per camera frame (camera clock,
+(foxglove.JointStates: position, velocity, servo torque; express, REAL_TIME priority as a
+control path, so they never queue behind the tick's Clock). Per camera frame (camera clock,
 stamped at mid-exposure, the shuttle's state moved back from the tick's end to that
 instant along its velocity): a mono8 RawImage. At ``truth_hz``: ShuttleTruth and
 RacketTruth. When they happen: ServeStart, HitEvent, ServeOutcome. At ``scene_hz``: the
@@ -34,6 +35,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import zenoh
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
@@ -127,7 +129,8 @@ class BusRig:
             "latch": (round(config.latch_period_s * 1e9), 0),
         }
         data = {"drop": not config.lockstep}
-        self.state_pub = make_publisher(keys.SIMRIG_WAM_STATE, JointStates, **data)
+        control = {"express": True, "priority": zenoh.Priority.REAL_TIME}
+        self.state_pub = make_publisher(keys.SIMRIG_WAM_STATE, JointStates, **data, **control)
         self.clock_pub = make_publisher(keys.SIMRIG_CLOCK, Clock)
         self.image_pubs = [
             make_publisher(keys.camera_image(r.camera.camera_id), RawImage, **data)
