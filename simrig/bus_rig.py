@@ -102,7 +102,6 @@ class BusRig:
         self._command_arrived = threading.Condition(self._lock)
         self.latest_command_stamp_ns = -1
         self.last_rejection = ""
-        self.rejections = 0
         self.serve_id = -1
         self.in_flight = False
         self._hits_sent = 0
@@ -193,7 +192,6 @@ class BusRig:
             observation = self.rig.step(candidate)
         except RigCommandError as error:
             self.counts["commands_rejected"] += 1
-            self.rejections += 1
             self.last_rejection = str(error)
             return self.rig.step(self._command)
         self._command = candidate

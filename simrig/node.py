@@ -188,8 +188,9 @@ class SimRigNode(Node):
 
     def _maybe_status(self, force: bool = False) -> None:
         now = time.monotonic()
-        if self.bus.rejections != self._seen_rejections:
-            self._seen_rejections = self.bus.rejections
+        rejections = self.bus.counts["commands_rejected"]
+        if rejections != self._seen_rejections:
+            self._seen_rejections = rejections
             self._fault(
                 "command", f"command rejected, last command held: {self.bus.last_rejection}"
             )
