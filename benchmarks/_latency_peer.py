@@ -4,7 +4,8 @@
 reply channel until it receives a message of zero length (or is signalled).
 
 variants: bus and bus-poll (typed helpers, callback; "poll" is the ping side's receive
-path), zenoh (raw bytes, callback), zmq (pyzmq PAIR).
+path), bus-direct (callbacks on Zenoh's network thread), zenoh (raw bytes, callback),
+zmq (pyzmq PAIR).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ def _zenoh_session(endpoint: str):
     return open_session(SessionOptions(connect=(endpoint,)))
 
 
-def echo_bus(endpoint: str) -> None:
+def echo_bus(endpoint: str, direct: bool) -> None:
     """Decode each JointStates ping and publish it back through the typed helpers."""
     import zenoh
     from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
@@ -41,7 +42,7 @@ def echo_bus(endpoint: str) -> None:
                 return
             pub.put(received.message, stamp_ns=received.stamp_ns)
 
-        Subscriber(session, PING_KEY, JointStates, on_ping)
+        Subscriber(session, PING_KEY, JointStates, on_ping, direct=direct)
         print("ready", flush=True)
         done.wait()
 
@@ -85,8 +86,8 @@ def echo_zmq(endpoint: str) -> None:
 
 def main() -> int:
     variant, endpoint = sys.argv[1], sys.argv[2]
-    if variant in ("bus", "bus-poll"):
-        echo_bus(endpoint)
+    if variant in ("bus", "bus-poll", "bus-direct"):
+        echo_bus(endpoint, direct=variant == "bus-direct")
     elif variant == "zenoh":
         echo_zenoh(endpoint)
     elif variant == "zmq":

@@ -108,14 +108,16 @@ def _run_zenoh_variant(variant: str, n: int) -> dict[str, float]:
                 session, PING_KEY, JointStates, express=True, priority=zenoh.Priority.REAL_TIME
             )
             if variant == "bus-poll":
-                sub = Subscriber(session, PONG_KEY, JointStates, queue_size=1024)
+                sub = Subscriber(session, PONG_KEY, JointStates, queue_size=1024, ring=True)
             else:
 
                 def on_typed(_received) -> None:
                     t_recv[0] = time.perf_counter_ns()
                     got.set()
 
-                sub = Subscriber(session, PONG_KEY, JointStates, on_typed)
+                sub = Subscriber(
+                    session, PONG_KEY, JointStates, on_typed, direct=variant == "bus-direct"
+                )
             send = typed.put
             arg = msg
         time.sleep(1.0)
@@ -182,15 +184,20 @@ def run(*, quick: bool = False) -> dict:
     results = {
         "bus": _run_zenoh_variant("bus", n),
         "bus_poll": _run_zenoh_variant("bus-poll", n),
+        "bus_direct": _run_zenoh_variant("bus-direct", n),
         "zenoh_raw": _run_zenoh_variant("zenoh", n),
         "pyzmq_pair": _run_zmq(n),
     }
     bus, raw, zmq_ = results["bus"], results["zenoh_raw"], results["pyzmq_pair"]
-    best = min(results["bus"], results["bus_poll"], key=lambda r: r["p50_us"])
+    best = min(
+        results["bus"], results["bus_poll"], results["bus_direct"], key=lambda r: r["p50_us"]
+    )
     results["ratios"] = {
         "bus_vs_zenoh_p50": round(bus["p50_us"] / raw["p50_us"], 2),
         "bus_vs_zenoh_p99": round(bus["p99_us"] / raw["p99_us"], 2),
         "bus_vs_pyzmq_p50": round(bus["p50_us"] / zmq_["p50_us"], 2),
+        "bus_direct_vs_zenoh_p50": round(results["bus_direct"]["p50_us"] / raw["p50_us"], 2),
+        "bus_direct_vs_zenoh_p99": round(results["bus_direct"]["p99_us"] / raw["p99_us"], 2),
         "best_bus_path_vs_pyzmq_p50": round(best["p50_us"] / zmq_["p50_us"], 2),
     }
     results["message"] = "foxglove.JointStates, 7 joints, ~240 B; rtt/2; 500 Hz; one in flight"

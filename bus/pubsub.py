@@ -140,6 +140,12 @@ class Subscriber(Generic[M]):
     callback: called with each :class:`Received` on Zenoh's thread; when None the samples
         go to a bounded queue read with :meth:`poll` / :meth:`recv`.
     queue_size: queue capacity; when full the oldest sample is dropped and counted.
+    ring: with no callback, queue in Zenoh's own ring channel instead of a Python deque:
+        arrival costs no Python at all (no GIL, no thread wake-up), which suits a loop that
+        polls anyway; drops of the oldest are then seen as sequence gaps, not queue_drops.
+    direct: run the handler on Zenoh's network thread itself instead of a Python thread
+        of its own (zenoh-python's "indirect" callbacks): one thread hop less, and samples
+        on different keys are handled in arrival order; the handler must then be short.
     """
 
     def __init__(
@@ -150,6 +156,8 @@ class Subscriber(Generic[M]):
         callback: Callable[[Received[M]], None] | None = None,
         *,
         queue_size: int = 64,
+        ring: bool = False,
+        direct: bool = False,
     ) -> None:
         if queue_size < 1:
             raise BusError(f"`queue_size` must be >= 1, got {queue_size}")
@@ -163,7 +171,14 @@ class Subscriber(Generic[M]):
         self._queue: deque[zenoh.Sample] = deque()
         self._queue_size = queue_size
         self._ready = threading.Event()
-        handler = self._on_sample_callback if callback is not None else self._on_sample_queue
+        self._ring = ring and callback is None
+        if self._ring:
+            handler = zenoh.handlers.RingChannel(queue_size)
+        else:
+            handler = zenoh.handlers.Callback(
+                self._on_sample_callback if callback is not None else self._on_sample_queue,
+                indirect=not direct,
+            )
         self._subscriber = session.declare_subscriber(keyexpr, handler)
 
     def counters(self) -> dict[str, KeyCounters]:
@@ -234,6 +249,15 @@ class Subscriber(Generic[M]):
 
     def poll(self) -> Received[M] | None:
         """The oldest queued message, or None when the queue is empty (never blocks)."""
+        while self._ring:
+            sample = self._subscriber.try_recv()
+            if sample is None:
+                return None
+            with self._lock:
+                self._count(str(sample.key_expr)).received += 1
+            received = self._decode(sample)
+            if received is not None:
+                return received
         while True:
             with self._lock:
                 if not self._queue:
@@ -261,7 +285,10 @@ class Subscriber(Generic[M]):
             remaining = None if deadline is None else deadline - time.monotonic()
             if remaining is not None and remaining <= 0:
                 return None
-            self._ready.wait(remaining)
+            if self._ring:
+                time.sleep(min(0.0005, remaining) if remaining is not None else 0.0005)
+            else:
+                self._ready.wait(remaining)
 
     def close(self) -> None:
         """Undeclare the subscriber."""

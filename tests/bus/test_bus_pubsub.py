@@ -134,3 +134,40 @@ def test_random_bytes_never_break_a_subscriber(sessions, payload: bytes) -> None
         assert c.delivered + c.malformed == 1
     finally:
         sub.close()
+
+
+def test_ring_queue_polls_without_python_on_arrival(sessions) -> None:
+    """A ring-channel subscriber delivers in order on poll and shows overflow as sequence gaps."""
+    a, b = sessions
+    sub = Subscriber(b, KEY, JointStates, queue_size=4, ring=True)
+    pub = Publisher(a, KEY, JointStates)
+    time.sleep(0.3)
+    for i in range(3):
+        pub.put(to_joint_states(i, [0] * 7, [0] * 7), stamp_ns=i)
+    first = sub.recv(timeout=3.0)
+    assert first is not None and first.stamp_ns == 0
+    time.sleep(0.3)
+    assert [r.stamp_ns for r in sub.drain()] == [1, 2]
+    for i in range(3, 13):
+        pub.put(to_joint_states(i, [0] * 7, [0] * 7), stamp_ns=i)
+    time.sleep(0.5)
+    got = [r.stamp_ns for r in sub.drain()]
+    assert got == [9, 10, 11, 12]
+    assert sub.counters()[KEY].seq_gaps == 6
+    sub.close()
+    pub.close()
+
+
+def test_direct_callback_receives(sessions) -> None:
+    """A direct (network-thread) callback gets every message in order."""
+    a, b = sessions
+    got = []
+    sub = Subscriber(b, KEY, JointStates, got.append, direct=True)
+    pub = Publisher(a, KEY, JointStates)
+    time.sleep(0.3)
+    for i in range(20):
+        pub.put(to_joint_states(i, [0] * 7, [0] * 7), stamp_ns=i)
+    assert _wait(lambda: len(got) == 20)
+    assert [r.seq for r in got] == list(range(20))
+    sub.close()
+    pub.close()
