@@ -1,0 +1,376 @@
+"""``birdie wam``: the WAM joint driver node — state machine, safety filter, backend.
+
+Keys (:mod:`birdie.bus.keys`):
+
+- in ``birdie/wam/command`` (birdie.JointCommand: position, velocity, optional acceleration
+  (7,), stamp_ns, seq), read from a bounded queue; each cycle takes the newest;
+- in ``birdie/wam/estop``: any put, whatever its payload, latches an e-stop (FAULT);
+- out ``birdie/wam/state`` foxglove.JointStates of the backend's reading, every cycle;
+- out ``birdie/wam/sent`` birdie.JointCommand actually sent to the arm, every cycle;
+- out ``birdie/wam/status`` birdie.DriverStatus at ``status_hz`` and on every state change:
+  state, faults, counters (every rejection reason, watchdog stops, ignored commands, filter
+  calculation time p50/p99/max, loop lateness p50/p99/max and missed deadlines, GC passes),
+  the last rejection reason and message, the real-time settings granted and denied.
+
+Per cycle: read the backend → take the newest command → :class:`DriverStateMachine`
+(:mod:`birdie.drivers.wam.states`) and its safety filter → ``backend.send`` → publish.
+Real time: 500 Hz on :class:`~birdie.bus.rate.Rate` (absolute deadlines), commands judged
+on the wall clock. Lockstep (rig backend only): one cycle per rig tick, on the rig's clock,
+following :mod:`birdie.drivers.wam.rig_backend`; with ``wait_for_command`` each tick first
+waits (up to ``command_timeout_s``) for the commander's command stamped for the tick, so
+the same commands give the same arm motion whatever the load.
+
+Real-time hygiene, at the start of the loop, each where the OS permits (recorded in the
+status, never fatal): ``gc.freeze()`` + ``gc.disable()``; ``mlockall(MCL_CURRENT |
+MCL_FUTURE)`` (``lock_memory``); ``SCHED_FIFO`` at ``realtime_priority`` for the loop's
+thread. With the collector off, reference counting still frees all acyclic garbage, but a
+reference cycle made by any thread would stay; every ``gc_collect_period_s`` the loop runs
+``gc.collect(1)`` right after a cycle's sends and publications (outside the critical part,
+its longest pass counted in ``gc_collect_max_us``): the young generations hold only what
+was allocated since the last pass, so a pass is short and rarer than the interpreter's own
+(every 700 allocations).
+
+Parameters (launch ``params`` or ``--params-json``; flags override): see
+:class:`WamNodeConfig`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import threading
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import zenoh
+from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+
+from birdie.bus import keys
+from birdie.bus.joint_states import to_joint_states
+from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
+from birdie.bus.pubsub import Received
+from birdie.bus.rate import Rate
+from birdie.bus.schemas.birdie_pb2 import Counter, DriverState, DriverStatus, JointCommand
+from birdie.drivers.wam.backend import ArmBackend, ArmReading
+from birdie.drivers.wam.barrett_backend import BarrettBackend
+from birdie.drivers.wam.errors import BackendError
+from birdie.drivers.wam.node_config import BACKENDS, WamConfigError, WamNodeConfig
+from birdie.drivers.wam.realtime import apply_realtime_hygiene, release_gc
+from birdie.drivers.wam.rig_backend import RigBackend
+from birdie.drivers.wam.safety import JointTarget
+from birdie.drivers.wam.states import DriverState as State
+from birdie.drivers.wam.states import (
+    DriverStateMachine,
+)
+
+_PROTO_STATE = {s: getattr(DriverState, f"DRIVER_{s.name}") for s in State}
+#: Cycles of filter calculation time kept for the status percentiles (10 s at 500 Hz).
+_WINDOW = 5000
+
+
+def command_target(message: JointCommand) -> JointTarget:
+    """The filter's view of a JointCommand (acceleration None when the command has none)."""
+    acceleration = np.asarray(message.acceleration, dtype=float) if message.acceleration else None
+    return JointTarget(
+        np.asarray(message.position, dtype=float),
+        np.asarray(message.velocity, dtype=float),
+        int(message.stamp_ns),
+        int(message.seq),
+        acceleration,
+    )
+
+
+class WamNode(Node):
+    """The driver node (see the module docstring)."""
+
+    def __init__(self, config: WamNodeConfig) -> None:
+        self.config = config
+        self.name = "wam"
+        self.machine = DriverStateMachine(config.safety(), config.machine())
+        self.backend: ArmBackend | None = None
+        self.period_ns = round(1e9 / config.rate_hz)
+        self.granted: list[str] = []
+        self.denied: list[str] = []
+        self.counts = dict.fromkeys(
+            ("cycles", "commands_received", "commands_superseded", "commands_late",
+             "backend_errors", "estop_requests", "gc_collections", "gc_collect_max_us"), 0,
+        )  # fmt: skip
+        self._estop = threading.Event()
+        self._calc_ns = np.zeros(_WINDOW)
+        self._rate: Rate | None = None
+        self._last_status = -math.inf
+        self._last_state: State | None = None
+        self._last_gc = time.monotonic()
+        self._source_stamp_ns = 0
+        self._command_source = 0
+
+    # --- configure ---
+    def configure(self, runtime: NodeRuntime) -> None:
+        """Open the backend (fails clearly without it), declare the keys."""
+        self.name = runtime.name
+        config = self.config
+        if config.backend == "rig":
+            backend: ArmBackend = RigBackend(
+                runtime.session,
+                lockstep=config.lockstep,
+                participant=config.participant,
+                open_timeout_s=config.open_timeout_s,
+                state_timeout_s=config.state_timeout_s,
+            )
+        else:
+            backend = BarrettBackend(config.barrett_config or None)
+        backend.open()
+        self.backend = backend
+        fast = {"express": True, "priority": zenoh.Priority.REAL_TIME, "drop": not config.lockstep}
+        self.state_pub = runtime.publisher(keys.WAM_STATE, JointStates, **fast)
+        self.sent_pub = runtime.publisher(keys.WAM_SENT, JointCommand, **fast)
+        self.status_pub = runtime.publisher(keys.WAM_STATUS, DriverStatus)
+        self.command_sub = runtime.subscriber(
+            keys.WAM_COMMAND, JointCommand, queue_size=config.queue_size
+        )
+        runtime.close_later(runtime.session.declare_subscriber(keys.WAM_ESTOP, self._on_estop))
+        runtime.add_counters(self.counters)
+
+    def _on_estop(self, _sample: zenoh.Sample) -> None:
+        self.counts["estop_requests"] += 1
+        self._estop.set()
+
+    def shutdown(self, runtime: NodeRuntime) -> None:
+        """Close the backend."""
+        if self.backend is not None:
+            self.backend.close()
+
+    # --- run ---
+    def run(self, runtime: NodeRuntime) -> None:
+        """The control loop until stopped, with the real-time hygiene the OS grants."""
+        self.granted, self.denied = apply_realtime_hygiene(
+            self.config.realtime_priority, self.config.lock_memory
+        )
+        try:
+            if self.config.lockstep:
+                self._run_lockstep(runtime)
+            else:
+                self._run_realtime(runtime)
+        finally:
+            release_gc()
+            self._publish_status(force=True)
+
+    def _run_realtime(self, runtime: NodeRuntime) -> None:
+        rate = Rate(self.config.rate_hz, spin_s=self.config.spin_s, window=_WINDOW)
+        self._rate = runtime.rate = rate
+        while not runtime.stopping.is_set():
+            rate.sleep()
+            self._cycle(time.time_ns())
+            runtime.loop_iterations += 1
+
+    def _run_lockstep(self, runtime: NodeRuntime) -> None:
+        backend = self.backend
+        while not runtime.stopping.is_set():
+            clock = backend.next_tick(0.1)
+            if clock is None:
+                self._publish_status()
+                continue
+            if clock.period_ns != self.period_ns:
+                raise WamConfigError(
+                    f"`rate_hz` {self.config.rate_hz} Hz does not match the rig's tick of "
+                    f"{clock.period_ns} ns: in lockstep the driver runs one cycle per tick"
+                )
+            self._cycle(clock.stamp_ns)
+            runtime.loop_iterations += 1
+
+    def _cycle(self, now_ns: int) -> None:
+        machine, backend = self.machine, self.backend
+        reading: ArmReading | None = None
+        try:
+            reading = backend.read()
+        except BackendError as exc:
+            self._backend_failed(exc)
+        if machine.state is State.DISABLED:
+            if reading is None:
+                self._publish_status()
+                return
+            machine.enable(reading, now_ns)
+        if self._estop.is_set():
+            self._estop.clear()
+            machine.estop()
+        command = self._newest_command(now_ns)
+        cycle = machine.cycle(now_ns, reading, command)
+        try:
+            sent = backend.send(cycle.setpoint)
+        except BackendError as exc:
+            self._backend_failed(exc)
+            sent = None
+        if cycle.step.accepted and cycle.forwarded is command:
+            self._source_stamp_ns = self._command_source
+        seq = self.counts["cycles"]
+        if reading is not None:
+            self.state_pub.put(
+                to_joint_states(reading.stamp_ns, reading.q, reading.qd, reading.tau),
+                stamp_ns=reading.stamp_ns,
+            )
+        if sent is not None:
+            self.sent_pub.put(
+                JointCommand(
+                    stamp_ns=now_ns,
+                    seq=seq,
+                    position=sent.position.tolist(),
+                    velocity=sent.velocity.tolist(),
+                    acceleration=sent.acceleration.tolist(),
+                    source_stamp_ns=self._source_stamp_ns,
+                ),
+                stamp_ns=now_ns,
+            )
+        self._calc_ns[seq % _WINDOW] = cycle.step.calc_ns
+        self.counts["cycles"] += 1
+        self._publish_status(force=cycle.state is not self._last_state)
+        self._last_state = cycle.state
+        self._maybe_collect()
+
+    def _backend_failed(self, exc: BackendError) -> None:
+        self.counts["backend_errors"] += 1
+        if self.machine.state is not State.DISABLED:
+            self.machine.backend_failed(str(exc))
+
+    def _newest_command(self, now_ns: int) -> JointTarget | None:
+        """The newest queued command (older ones in the queue are counted as superseded);
+        in lockstep with ``wait_for_command``, first wait for one stamped ``now_ns``."""
+        subscriber = self.command_sub
+        newest: Received[JointCommand] | None = None
+        while (received := subscriber.poll()) is not None:
+            newest = self._take(newest, received)
+        if self.config.lockstep and self.config.wait_for_command:
+            deadline = time.monotonic() + self.config.command_timeout_s
+            while newest is None or newest.message.stamp_ns < now_ns:
+                received = subscriber.recv(max(0.0, deadline - time.monotonic()))
+                if received is None:
+                    self.counts["commands_late"] += 1
+                    break
+                newest = self._take(newest, received)
+        if newest is None:
+            return None
+        self._command_source = int(newest.message.source_stamp_ns)
+        return command_target(newest.message)
+
+    def _take(
+        self, newest: Received[JointCommand] | None, received: Received[JointCommand]
+    ) -> Received[JointCommand]:
+        self.counts["commands_received"] += 1
+        if newest is not None:
+            self.counts["commands_superseded"] += 1
+        return received
+
+    def _maybe_collect(self) -> None:
+        period = self.config.gc_collect_period_s
+        if period <= 0 or time.monotonic() - self._last_gc < period:
+            return
+        start = time.perf_counter_ns()
+        gc.collect(1)
+        took_us = (time.perf_counter_ns() - start) // 1000
+        self._last_gc = time.monotonic()
+        self.counts["gc_collections"] += 1
+        self.counts["gc_collect_max_us"] = max(self.counts["gc_collect_max_us"], took_us)
+
+    # --- status ---
+    def counters(self) -> dict[str, int]:
+        """Node, state-machine, filter and backend counters, timing in µs."""
+        machine = self.machine
+        values = dict(self.counts)
+        values.update(machine.counters)
+        values.update(machine.filter.counters)
+        values.update(getattr(self.backend, "counts", {}))
+        n = min(self.counts["cycles"], _WINDOW)
+        if n:
+            p50, p99 = np.percentile(self._calc_ns[:n], [50, 99]) / 1e3
+            values.update(calc_p50_us=round(p50), calc_p99_us=round(p99))
+            values["calc_max_us"] = round(float(self._calc_ns[:n].max()) / 1e3)
+        if self._rate is not None:
+            stats = self._rate.stats()
+            values.update(
+                lateness_p50_us=round(stats.p50_us),
+                lateness_p99_us=round(stats.p99_us),
+                lateness_max_us=round(stats.max_us),
+                missed_deadlines=stats.missed,
+            )
+        return values
+
+    def status_message(self) -> DriverStatus:
+        """The driver's current DriverStatus."""
+        machine = self.machine
+        faults = [f"{kind}: {text}" for kind, text in machine.faults.items()]
+        last = machine.filter.last_rejection or ""
+        summary = f"{machine.state.value}"
+        if last:
+            summary += f"; last rejection {machine.filter.last_rejection_message}"
+        if faults:
+            summary += f"; faults: {'; '.join(faults)}"
+        return DriverStatus(
+            stamp_ns=time.time_ns(),
+            node=self.name,
+            state=_PROTO_STATE[machine.state],
+            faults=faults,
+            counters=[
+                Counter(name=k, value=max(0, int(v))) for k, v in sorted(self.counters().items())
+            ],
+            last_rejection_reason=last,
+            message=summary,
+            realtime_granted=self.granted,
+            realtime_denied=self.denied,
+        )
+
+    def _publish_status(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if force or now - self._last_status >= 1.0 / self.config.status_hz:
+            self._last_status = now
+            self.status_pub.put(self.status_message())
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The node's flags (each overrides the parameter of the same meaning)."""
+    add_node_arguments(parser, "wam")
+    group = parser.add_argument_group("wam driver")
+    group.add_argument("--backend", choices=BACKENDS, default=None, help="arm backend")
+    group.add_argument(
+        "--lockstep", action="store_true", default=None, help="one cycle per rig tick"
+    )
+    group.add_argument("--participant", default=None, help="lockstep participant name")
+    group.add_argument("--rate", type=float, default=None, help="control rate [Hz]")
+    group.add_argument(
+        "--home", default=None, metavar="Q1,...,Q7", help="home pose [rad], 7 comma-separated"
+    )
+    group.add_argument("--limits-scale", type=float, default=None, help="speed scale in (0, 1]")
+    group.add_argument("--watchdog-timeout", type=float, default=None, help="[s]")
+    group.add_argument("--max-command-age", type=float, default=None, help="[s]")
+    group.add_argument("--tracking-error-bound", type=float, default=None, help="[rad]")
+
+
+def config_from_args(args: argparse.Namespace, params: Mapping[str, Any]) -> WamNodeConfig:
+    """The node's settings: ``params`` with the flags of :func:`add_arguments` over them."""
+    home = None
+    if args.home is not None:
+        try:
+            home = tuple(float(v) for v in args.home.split(","))
+        except ValueError as exc:
+            raise WamConfigError(
+                f"`--home` must be 7 comma-separated numbers [rad]: {exc}"
+            ) from exc
+    overrides = {
+        "backend": args.backend,
+        "lockstep": args.lockstep,
+        "participant": args.participant,
+        "rate_hz": args.rate,
+        "home_position": home,
+        "limits_scale": args.limits_scale,
+        "watchdog_timeout_s": args.watchdog_timeout,
+        "max_command_age_s": args.max_command_age,
+        "tracking_error_bound": args.tracking_error_bound,
+    }
+    return WamNodeConfig.from_params(params, overrides)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the driver node until SIGINT/SIGTERM."""
+    options = node_options_from_args(args)
+    return run_node(WamNode(config_from_args(args, dict(options.params))), options)
