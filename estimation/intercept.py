@@ -39,7 +39,7 @@ class InterceptConfig:
 
     x_hit: float = DEFAULT_X_HIT
     step_fraction: float = 0.1
-    max_step_s: float = 0.05
+    max_step_s: float = 0.04
     max_horizon_s: float = 3.0
     floor_z: float = 0.0
     process_noise: ProcessNoise = field(default_factory=ProcessNoise)
