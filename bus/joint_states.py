@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from foxglove_schemas_protobuf.JointState_pb2 import JointState
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 
 from birdie.bus.errors import BusError
@@ -35,16 +34,16 @@ def to_joint_states(
         raise BusError(f"joint arrays must have {n} entries (one per name)")
     msg = JointStates()
     msg.timestamp.FromNanoseconds(int(stamp_ns))
-    eff = effort if effort is not None else np.zeros(n)
-    msg.joints.extend(
-        JointState(
-            name=names[i],
-            position=float(position[i]),
-            velocity=float(velocity[i]),
-            effort=float(eff[i]),
-        )
-        for i in range(n)
-    )
+    pos = np.asarray(position, dtype=float).tolist()
+    vel = np.asarray(velocity, dtype=float).tolist()
+    eff = np.asarray(effort, dtype=float).tolist() if effort is not None else [0.0] * n
+    joints = msg.joints
+    for i in range(n):
+        joint = joints.add()
+        joint.name = names[i]
+        joint.position = pos[i]
+        joint.velocity = vel[i]
+        joint.effort = eff[i]
     return msg
 
 
@@ -52,7 +51,8 @@ def from_joint_states(msg: JointStates, n_joints: int = 7) -> JointArrays:
     """Arrays from a JointStates message; raise BusError if it does not hold ``n_joints``."""
     if len(msg.joints) != n_joints:
         raise BusError(f"JointStates holds {len(msg.joints)} joints, expected {n_joints}")
-    position = np.fromiter((j.position for j in msg.joints), float, n_joints)
-    velocity = np.fromiter((j.velocity for j in msg.joints), float, n_joints)
-    effort = np.fromiter((j.effort for j in msg.joints), float, n_joints)
+    joints = msg.joints
+    position = np.array([j.position for j in joints])
+    velocity = np.array([j.velocity for j in joints])
+    effort = np.array([j.effort for j in joints])
     return JointArrays(position, velocity, effort, msg.timestamp.ToNanoseconds())
