@@ -12,10 +12,15 @@ reinforcement learning):
    normal with every |q̇_i| ≤ ``speed_fraction`` of the smoother's velocity limit.
 3. The stroke: the demonstrations of ``control/demos`` hit at 1–2.5 m/s along a nearly
    horizontal normal, too slowly to clear the net (the return needs ≈ 4 m/s along a normal
-   ≈ 45° up), and conditioning their ProMP on θ this far from them asks ≈ 3× the velocity
-   limits. So new strokes are made with ``make_demos.stroke`` (quintic rest → hit → rest):
-   backswing q_start = q_hit − q̇_hit · t_hit / 2 (velocity rising as 3s² − 2s³ to q̇_hit
-   at the hit), and a ProMP is learned from them (same basis, hit phase 0.7, 1.2 s).
+   ≈ 45° up), conditioning their ProMP on θ this far from them asks ≈ 3× the velocity
+   limits, and their follow-through (0.36 s) exceeds the jerk limit 2–4×. So new strokes
+   are made with ``make_demos.stroke`` (quintic rest → hit → rest): backswing
+   q_start = q_hit − q̇_hit · t_hit / 2, the velocity rising as 3s² − 2s³ to q̇_hit and
+   falling back as its mirror image over as long again (hit phase 0.5, 1.4 s: acceleration
+   and jerk continuous at the hit, jerk ≤ 6 q̇_hit / t_hit² ≈ 40 rad/s³), and a ProMP is
+   learned from them on :data:`STROKE_BASIS` (the shipped demonstrations' basis, overlap
+   0.7, ripples between its centres: ≈ 0.06 rad/s of velocity at a 0.1 s period, 280 rad/s³
+   of jerk, above the 190 rad/s³ the smoother allows).
 4. Policy: ridge regression of θ − θ₀ on φ(s) (``ContextualGaussianPolicy.fit``), θ₀ the
    mean θ, exploration covariance the residual covariance plus ``exploration_std``².
 
@@ -34,12 +39,13 @@ import numpy as np
 from scipy.optimize import least_squares, linprog
 
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
-from birdie.control.demos import DEFAULT_BASIS
+from birdie.control.basis import RbfBasis
 from birdie.control.demos.make_demos import SEED_POSTURE, stroke
 from birdie.control.errors import ControlError
 from birdie.control.policy import DEFAULT_POLICY_PATH
 from birdie.control.promp import ProMP, learn_promp
 from birdie.control.rollout import truth_intercept
+from birdie.control.stroke import StrokeConfig, hit_target
 from birdie.drivers.wam.kinematics import joint_frames, racket_pose
 from birdie.drivers.wam.limits import JointLimits
 from birdie.learning.features import RandomFourierFeatures
@@ -47,6 +53,9 @@ from birdie.learning.policy import ContextualGaussianPolicy, PolicyInfo
 from birdie.simrig.config import RigConfig
 from birdie.simrig.rig import Rig
 
+#: Basis of the default stroke ProMP: wide Gaussians (overlap 0.9, centres 0.1 beyond each
+#: end) fit these strokes exactly and keep their jerk (≈ 13 rad/s³ on the fitted mean).
+STROKE_BASIS = RbfBasis.from_overlap(n_basis=15, overlap=0.9, margin=0.1)
 #: Distance kept from each end of the smoother's joint range by a whole stroke [rad].
 RANGE_MARGIN = 0.05
 
@@ -70,13 +79,13 @@ class MakerConfig:
     """
 
     elevation_deg: float = 45.0
-    elevation_slope_deg_per_m: float = -20.0
+    elevation_slope_deg_per_m: float = 0.0
     speed_fraction: float = 0.9
     n_contexts: int = 300
     n_features: int = 150
     exploration_std: float = 0.02
-    duration_s: float = 1.2
-    hit_phase: float = 0.7
+    duration_s: float = StrokeConfig.duration_s
+    hit_phase: float = StrokeConfig.hit_phase
     normal_weight: float = 0.15
     bandwidth_factor: float = 0.3
     ridge: float = 1e-9
@@ -170,16 +179,20 @@ def sample_contexts(rig_config: RigConfig, n: int) -> np.ndarray:
     return np.array(contexts)
 
 
-def solve_thetas(contexts: np.ndarray, solver: HitSolver, target: np.ndarray) -> np.ndarray:
-    """θ (n, 14) per context, each IK warm-started from its nearest solved neighbour."""
+def solve_thetas(
+    contexts: np.ndarray, solver: HitSolver, target: np.ndarray, stroke: StrokeConfig
+) -> np.ndarray:
+    """θ (n, 14) per context (the hit at :func:`hit_target`), each IK warm-started from its
+    nearest solved neighbour."""
+    points = np.array([hit_target(context, stroke).position for context in contexts])
     order = np.argsort(contexts[:, 2])[::-1]
     thetas = np.zeros((len(contexts), 14))
     solved: list[int] = []
     for index in order:
-        point = contexts[index, :3]
+        point = points[index]
         seed = SEED_POSTURE
         if solved:
-            near = min(solved, key=lambda j: float(np.linalg.norm(contexts[j, :3] - point)))
+            near = min(solved, key=lambda j: float(np.linalg.norm(points[j] - point)))
             seed = thetas[near, :7]
         normal = solver.normal(point, target)
         q = solver.posture(point, normal, seed)
@@ -207,10 +220,12 @@ def make(
     rng = np.random.default_rng(config.seed)
     contexts = sample_contexts(rig_config, config.n_contexts)
     solver = HitSolver(limits, config)
-    thetas = solve_thetas(contexts, solver, np.array(rig_config.target_centre))
+    stroke_config = StrokeConfig(duration_s=config.duration_s, hit_phase=config.hit_phase)
+    thetas = solve_thetas(contexts, solver, np.array(rig_config.target_centre), stroke_config)
+    points = np.array([hit_target(c, stroke_config).position for c in contexts])
     times = np.linspace(0.0, config.duration_s, round(config.duration_s * 100) + 1)
     strokes = [stroke_of(theta, config, times) for theta in thetas]
-    promp = learn_promp([times] * len(strokes), strokes, basis=DEFAULT_BASIS)
+    promp = learn_promp([times] * len(strokes), strokes, basis=STROKE_BASIS)
     spread = RandomFourierFeatures.from_contexts(contexts, 1, rng).bandwidth
     features = RandomFourierFeatures.from_contexts(
         contexts, config.n_features, rng, bandwidth=config.bandwidth_factor * spread
@@ -232,9 +247,7 @@ def make(
     figures = {
         "contexts": len(contexts),
         "theta_rms_residual": float(np.sqrt(np.mean(residual**2))),
-        "centre_error_m_p95": float(
-            np.percentile(np.linalg.norm(centres - contexts[:, :3], axis=1), 95)
-        ),
+        "centre_error_m_p95": float(np.percentile(np.linalg.norm(centres - points, axis=1), 95)),
         "racket_speed_m_s": (
             float(np.min(speeds)),
             float(np.median(speeds)),

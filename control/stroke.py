@@ -10,11 +10,18 @@ ProMP on that via-point at the hit phase, and schedules the stroke so that the h
 lands on the predicted hit stamp. While the prediction refines it re-plans (new θ, new hit
 stamp), until ``lock_s`` before the hit.
 
-Every control cycle :meth:`StrokePlanner.step` gives one setpoint: the Ruckig smoother
-(:mod:`birdie.control.smoothing`) streams towards the conditioned mean one cycle ahead, so
-the join from the current state into the stroke, every re-plan and the retract to rest after
-the follow-through are jerk-limited and inside the joint limits by construction. Before the
-stroke's start the reference is its first state (the join); after its end, the rest posture.
+Every control cycle :meth:`StrokePlanner.step` gives one setpoint, always from Ruckig, so
+every setpoint is jerk-limited and inside the velocity and acceleration limits:
+
+- during a stroke, a receding-horizon follower: each cycle Ruckig plans from the last
+  setpoint to the conditioned mean's state ``lookahead_s`` ahead, arriving exactly then,
+  and the plan's first cycle is sent. Targeting the reference one cycle ahead instead
+  (as :meth:`Smoother.step` does) asks Ruckig to match position, velocity and acceleration
+  within 2 ms, which the jerk limit rarely allows: the arm then falls behind a fast stroke.
+  Before the stroke's start the reference is its first state, so this is also the join
+  from the current state; a re-plan is followed the same way;
+- after the follow-through and while idle, the smoother (:mod:`birdie.control.smoothing`)
+  retracts to the rest posture and holds it.
 """
 
 from __future__ import annotations
@@ -26,12 +33,14 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from ruckig import ControlInterface, InputParameter, OutputParameter, Ruckig, RuckigError
 
 from birdie.bus import frames
 from birdie.control.errors import ControlError
 from birdie.control.promp import ProMP
 from birdie.control.smoothing import MotionState, Smoother
 from birdie.drivers.wam.limits import N_JOINTS, JointLimits
+from birdie.estimation.flight import FlightModel
 
 _NS = 1_000_000_000
 
@@ -53,12 +62,20 @@ class StrokeConfig:
     lock_s: no re-plan closer than this to the predicted hit [s], ≥ 0.
     replan_position_m, replan_time_s: re-plan only when the prediction moved by more than
         this [m] or its hit stamp by more than this [s] (each > 0).
-    duration_s: stroke duration T [s], > 0. hit_phase: phase of the hit, in (0, 1).
+    duration_s: stroke duration T [s], > 0. hit_phase: phase of the hit, in (0, 1). The
+        defaults (1.4 s, 0.5) are the shipped default stroke's (``control/default_policy``).
+    max_hit_height_m: a shuttle predicted to cross the plane higher than this is hit later,
+        where its predicted path (drag model: gravity [m/s²], drag_length_m L [m]) has come
+        down to this height (None: always at the plane). Why: the WAM's shoulder is at 1 m
+        and its wrist reaches ≈ 0.86 m from it, so at x = 0.7 m a string bed tilted ≈ 45° up
+        towards the net — what a return over the net needs against a shuttle falling at
+        ≈ 6 m/s — is out of reach above ≈ 1.2 m.
     rest_position: posture to retract to after a stroke, (7,) [rad]; None: the ProMP's
         mean start (the ready posture the strokes were demonstrated from).
     resync_rad: while idle, a measured position further than this [rad] from the last
         setpoint (the arm was held or moved by someone else) restarts the smoother from the
         measurement, > 0.
+    lookahead_s: horizon of the stroke follower [s], > 0 (see the module docstring).
     """
 
     x_hit: float = frames.DEFAULT_X_HIT
@@ -68,19 +85,29 @@ class StrokeConfig:
     lock_s: float = 0.08
     replan_position_m: float = 0.002
     replan_time_s: float = 0.001
-    duration_s: float = 1.2
-    hit_phase: float = 0.7
+    duration_s: float = 1.4
+    hit_phase: float = 0.5
+    max_hit_height_m: float | None = 1.15
+    gravity: float = 9.81
+    drag_length_m: float = 4.96
     rest_position: tuple[float, ...] | None = None
     resync_rad: float = 0.05
+    lookahead_s: float = 0.06
 
     def __post_init__(self) -> None:
         for name in (
             "max_position_std_m", "replan_position_m", "replan_time_s", "duration_s",
-            "resync_rad",
+            "resync_rad", "lookahead_s",
         ):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise StrokeConfigError(f"`{name}` must be finite and > 0, got {value!r}")
+        if self.max_hit_height_m is not None and not (
+            math.isfinite(self.max_hit_height_m) and self.max_hit_height_m > 0.0
+        ):
+            raise StrokeConfigError(
+                f"`max_hit_height_m` must be None or > 0 [m], got {self.max_hit_height_m!r}"
+            )
         if not (math.isfinite(self.x_hit)):
             raise StrokeConfigError(f"`x_hit` must be finite [m], got {self.x_hit!r}")
         if not (0.0 <= self.t_min_s < self.t_max_s and math.isfinite(self.t_max_s)):
@@ -103,6 +130,34 @@ class StrokeConfig:
     def hit_offset_ns(self) -> int:
         """Time from the stroke's start to the hit [ns]."""
         return round(self.hit_phase * self.duration_s * _NS)
+
+
+class HitTarget(NamedTuple):
+    """Where and when the racket meets the shuttle: position [m] (3,), the shuttle's velocity
+    [m/s] (3,) there, and the delay after the plane crossing [s] (≥ 0)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    delay_s: float
+
+
+def hit_target(context: np.ndarray, config: StrokeConfig) -> HitTarget:
+    """The hit for a plane crossing s = [p, v] (6,): the crossing itself, or the point where
+    the predicted path descends to ``max_hit_height_m`` (RK4 of the drag model, 1 ms steps)."""
+    position, velocity = np.array(context[:3], dtype=float), np.array(context[3:], dtype=float)
+    ceiling = config.max_hit_height_m
+    if ceiling is None or position[2] <= ceiling or velocity[2] >= 0.0:
+        return HitTarget(position, velocity, 0.0)
+    model = FlightModel(gravity=config.gravity, drag_length=config.drag_length_m)
+    state = model.state(position, velocity)
+    h, elapsed = 0.001, 0.0
+    while state[2] > ceiling and elapsed < 2.0:
+        previous = state
+        state = model.propagate(state, h, max_step=h).state
+        elapsed += h
+    f = (previous[2] - ceiling) / (previous[2] - state[2])
+    point = previous + f * (state - previous)
+    return HitTarget(point[:3], point[3:6], elapsed - h + f * h)
 
 
 class InterceptView(NamedTuple):
@@ -161,7 +216,7 @@ class StrokeRecord:
     """The committed stroke of one serve (what an Episode reports).
 
     track_id; context (6,) and theta (14,) last used; hit_stamp_ns, start_ns: the planned
-    hit and stroke start [ns]; committed_ns: when it committed [ns]; replans: how many times
+    hit (the plane crossing plus the :func:`hit_target` delay) and stroke start [ns]; committed_ns: when it committed [ns]; replans: how many times
     it was re-planned; source_stamp_ns: camera stamp behind the last plan; peak_velocity_ratio:
     the plan's largest |q̇_ref| / velocity limit (> 1: the smoother could not follow it).
     """
@@ -183,6 +238,59 @@ class Setpoint(NamedTuple):
     position: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+
+
+class _Follower:
+    """Receding-horizon Ruckig tracking of a reference (see the module docstring)."""
+
+    def __init__(self, limits: JointLimits, dt: float) -> None:
+        self._otg = Ruckig(N_JOINTS, dt)
+        self._input = InputParameter(N_JOINTS)
+        self._output = OutputParameter(N_JOINTS)
+        self._input.max_velocity = list(limits.velocity)
+        self._input.max_acceleration = list(limits.acceleration)
+        self._input.max_jerk = list(limits.jerk)
+        self._brake = InputParameter(N_JOINTS)
+        self._brake.max_velocity = list(limits.velocity)
+        self._brake.max_acceleration = list(limits.acceleration)
+        self._brake.max_jerk = list(limits.jerk)
+        self._brake.control_interface = ControlInterface.Velocity
+        self._brake.target_velocity = [0.0] * N_JOINTS
+        self._brake.target_acceleration = [0.0] * N_JOINTS
+        self.fallbacks = 0
+
+    def reset(self, state: MotionState) -> None:
+        """Continue from ``state``."""
+        self._input.current_position = state.position.tolist()
+        self._input.current_velocity = state.velocity.tolist()
+        self._input.current_acceleration = state.acceleration.tolist()
+
+    def step(
+        self, target: tuple[np.ndarray, np.ndarray, np.ndarray], horizon: float
+    ) -> MotionState:
+        """One cycle towards ``target`` (position, velocity, acceleration) due in ``horizon`` [s].
+
+        Ruckig raising on a state it produced itself is caught: the cycle brakes instead.
+        """
+        inp = self._input
+        inp.target_position = target[0].tolist()
+        inp.target_velocity = target[1].tolist()
+        inp.target_acceleration = target[2].tolist()
+        inp.minimum_duration = horizon
+        try:
+            self._otg.update(inp, self._output)
+        except RuckigError:
+            self.fallbacks += 1
+            brake = self._brake
+            brake.current_position = inp.current_position
+            brake.current_velocity = inp.current_velocity
+            brake.current_acceleration = inp.current_acceleration
+            self._otg.update(brake, self._output)
+        self._output.pass_to_input(inp)
+        out = self._output
+        return MotionState(
+            np.array(out.new_position), np.array(out.new_velocity), np.array(out.new_acceleration)
+        )
 
 
 def split_theta(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -214,6 +322,7 @@ class StrokePlanner:
         self.config = config if config is not None else StrokeConfig()
         self.promp = promp.with_duration(self.config.duration_s)
         self.smoother = Smoother(initial, limits=limits, dt=dt)
+        self.follower = _Follower(self.smoother.limits, dt)
         self.dt = dt
         self._dt_ns = round(dt * _NS)
         self._limits = self.smoother.limits.arrays()
@@ -228,6 +337,7 @@ class StrokePlanner:
         self._reference: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_view: InterceptView | None = None
         self._reported: StrokeRecord | None = None
+        self._last_state = self.smoother.state
         self.clipped_cycles = 0
 
     # --- decisions ---
@@ -275,7 +385,8 @@ class StrokePlanner:
         mean = stroke.trajectory(times)
         acceleration = np.gradient(mean.qd, self.dt, axis=0)
         self._reference = (mean.q, mean.qd, acceleration)
-        start_ns = view.hit_stamp_ns - config.hit_offset_ns
+        delay_ns = round(hit_target(context, config).delay_s * _NS)
+        start_ns = view.hit_stamp_ns + delay_ns - config.hit_offset_ns
         peak = float(np.max(np.abs(mean.qd) / self._limits.velocity))
         replans = (
             0 if self.record is None or self.phase is not Phase.STROKE else self.record.replans + 1
@@ -285,7 +396,7 @@ class StrokePlanner:
             track_id=view.track_id,
             context=context,
             theta=theta,
-            hit_stamp_ns=view.hit_stamp_ns,
+            hit_stamp_ns=view.hit_stamp_ns + delay_ns,
             start_ns=start_ns,
             committed_ns=committed,
             replans=replans,
@@ -293,6 +404,8 @@ class StrokePlanner:
             peak_velocity_ratio=peak,
         )
         self._last_view = view
+        if self.phase is not Phase.STROKE:
+            self.follower.reset(self.smoother.state)
         self.phase = Phase.STROKE
 
     # --- streaming ---
@@ -308,7 +421,28 @@ class StrokePlanner:
                 self.smoother.reset(
                     MotionState(measured.position, measured.velocity, np.zeros(N_JOINTS))
                 )
-        target = self._target(now_ns + self._dt_ns)
+        if self.phase is Phase.STROKE:
+            state = self._follow(now_ns)
+            if state is not None:
+                return Setpoint(state.position, state.velocity, state.acceleration)
+        zero = np.zeros(N_JOINTS)
+        step = self.smoother.step(self.rest_position, zero, zero)
+        if self.phase is Phase.RETRACT and step.reached:
+            self.phase = Phase.IDLE
+        state = step.state
+        return Setpoint(state.position, state.velocity, state.acceleration)
+
+    def _follow(self, now_ns: int) -> MotionState | None:
+        """The follower's next setpoint, or None once the stroke is over (retract begins)."""
+        record = self.record
+        end_ns = record.start_ns + round(self.config.duration_s * _NS)
+        arrive_ns = min(now_ns + self._dt_ns + round(self.config.lookahead_s * _NS), end_ns)
+        if arrive_ns <= now_ns + self._dt_ns // 2:
+            self._done_tracks.add(record.track_id)
+            self.phase = Phase.RETRACT
+            self.smoother.reset(self._last_state)
+            return None
+        target = self._target(arrive_ns)
         position = np.clip(target[0], self._limits.position_min, self._limits.position_max)
         velocity, acceleration = target[1], target[2]
         clipped = position != target[0]
@@ -317,31 +451,24 @@ class StrokePlanner:
             self.clipped_cycles += 1
             velocity = np.where(clipped, 0.0, velocity)
             acceleration = np.where(clipped, 0.0, acceleration)
-        step = self.smoother.step(position, velocity, acceleration)
-        if self.phase is Phase.RETRACT and step.reached:
-            self.phase = Phase.IDLE
-        state = step.state
-        return Setpoint(state.position, state.velocity, state.acceleration)
+        self._last_state = self.follower.step(
+            (position, velocity, acceleration), (arrive_ns - now_ns) / _NS
+        )
+        return self._last_state
 
     def _target(self, at_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        record = self.record
-        if self.phase is Phase.STROKE and record is not None and self._reference is not None:
-            q, qd, qdd = self._reference
-            index = (at_ns - record.start_ns) / self._dt_ns
-            if index <= 0.0:
-                return q[0], np.zeros(N_JOINTS), np.zeros(N_JOINTS)
-            if index < len(q) - 1:
-                k = int(index)
-                f = index - k
-                return (
-                    (1 - f) * q[k] + f * q[k + 1],
-                    (1 - f) * qd[k] + f * qd[k + 1],
-                    (1 - f) * qdd[k] + f * qdd[k + 1],
-                )
-            self._done_tracks.add(record.track_id)
-            self.phase = Phase.RETRACT
-        zero = np.zeros(N_JOINTS)
-        return self.rest_position, zero, zero
+        """The conditioned mean's state at ``at_ns`` (its first state, at rest, before it)."""
+        q, qd, qdd = self._reference
+        index = (at_ns - self.record.start_ns) / self._dt_ns
+        if index <= 0.0:
+            return q[0], np.zeros(N_JOINTS), np.zeros(N_JOINTS)
+        k = min(int(index), len(q) - 2)
+        f = min(index - k, 1.0)
+        return (
+            (1 - f) * q[k] + f * q[k + 1],
+            (1 - f) * qd[k] + f * qd[k + 1],
+            (1 - f) * qdd[k] + f * qdd[k + 1],
+        )
 
     @property
     def busy(self) -> bool:
