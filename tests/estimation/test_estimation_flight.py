@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from shuttle_truth import flight_rhs, plane_crossing
 
@@ -37,6 +39,22 @@ def test_step_stm_is_the_jacobian_of_the_discrete_step(position, velocity):
     stm = model.step_with_stm(state, h).stm
     numeric = _central_difference(lambda x: model.step_with_stm(x, h).state, state, 1e-6)
     np.testing.assert_allclose(stm, numeric, rtol=1e-6, atol=1e-8)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    velocity=st.lists(st.floats(-40.0, 40.0), min_size=3, max_size=3),
+    k=st.floats(0.0, 0.5),
+    h=st.floats(-0.05, 0.05),
+)
+def test_step_stm_matches_finite_differences_anywhere(velocity, k, h):
+    """For any velocity up to 40 m/s per axis, k in [0, 0.5] 1/m and step in ±50 ms, the
+    step's Φ matches central finite differences (property test)."""
+    model = FlightModel()
+    state = np.array([1.0, -2.0, 3.0, *velocity, k])
+    stm = model.step_with_stm(state, h).stm
+    numeric = _central_difference(lambda x: model.step_with_stm(x, h).state, state, 1e-6)
+    np.testing.assert_allclose(stm, numeric, rtol=1e-5, atol=1e-7)
 
 
 @pytest.mark.parametrize(("position", "velocity"), STATES)
