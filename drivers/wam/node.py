@@ -41,6 +41,7 @@ import gc
 import math
 import threading
 import time
+import weakref
 from collections.abc import Mapping
 from typing import Any
 
@@ -131,12 +132,19 @@ class WamNode(Node):
         self.command_sub = runtime.subscriber(
             keys.WAM_COMMAND, JointCommand, queue_size=config.queue_size
         )
-        runtime.close_later(runtime.session.declare_subscriber(keys.WAM_ESTOP, self._on_estop))
-        runtime.add_counters(self.counters)
+        counts, latch = self.counts, self._estop
 
-    def _on_estop(self, _sample: zenoh.Sample) -> None:
-        self.counts["estop_requests"] += 1
-        self._estop.set()
+        # A plain closure, not a bound method: Zenoh may keep a callback alive past its
+        # undeclaration, and it must not keep the node (and its Ruckig objects) with it.
+        def on_estop(_sample: zenoh.Sample) -> None:
+            counts["estop_requests"] += 1
+            latch.set()
+
+        runtime.close_later(runtime.session.declare_subscriber(keys.WAM_ESTOP, on_estop))
+        # Weakly: the runtime outlives the run in its shutdown timer thread, and a node still
+        # alive at exit makes nanobind report its Ruckig objects as leaked.
+        counters = weakref.WeakMethod(self.counters)
+        runtime.add_counters(lambda: counters()() if counters() is not None else {})
 
     def shutdown(self, runtime: NodeRuntime) -> None:
         """Close the backend."""
