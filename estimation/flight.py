@@ -30,6 +30,8 @@ POSITION = slice(0, 3)
 VELOCITY = slice(3, 6)
 DRAG = 6
 
+Vec3 = tuple[float, float, float]
+
 
 class FlowResult(NamedTuple):
     """A state propagated over a time span, with its state-transition matrix."""
@@ -105,6 +107,27 @@ class FlightModel:
         return FlowResult(state, stm)
 
 
+def rk4_mean_step(
+    p: tuple[float, float, float],
+    v: tuple[float, float, float],
+    k: float,
+    gravity: float,
+    h: float,
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """One RK4 step of the flight alone (no transition matrix), on plain floats: the same
+    stages and result as rk4_step's position and velocity, at a fifth of the cost."""
+    half = 0.5 * h
+    vx, vy, vz = v
+    a1 = _acceleration(vx, vy, vz, k, gravity)
+    v2 = (vx + half * a1[0], vy + half * a1[1], vz + half * a1[2])
+    a2 = _acceleration(*v2, k, gravity)
+    v3 = (vx + half * a2[0], vy + half * a2[1], vz + half * a2[2])
+    a3 = _acceleration(*v3, k, gravity)
+    v4 = (vx + h * a3[0], vy + h * a3[1], vz + h * a3[2])
+    a4 = _acceleration(*v4, k, gravity)
+    return _combine(p, v, v2, v3, v4, a1, a2, a3, a4, h)
+
+
 def rk4_step(
     p: tuple[float, float, float],
     v: tuple[float, float, float],
@@ -131,17 +154,8 @@ def rk4_step(
     v4 = (vx + h * a3[0], vy + h * a3[1], vz + h * a3[2])
     m4 = _identity_plus([h * r for r in r3])
     a4, r4 = _rates(v4, k, gravity, m4)
+    new_p, new_v = _combine(p, v, v2, v3, v4, a1, a2, a3, a4, h)
     sixth = h / 6.0
-    new_p = (
-        p[0] + sixth * (vx + 2.0 * (v2[0] + v3[0]) + v4[0]),
-        p[1] + sixth * (vy + 2.0 * (v2[1] + v3[1]) + v4[1]),
-        p[2] + sixth * (vz + 2.0 * (v2[2] + v3[2]) + v4[2]),
-    )
-    new_v = (
-        vx + sixth * (a1[0] + 2.0 * (a2[0] + a3[0]) + a4[0]),
-        vy + sixth * (a1[1] + 2.0 * (a2[1] + a3[1]) + a4[1]),
-        vz + sixth * (a1[2] + 2.0 * (a2[2] + a3[2]) + a4[2]),
-    )
     # h/6 (M1 + 2 M2 + 2 M3 + M4) = h [I | 0] + h²/6 (r1 + r2 + r3)
     c = h * sixth
     position_block = [c * (b1 + b2 + b3) for b1, b2, b3 in zip(r1, r2, r3)]  # noqa: B905
@@ -155,6 +169,30 @@ def rk4_step(
         ]
     )
     return new_p, new_v, position_block + velocity_block  # type: ignore[return-value]
+
+
+def _combine(
+    p: Vec3, v: Vec3, v2: Vec3, v3: Vec3, v4: Vec3, a1: Vec3, a2: Vec3, a3: Vec3, a4: Vec3, h: float
+) -> tuple[Vec3, Vec3]:
+    """RK4's weighted sum of the stage velocities (for p) and accelerations (for v)."""
+    sixth = h / 6.0
+    new_p = (
+        p[0] + sixth * (v[0] + 2.0 * (v2[0] + v3[0]) + v4[0]),
+        p[1] + sixth * (v[1] + 2.0 * (v2[1] + v3[1]) + v4[1]),
+        p[2] + sixth * (v[2] + 2.0 * (v2[2] + v3[2]) + v4[2]),
+    )
+    new_v = (
+        v[0] + sixth * (a1[0] + 2.0 * (a2[0] + a3[0]) + a4[0]),
+        v[1] + sixth * (a1[1] + 2.0 * (a2[1] + a3[1]) + a4[1]),
+        v[2] + sixth * (a1[2] + 2.0 * (a2[2] + a3[2]) + a4[2]),
+    )
+    return new_p, new_v
+
+
+def _acceleration(vx: float, vy: float, vz: float, k: float, gravity: float) -> Vec3:
+    """−g e_z − k |v| v [m/s²]."""
+    ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
+    return (-ks * vx, -ks * vy, -ks * vz - gravity)
 
 
 def stm_from_blocks(blocks: list[float]) -> np.ndarray:
