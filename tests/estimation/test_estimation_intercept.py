@@ -137,6 +137,25 @@ def test_plane_covariance_and_time_variance_match_monte_carlo():
     np.testing.assert_array_equal(prediction.covariance[0], np.zeros(6))
 
 
+def test_coarser_covariance_steps_keep_the_mean_and_move_the_spread_by_under_one_percent():
+    """covariance_substeps changes only the covariance's steps: the crossing is identical
+    and the plane standard deviations stay within 1 % of those with one step per mean step."""
+    covariance = np.diag([4e-6, 4e-6, 4e-6, 1e-3, 1e-3, 1e-3, 1e-6])
+    for state in _states(5, seed=6, kind="lob") + _states(5, seed=6):
+        fine = InterceptPredictor(MODEL, InterceptConfig(covariance_substeps=1)).predict(
+            state, covariance
+        )
+        coarse = InterceptPredictor(MODEL, InterceptConfig()).predict(state, covariance)
+        assert coarse.time_to_plane_s == fine.time_to_plane_s
+        np.testing.assert_array_equal(coarse.position, fine.position)
+        np.testing.assert_allclose(
+            np.sqrt(np.diag(coarse.covariance)[1:]),
+            np.sqrt(np.diag(fine.covariance)[1:]),
+            rtol=0.01,
+        )
+        assert coarse.time_variance_s2 == pytest.approx(fine.time_variance_s2, rel=0.02)
+
+
 def test_process_noise_only_adds_uncertainty():
     """With process noise the plane covariance exceeds the noise-free one (PSD difference)."""
     state = _states(1, seed=2)[0]
@@ -199,5 +218,7 @@ def test_bad_inputs_and_config_are_rejected():
         predictor.predict(np.array([5.0, 0, 1, -5, 0, 0, 0.2]), np.eye(6))
     with pytest.raises(ConfigError, match="step_fraction"):
         InterceptConfig(step_fraction=0.0)
+    with pytest.raises(ConfigError, match="covariance_substeps"):
+        InterceptConfig(covariance_substeps=0)
     with pytest.raises(ConfigError, match="x_hit"):
         InterceptConfig(x_hit=float("nan"))
