@@ -38,16 +38,17 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares, linprog
 
-from birdie.control.default_policy import DEFAULT_STROKE_PATH
 from birdie.control.basis import RbfBasis
-from birdie.control.demos.make_demos import SEED_POSTURE, stroke
+from birdie.control.default_policy import DEFAULT_STROKE_PATH
+from birdie.control.demos.make_demos import SEED_POSTURE
 from birdie.control.errors import ControlError
 from birdie.control.policy import DEFAULT_POLICY_PATH
 from birdie.control.promp import ProMP, learn_promp
 from birdie.control.rollout import truth_intercept
 from birdie.control.stroke import StrokeConfig, hit_target
+from birdie.drivers.wam.keepout import KeepOut
 from birdie.drivers.wam.kinematics import joint_frames, racket_pose
-from birdie.drivers.wam.limits import JointLimits
+from birdie.drivers.wam.limits import JointLimits, LimitArrays
 from birdie.learning.features import RandomFourierFeatures
 from birdie.learning.policy import ContextualGaussianPolicy, PolicyInfo
 from birdie.simrig.config import RigConfig
@@ -55,7 +56,7 @@ from birdie.simrig.rig import Rig
 
 #: Basis of the default stroke ProMP: wide Gaussians (overlap 0.9, centres 0.1 beyond each
 #: end) fit these strokes exactly and keep their jerk (≈ 13 rad/s³ on the fitted mean).
-STROKE_BASIS = RbfBasis.from_overlap(n_basis=15, overlap=0.9, margin=0.1)
+STROKE_BASIS = RbfBasis.from_overlap(n_basis=25, overlap=0.9, margin=0.1)
 #: Distance kept from each end of the smoother's joint range by a whole stroke [rad].
 RANGE_MARGIN = 0.05
 
@@ -72,6 +73,9 @@ class MakerConfig:
     exploration_std: added exploration standard deviation of θ [rad, rad/s].
     duration_s, hit_phase: the stroke's duration [s] and hit phase.
     normal_weight: weight of the normal error against the position error [m per unit].
+    accel_fraction, jerk_fraction, min_ramp_s: the stroke's speed-up (:func:`ramp_time`).
+    n_seeds: IK starts per context (the neighbour's posture and perturbations of it).
+    keepout_margin_m: clearance every stroke keeps from the driver's keep-out zones [m].
     bandwidth_factor: RFF bandwidth as a share of the contexts' average pairwise distance
         (the contexts fill a 2-D surface of the 6-D space: the full distance underfits).
     ridge: ridge term of the fit.
@@ -82,11 +86,16 @@ class MakerConfig:
     elevation_slope_deg_per_m: float = 0.0
     speed_fraction: float = 0.9
     n_contexts: int = 300
-    n_features: int = 150
+    n_features: int = 200
     exploration_std: float = 0.02
     duration_s: float = StrokeConfig.duration_s
     hit_phase: float = StrokeConfig.hit_phase
     normal_weight: float = 0.15
+    accel_fraction: float = 0.8
+    jerk_fraction: float = 0.5
+    min_ramp_s: float = 0.2
+    keepout_margin_m: float = 0.03
+    n_seeds: int = 1
     bandwidth_factor: float = 0.3
     ridge: float = 1e-9
     seed: int = 0
@@ -145,14 +154,13 @@ class HitSolver:
         """q̇ (7,) [rad/s] giving the largest racket speed [m/s] along direction (3,), unit."""
         jacobian = self.position_jacobian(q)
         bound = self.config.speed_fraction * self.limits.velocity
-        # Backswing q − q̇·t_hit/2 and follow-through q + q̇·t_follow/2 inside the range.
-        config = self.config
-        t_hit = config.hit_phase * config.duration_s
-        t_follow = config.duration_s - t_hit
+        # Backswing q − q̇·t_a/2 and follow-through q + q̇·t_a/2 inside the range, with the
+        # longest ramp time t_a any q̇ within the bound can need.
+        t_a = ramp_time(bound, self.limits, self.config)
         room_low = q - (self.limits.position_min + RANGE_MARGIN)
         room_high = (self.limits.position_max - RANGE_MARGIN) - q
-        upper = np.minimum(bound, np.minimum(2.0 * room_low / t_hit, 2.0 * room_high / t_follow))
-        lower = np.maximum(-bound, -np.minimum(2.0 * room_high / t_hit, 2.0 * room_low / t_follow))
+        upper = np.minimum(bound, 2.0 * np.minimum(room_low, room_high) / t_a)
+        lower = -upper
         lower, upper = np.minimum(lower, 0.0), np.maximum(upper, 0.0)
         cost = np.zeros(8)
         cost[-1] = -1.0
@@ -179,38 +187,96 @@ def sample_contexts(rig_config: RigConfig, n: int) -> np.ndarray:
     return np.array(contexts)
 
 
+def clear_of_keepout(
+    theta: np.ndarray, config: MakerConfig, keepout: KeepOut, limits: LimitArrays
+) -> bool:
+    """Whether the stroke through θ keeps every link and the racket ``keepout_margin_m``
+    clear of the driver's keep-out zones (checked every 20 ms of the stroke)."""
+    times = np.linspace(0.0, config.duration_s, round(config.duration_s * 50) + 1)
+    for row in stroke_of(theta, config, times, limits):
+        clearance = keepout.clearance(row)
+        if min(clearance.world.min(), clearance.self.min()) < config.keepout_margin_m:
+            return False
+    return True
+
+
+def hit_theta(
+    point: np.ndarray, normal: np.ndarray, seed: np.ndarray, solver: HitSolver, keepout: KeepOut
+) -> tuple[np.ndarray, float]:
+    """θ (14,) for one hit from one IK seed, and its racket speed along the normal [m/s]:
+    the posture, the fastest q̇ (:meth:`HitSolver.fastest`), slowed by 10 % steps until the
+    whole stroke keeps clear of the keep-out zones (its backswing can reach the stand)."""
+    q = solver.posture(point, normal, seed)
+    pose = racket_pose(joint_frames(q))
+    qd, speed = solver.fastest(q, pose.normal)
+    for _ in range(25):
+        if clear_of_keepout(np.concatenate([q, qd]), solver.config, keepout, solver.limits):
+            break
+        qd, speed = 0.9 * qd, 0.9 * speed
+    else:
+        speed = 0.0
+    if np.linalg.norm(pose.centre - point) > 0.02:
+        speed = 0.0
+    return np.concatenate([q, qd]), speed
+
+
 def solve_thetas(
     contexts: np.ndarray, solver: HitSolver, target: np.ndarray, stroke: StrokeConfig
 ) -> np.ndarray:
-    """θ (n, 14) per context (the hit at :func:`hit_target`), each IK warm-started from its
-    nearest solved neighbour."""
+    """θ (n, 14) per context (the hit at :func:`hit_target`): from the nearest solved
+    neighbour's posture and ``n_seeds`` − 1 perturbations of it, the fastest clear stroke
+    (the neighbour's own branch kept unless another is > 5 % faster: a smoother map)."""
     points = np.array([hit_target(context, stroke).position for context in contexts])
     order = np.argsort(contexts[:, 2])[::-1]
+    keepout = KeepOut()
+    rng = np.random.default_rng(solver.config.seed)
     thetas = np.zeros((len(contexts), 14))
     solved: list[int] = []
     for index in order:
         point = points[index]
-        seed = SEED_POSTURE
+        base = SEED_POSTURE
         if solved:
             near = min(solved, key=lambda j: float(np.linalg.norm(points[j] - point)))
-            seed = thetas[near, :7]
+            base = thetas[near, :7]
         normal = solver.normal(point, target)
-        q = solver.posture(point, normal, seed)
-        qd, _ = solver.fastest(q, racket_pose(joint_frames(q)).normal)
-        thetas[index] = np.concatenate([q, qd])
+        best, best_speed = hit_theta(point, normal, base, solver, keepout)
+        for _ in range(solver.config.n_seeds - 1):
+            seed = base + rng.normal(0.0, 0.4, 7)
+            theta, speed = hit_theta(point, normal, seed, solver, keepout)
+            if speed > 1.05 * best_speed:
+                best, best_speed = theta, speed
+        thetas[index] = best
         solved.append(int(index))
     return thetas
 
 
-def stroke_of(theta: np.ndarray, config: MakerConfig, times: np.ndarray) -> np.ndarray:
-    """Joint positions (n, 7) of the rest → hit → rest stroke through θ."""
+def ramp_time(qd_hit: np.ndarray, limits: LimitArrays, config: MakerConfig) -> float:
+    """Duration [s] of the stroke's speed-up to q̇_hit (and of its slow-down after): the
+    shortest with the cubic velocity profile inside ``accel_fraction`` of the acceleration
+    limits (peak 1.5 |q̇| / t) and ``jerk_fraction`` of the jerk limits (peak 6 |q̇| / t²),
+    at least ``min_ramp_s`` and at most the time to the hit."""
+    speed = np.abs(qd_hit)
+    by_acceleration = np.max(1.5 * speed / (config.accel_fraction * limits.acceleration))
+    by_jerk = np.sqrt(np.max(6.0 * speed / (config.jerk_fraction * limits.jerk)))
+    t_hit = config.hit_phase * config.duration_s
+    return float(min(t_hit, max(config.min_ramp_s, by_acceleration, by_jerk)))
+
+
+def stroke_of(
+    theta: np.ndarray, config: MakerConfig, times: np.ndarray, limits: LimitArrays
+) -> np.ndarray:
+    """Joint positions (n, 7) of the stroke through θ at times (n,) [s]: rest at the
+    backswing q_hit − q̇_hit·t_a/2, speed-up over t_a (velocity q̇_hit (3u² − 2u³)), the hit,
+    the mirror-image slow-down over t_a, rest at q_hit + q̇_hit·t_a/2 (t_a: :func:`ramp_time`)."""
     q_hit, qd_hit = theta[:7], theta[7:]
     t_hit = config.hit_phase * config.duration_s
-    q_start = q_hit - 0.5 * qd_hit * t_hit
-    q, _, _ = stroke(
-        q_start, q_hit, qd_hit, hit_phase=config.hit_phase, duration=config.duration_s, times=times
-    )
-    return q
+    t_a = ramp_time(qd_hit, limits, config)
+    u = np.clip((times - (t_hit - t_a)) / t_a, 0.0, 1.0)[:, None]
+    w = np.clip((times - t_hit) / t_a, 0.0, 1.0)[:, None]
+    before = (times <= t_hit)[:, None]
+    speed_up = q_hit - 0.5 * qd_hit * t_a + qd_hit * t_a * (u**3 - 0.5 * u**4)
+    slow_down = q_hit + qd_hit * t_a * (w - w**3 + 0.5 * w**4)
+    return np.where(before, speed_up, slow_down)
 
 
 def make(
@@ -224,7 +290,7 @@ def make(
     thetas = solve_thetas(contexts, solver, np.array(rig_config.target_centre), stroke_config)
     points = np.array([hit_target(c, stroke_config).position for c in contexts])
     times = np.linspace(0.0, config.duration_s, round(config.duration_s * 100) + 1)
-    strokes = [stroke_of(theta, config, times) for theta in thetas]
+    strokes = [stroke_of(theta, config, times, solver.limits) for theta in thetas]
     promp = learn_promp([times] * len(strokes), strokes, basis=STROKE_BASIS)
     spread = RandomFourierFeatures.from_contexts(contexts, 1, rng).bandwidth
     features = RandomFourierFeatures.from_contexts(

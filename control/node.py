@@ -55,7 +55,6 @@ from birdie.bus.schemas.birdie_pb2 import (
     Intercept,
     JointCommand,
     LockstepAck,
-    Outcome,
     Policy,
     Vec3,
 )
@@ -171,6 +170,7 @@ class ControllerNode(Node):
         )  # fmt: skip
         self._decisions: dict[str, int] = {}
         self._episode_id = 0
+        self._next_status = 0.0
 
     # --- configure ---
     def configure(self, runtime: NodeRuntime) -> None:
@@ -231,19 +231,7 @@ class ControllerNode(Node):
 
     # --- run ---
     def run(self, runtime: NodeRuntime) -> None:
-        """Wait for the arm's state, then command every cycle until stopped."""
-        while not runtime.stopping.is_set() and self._measured() is None:
-            self._publish_status(time.monotonic())
-            runtime.wait(0.01)
-        if runtime.stopping.is_set():
-            return
-        _, position, velocity = self._measured()
-        self.planner = StrokePlanner(
-            self.promp,
-            MotionState(position, velocity, np.zeros(7)),
-            config=self.config.planner,
-            dt=1.0 / self.config.rate_hz,
-        )
+        """Command every cycle until stopped (the planner starts from the first joint state)."""
         self.policy.new_serve()
         if self.config.lockstep:
             self._run_lockstep(runtime)
@@ -259,12 +247,16 @@ class ControllerNode(Node):
             rate.sleep()
 
     def _run_lockstep(self, runtime: NodeRuntime) -> None:
-        tick = self.clock.tick
+        """Per rig tick: wait for the upstream's acknowledgement, run the tick's cycles,
+        acknowledge. Ticks before the first joint state are acknowledged with no command."""
+        tick = -1
         while not runtime.stopping.is_set():
             clock = self.clock.wait_for_tick(tick, timeout=0.1)
             if clock is None:
                 continue
             target = clock.tick
+            if tick < 0:
+                tick = target - 1
             while self.config.upstream and not runtime.stopping.is_set():
                 with self._lock:
                     if self._upstream_tick >= target:
@@ -282,6 +274,18 @@ class ControllerNode(Node):
 
     def _cycle(self, now_ns: int) -> None:
         """One control cycle at ``now_ns``: decisions, the setpoint, episodes, status."""
+        measured = self._measured()
+        if self.planner is None:
+            if measured is None:
+                self.counts["no_state_cycles"] += 1
+                self._publish_status(time.monotonic())
+                return
+            self.planner = StrokePlanner(
+                self.promp,
+                MotionState(measured[1], measured[2], np.zeros(7)),
+                config=self.config.planner,
+                dt=1.0 / self.config.rate_hz,
+            )
         planner = self.planner
         with self._lock:
             intercepts, self._intercepts = self._intercepts, []
@@ -295,7 +299,6 @@ class ControllerNode(Node):
                 self.referee.stroke(record.start_ns, end)
             elif decision.value == "replanned":
                 self.counts["replans"] += 1
-        measured = self._measured()
         state = None if measured is None else MotionState(measured[1], measured[2], np.zeros(7))
         setpoint = planner.step(now_ns, state)
         streaming = planner.phase is Phase.STROKE and planner.record is not None
@@ -329,9 +332,7 @@ class ControllerNode(Node):
             context=[] if record is None else record.context.tolist(),
             theta=[] if record is None else record.theta.tolist(),
             reward=verdict.reward if np.isfinite(verdict.reward) else -1e9,
-            outcome=verdict.outcome
-            if record is not None or verdict.outcome
-            else Outcome.OUTCOME_MISSED,
+            outcome=verdict.outcome,
             min_distance_m=approach.distance if approach is not None else float("inf"),
             racket_speed_at_hit=verdict.racket_speed_at_hit,
             evaluation=self.policy.evaluation,
@@ -355,7 +356,7 @@ class ControllerNode(Node):
         return values
 
     def _publish_status(self, now: float) -> None:
-        if now < getattr(self, "_next_status", 0.0):
+        if now < self._next_status:
             return
         self._next_status = now + 1.0 / self.config.status_hz
         planner = self.planner

@@ -71,7 +71,8 @@ class StrokeConfig:
         towards the net — what a return over the net needs against a shuttle falling at
         ≈ 6 m/s — is out of reach above ≈ 1.2 m.
     rest_position: posture to retract to after a stroke, (7,) [rad]; None: the ProMP's
-        mean start (the ready posture the strokes were demonstrated from).
+        mean posture at the hit (a ready posture with the racket in the hitting area, clear
+        of the keep-out zones that a backswing at rest can come near).
     resync_rad: while idle, a measured position further than this [rad] from the last
         setpoint (the arm was held or moved by someone else) restarts the smoother from the
         measurement, > 0.
@@ -326,8 +327,8 @@ class StrokePlanner:
         self.dt = dt
         self._dt_ns = round(dt * _NS)
         self._limits = self.smoother.limits.arrays()
-        start = self.promp.trajectory(np.array([0.0])).q[0]
-        rest = start if self.config.rest_position is None else self.config.rest_position
+        ready = self.promp.trajectory(np.array([self.config.hit_phase * self.config.duration_s]))
+        rest = ready.q[0] if self.config.rest_position is None else self.config.rest_position
         self.rest_position = np.clip(
             np.asarray(rest, dtype=float), self._limits.position_min, self._limits.position_max
         )

@@ -93,7 +93,9 @@ def test_lab_judge_finds_the_approach_and_extrapolates_a_return_to_the_target() 
     centre = racket_pose(joint_frames(q)).centre
     for k in range(0, 1200):
         judge.observe_arm(k * 2_000_000, q)
-    incoming = _fly((centre[0] + 0.5, centre[1] + 0.02, centre[2] + 1.5, -1.2, 0.0, -5.5), 0.3, 0.005, 0.62)
+    incoming = _fly(
+        (centre[0] + 0.5, centre[1] + 0.02, centre[2] + 1.5, -1.2, 0.0, -5.5), 0.3, 0.005, 0.62
+    )
     for t, s in incoming:
         assert judge.observe_shuttle(round(t * 1e9), np.array(s[:3])) is None
     t_hit = incoming[-1][0] + 0.005
