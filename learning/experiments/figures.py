@@ -22,7 +22,9 @@ def portfolio_figure(data: dict, path: Path) -> Path:
     methods = list(dict.fromkeys(r["method"] for r in data["results"]))
     gammas = [o["gamma"] for o in data["optimum"]]
     colors = plt.cm.viridis(np.linspace(0.0, 0.9, len(gammas)))
-    fig, axes = plt.subplots(2, len(methods), figsize=(4.2 * len(methods), 6.5), squeeze=False)
+    fig, axes = plt.subplots(
+        2, len(methods), figsize=(4.2 * len(methods), 6.5), squeeze=False, sharey="row"
+    )
     grid = np.linspace(-3.0, 9.0, 600)
     for column, method in enumerate(methods):
         top, bottom = axes[0, column], axes[1, column]
