@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import cho_solve
@@ -21,6 +22,9 @@ from birdie.learning import covariance as cov
 from birdie.learning.distributions import check_theta, check_weights
 from birdie.learning.errors import InvalidParameterError, ShapeError
 from birdie.learning.features import RandomFourierFeatures
+
+if TYPE_CHECKING:
+    from birdie.bus.schemas import birdie_pb2
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -257,14 +261,14 @@ class ContextualGaussianPolicy:
         mahalanobis = np.mean(np.sum(shift * shift, axis=1))
         return float(0.5 * (np.sum(ratio * ratio) + mahalanobis - self.theta_dim + log_det))
 
-    def to_proto(self):
+    def to_proto(self) -> birdie_pb2.Policy:
         """This policy as a ``birdie.Policy`` protobuf message."""
         from birdie.learning import policy_io
 
         return policy_io.policy_to_proto(self)
 
     @classmethod
-    def from_proto(cls, message) -> ContextualGaussianPolicy:
+    def from_proto(cls, message: birdie_pb2.Policy) -> ContextualGaussianPolicy:
         """The policy stored in a ``birdie.Policy`` message; raises PolicyFormatError if malformed."""
         from birdie.learning import policy_io
 
