@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 import gc
 import math
+import sys
 import threading
 import time
 import weakref
@@ -61,15 +62,13 @@ from birdie.drivers.wam.errors import BackendError
 from birdie.drivers.wam.node_config import BACKENDS, WamConfigError, WamNodeConfig
 from birdie.drivers.wam.realtime import apply_realtime_hygiene, release_gc
 from birdie.drivers.wam.rig_backend import RigBackend
-from birdie.drivers.wam.safety import JointTarget
+from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget
 from birdie.drivers.wam.states import DriverState as State
 from birdie.drivers.wam.states import (
     DriverStateMachine,
 )
 
 _PROTO_STATE = {s: getattr(DriverState, f"DRIVER_{s.name}") for s in State}
-#: Cycles of filter calculation time kept for the status percentiles (10 s at 500 Hz).
-_WINDOW = 5000
 
 
 def command_target(message: JointCommand) -> JointTarget:
@@ -100,7 +99,7 @@ class WamNode(Node):
              "backend_errors", "estop_requests", "gc_collections", "gc_collect_max_us"), 0,
         )  # fmt: skip
         self._estop = threading.Event()
-        self._calc_ns = np.zeros(_WINDOW)
+        self._calc_ns = np.zeros(config.stats_window)
         self._rate: Rate | None = None
         self._last_status = -math.inf
         self._last_state: State | None = None
@@ -165,9 +164,10 @@ class WamNode(Node):
         finally:
             release_gc()
             self._publish_status(force=True)
+            sys.stderr.write(f"{self.name}: {self.summary()}\n")
 
     def _run_realtime(self, runtime: NodeRuntime) -> None:
-        rate = Rate(self.config.rate_hz, spin_s=self.config.spin_s, window=_WINDOW)
+        rate = Rate(self.config.rate_hz, spin_s=self.config.spin_s, window=self.config.stats_window)
         self._rate = runtime.rate = rate
         while not runtime.stopping.is_set():
             rate.sleep()
@@ -231,7 +231,7 @@ class WamNode(Node):
                 ),
                 stamp_ns=now_ns,
             )
-        self._calc_ns[seq % _WINDOW] = cycle.step.calc_ns
+        self._calc_ns[seq % len(self._calc_ns)] = cycle.step.calc_ns
         self.counts["cycles"] += 1
         self._publish_status(force=cycle.state is not self._last_state)
         self._last_state = cycle.state
@@ -289,7 +289,7 @@ class WamNode(Node):
         values.update(machine.counters)
         values.update(machine.filter.counters)
         values.update(getattr(self.backend, "counts", {}))
-        n = min(self.counts["cycles"], _WINDOW)
+        n = min(self.counts["cycles"], len(self._calc_ns))
         if n:
             p50, p99 = np.percentile(self._calc_ns[:n], [50, 99]) / 1e3
             values.update(calc_p50_us=round(p50), calc_p99_us=round(p99))
@@ -303,6 +303,24 @@ class WamNode(Node):
                 missed_deadlines=stats.missed,
             )
         return values
+
+    def summary(self) -> str:
+        """One line: state, cycles, filter time, loop lateness, rejections, real-time hygiene."""
+        values = self.counters()
+        rejected = sum(values[reason] for reason in REJECTION_REASONS)
+        text = (
+            f"{self.machine.state.value} after {values['cycles']} cycles, filter "
+            f"p50 {values.get('calc_p50_us', 0)} us p99 {values.get('calc_p99_us', 0)} us"
+        )
+        if self._rate is not None:
+            text += (
+                f", lateness p50 {values['lateness_p50_us']} us p99 {values['lateness_p99_us']}"
+                f" us max {values['lateness_max_us']} us, {values['missed_deadlines']} missed"
+            )
+        return (
+            f"{text}, {values['accepted']} commands accepted, {rejected} rejected, "
+            f"granted {self.granted}, denied {self.denied}"
+        )
 
     def status_message(self) -> DriverStatus:
         """The driver's current DriverStatus."""

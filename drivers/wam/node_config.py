@@ -54,6 +54,7 @@ class WamNodeConfig:
     lock_memory: ask for mlockall. gc_collect_period_s: see the module docstring, >= 0
         (0: never collect while running).
     queue_size: command queue length, >= 1 (the oldest is dropped when full, counted).
+    stats_window: cycles the status's timing percentiles cover, >= 100 (5000: 10 s).
     barrett_config: libbarrett configuration file ("" = libbarrett's default).
     """
 
@@ -81,6 +82,7 @@ class WamNodeConfig:
     lock_memory: bool = True
     gc_collect_period_s: float = 1.0
     queue_size: int = 16
+    stats_window: int = 5000
     barrett_config: str = ""
 
     def __post_init__(self) -> None:
@@ -104,7 +106,11 @@ class WamNodeConfig:
         _check("limits_scale", self.limits_scale, "in (0, 1]", lambda v: 0 < v <= 1)
         period = 1.0 / self.rate_hz
         _check("watchdog_timeout_s", self.watchdog_timeout_s, f"> {period} s", lambda v: v > period)
-        for name, low, high in (("realtime_priority", 0, 99), ("tracking_error_cycles", 1, None)):
+        integers = (
+            ("realtime_priority", 0, 99), ("tracking_error_cycles", 1, None),
+            ("queue_size", 1, None), ("stats_window", 100, None),
+        )  # fmt: skip
+        for name, low, high in integers:
             value = getattr(self, name)
             if (
                 isinstance(value, bool)
@@ -115,13 +121,9 @@ class WamNodeConfig:
                 raise WamConfigError(
                     f"`{name}` must be an integer in [{low}, {high or '∞'}], got {value!r}"
                 )
-        if (
-            isinstance(self.queue_size, bool)
-            or not isinstance(self.queue_size, int)
-            or self.queue_size < 1
-        ):
-            raise WamConfigError(f"`queue_size` must be an integer >= 1, got {self.queue_size!r}")
         object.__setattr__(self, "home_position", tuple(self.home_position))
+        self.machine()  # validates the home pose and the fault settings, naming the field
+        self.safety()
 
     @classmethod
     def from_params(
