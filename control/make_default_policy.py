@@ -309,7 +309,10 @@ def make(
         info=PolicyInfo(name="default", version=1, algorithm="ik-rff-fit"),
     )
     centres = racket_pose(joint_frames(policy.mean(contexts)[:, :7])).centre
-    speeds = [solver.fastest(t[:7], racket_pose(joint_frames(t[:7])).normal)[1] for t in thetas]
+    speeds = [
+        float(racket_pose(joint_frames(t[:7])).normal @ solver.position_jacobian(t[:7]) @ t[7:])
+        for t in thetas
+    ]
     figures = {
         "contexts": len(contexts),
         "theta_rms_residual": float(np.sqrt(np.mean(residual**2))),

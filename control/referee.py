@@ -115,9 +115,10 @@ def reward(approach: Approach | None, in_target: bool, config: RefereeConfig) ->
 class ApproachTracker:
     """Closest approach of shuttle positions to the string-bed centre at matching times.
 
-    Racket samples are interpolated linearly to each shuttle sample's time; shuttle samples
-    outside the racket samples' span, or outside the window set by :meth:`window`, are not
-    used.
+    Racket samples are interpolated linearly to each shuttle sample's time. A shuttle sample
+    newer than the newest racket sample waits for it (the two arrive on separate keys);
+    samples older than the racket samples' span, or outside the window set by
+    :meth:`window`, are not used.
     """
 
     def __init__(self, capacity: int = 4096) -> None:
@@ -126,6 +127,7 @@ class ApproachTracker:
         self._stamps: list[int] = []
         self._centres: list[np.ndarray] = []
         self._window: tuple[int, int] | None = None
+        self._pending: list[tuple[int, np.ndarray]] = []
 
     def window(self, start_ns: int, end_ns: int) -> None:
         """Only look at shuttle samples stamped in [start_ns, end_ns]."""
@@ -139,15 +141,23 @@ class ApproachTracker:
         self._centres.append(np.asarray(centre, dtype=float))
         if len(self._stamps) > 2 * self._capacity:
             del self._stamps[: self._capacity], self._centres[: self._capacity]
+        if self._pending:
+            waiting, self._pending = self._pending, []
+            for stamp, position in waiting:
+                self.add_shuttle(stamp, position)
 
     def add_shuttle(self, stamp_ns: int, position: np.ndarray) -> None:
         """A shuttle position sample [m] (3,); updates :attr:`closest`."""
         if self._window is not None and not self._window[0] <= stamp_ns <= self._window[1]:
             return
+        shuttle = np.asarray(position, dtype=float)
+        if not self._stamps or stamp_ns > self._stamps[-1]:
+            if len(self._pending) < self._capacity:
+                self._pending.append((int(stamp_ns), shuttle.copy()))
+            return
         racket = self._racket_at(int(stamp_ns))
         if racket is None:
             return
-        shuttle = np.asarray(position, dtype=float)
         candidate = Approach(int(stamp_ns), shuttle.copy(), racket)
         if self.closest is None or candidate.distance < self.closest.distance:
             self.closest = candidate
@@ -168,6 +178,7 @@ class ApproachTracker:
         self.closest = None
         self._stamps.clear()
         self._centres.clear()
+        self._pending.clear()
         self._window = None
 
 

@@ -180,3 +180,15 @@ def test_rig_referee_judges_a_serve_from_truth_on_the_bus() -> None:
     assert verdict is not None and verdict.serve_id == 7
     assert verdict.outcome == Outcome.OUTCOME_IN_TARGET
     assert verdict.reward == pytest.approx(-np.abs(best[1] - racket).sum() + 0.5)
+
+
+def test_tracker_waits_for_the_racket_sample_of_a_shuttle_that_came_first() -> None:
+    """A shuttle sample newer than every racket sample (truth on two keys arrives in any
+    order) is matched once a later racket sample arrives, not dropped."""
+    tracker = ApproachTracker()
+    tracker.add_racket(0, np.zeros(3))
+    tracker.add_shuttle(5, np.array([0.0, 0.0, 0.1]))
+    assert tracker.closest is None
+    tracker.add_racket(10, np.array([0.0, 0.0, 0.2]))
+    assert tracker.closest is not None
+    assert tracker.closest.distance == pytest.approx(0.0)
