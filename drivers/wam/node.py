@@ -64,11 +64,11 @@ from birdie.drivers.wam.realtime import apply_realtime_hygiene, release_gc
 from birdie.drivers.wam.rig_backend import RigBackend
 from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget
 from birdie.drivers.wam.states import DriverState as State
-from birdie.drivers.wam.states import (
-    DriverStateMachine,
-)
+from birdie.drivers.wam.states import DriverStateMachine
 
 _PROTO_STATE = {s: getattr(DriverState, f"DRIVER_{s.name}") for s in State}
+#: Longest age of the timing percentiles in the status [s].
+_TIMING_REFRESH_S = 0.5
 
 
 def command_target(message: JointCommand) -> JointTarget:
@@ -105,7 +105,8 @@ class WamNode(Node):
         self._last_state: State | None = None
         self._last_gc = time.monotonic()
         self._source_stamp_ns = 0
-        self._command_source = 0
+        self._timing_cache: dict[str, int] = {}
+        self._timing_at = -math.inf
 
     # --- configure ---
     def configure(self, runtime: NodeRuntime) -> None:
@@ -163,6 +164,7 @@ class WamNode(Node):
                 self._run_realtime(runtime)
         finally:
             release_gc()
+            self._timing(refresh=True)
             self._publish_status(force=True)
             sys.stderr.write(f"{self.name}: {self.summary()}\n")
 
@@ -204,15 +206,16 @@ class WamNode(Node):
         if self._estop.is_set():
             self._estop.clear()
             machine.estop()
-        command = self._newest_command(now_ns)
+        received = self._newest_command(now_ns)
+        command = None if received is None else command_target(received.message)
         cycle = machine.cycle(now_ns, reading, command)
         try:
             sent = backend.send(cycle.setpoint)
         except BackendError as exc:
             self._backend_failed(exc)
             sent = None
-        if cycle.step.accepted and cycle.forwarded is command:
-            self._source_stamp_ns = self._command_source
+        if cycle.step.accepted and command is not None and cycle.forwarded is command:
+            self._source_stamp_ns = int(received.message.source_stamp_ns)
         seq = self.counts["cycles"]
         if reading is not None:
             self.state_pub.put(
@@ -242,7 +245,7 @@ class WamNode(Node):
         if self.machine.state is not State.DISABLED:
             self.machine.backend_failed(str(exc))
 
-    def _newest_command(self, now_ns: int) -> JointTarget | None:
+    def _newest_command(self, now_ns: int) -> Received[JointCommand] | None:
         """The newest queued command (older ones in the queue are counted as superseded);
         in lockstep with ``wait_for_command``, first wait for one stamped ``now_ns``."""
         subscriber = self.command_sub
@@ -257,10 +260,7 @@ class WamNode(Node):
                     self.counts["commands_late"] += 1
                     break
                 newest = self._take(newest, received)
-        if newest is None:
-            return None
-        self._command_source = int(newest.message.source_stamp_ns)
-        return command_target(newest.message)
+        return newest
 
     def _take(
         self, newest: Received[JointCommand] | None, received: Received[JointCommand]
@@ -289,20 +289,32 @@ class WamNode(Node):
         values.update(machine.counters)
         values.update(machine.filter.counters)
         values.update(getattr(self.backend, "counts", {}))
+        values.update(self._timing())
+        return values
+
+    def _timing(self, refresh: bool = False) -> dict[str, int]:
+        """Filter calculation time and loop lateness over the stats window [µs]; recomputed
+        at most every :data:`_TIMING_REFRESH_S` (percentiles of 5000 samples cost a few
+        hundred µs of the loop's thread) unless ``refresh``."""
+        now = time.monotonic()
+        if not refresh and now - self._timing_at < _TIMING_REFRESH_S:
+            return self._timing_cache
+        timing: dict[str, int] = {}
         n = min(self.counts["cycles"], len(self._calc_ns))
         if n:
             p50, p99 = np.percentile(self._calc_ns[:n], [50, 99]) / 1e3
-            values.update(calc_p50_us=round(p50), calc_p99_us=round(p99))
-            values["calc_max_us"] = round(float(self._calc_ns[:n].max()) / 1e3)
+            timing.update(calc_p50_us=round(p50), calc_p99_us=round(p99))
+            timing["calc_max_us"] = round(float(self._calc_ns[:n].max()) / 1e3)
         if self._rate is not None:
             stats = self._rate.stats()
-            values.update(
+            timing.update(
                 lateness_p50_us=round(stats.p50_us),
                 lateness_p99_us=round(stats.p99_us),
                 lateness_max_us=round(stats.max_us),
                 missed_deadlines=stats.missed,
             )
-        return values
+        self._timing_cache, self._timing_at = timing, now
+        return timing
 
     def summary(self) -> str:
         """One line: state, cycles, filter time, loop lateness, rejections, real-time hygiene."""

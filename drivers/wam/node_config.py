@@ -19,7 +19,7 @@ from birdie.drivers.wam.errors import WamError
 from birdie.drivers.wam.keepout import KeepOutConfig
 from birdie.drivers.wam.limits import JointLimits, LimitsError
 from birdie.drivers.wam.safety import SafetyConfig
-from birdie.drivers.wam.states import DEFAULT_HOME, StateMachineConfig
+from birdie.drivers.wam.states import DEFAULT_HOME, StateMachineConfig, check_home
 
 BACKENDS = ("rig", "barrett")
 
@@ -122,8 +122,7 @@ class WamNodeConfig:
                     f"`{name}` must be an integer in [{low}, {high or '∞'}], got {value!r}"
                 )
         object.__setattr__(self, "home_position", tuple(self.home_position))
-        self.machine()  # validates the home pose and the fault settings, naming the field
-        self.safety()
+        check_home(self.machine().home_position, self.safety().limits)
 
     @classmethod
     def from_params(

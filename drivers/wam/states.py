@@ -41,7 +41,7 @@ import numpy as np
 
 from birdie.drivers.wam.backend import ArmReading, ArmSetpoint
 from birdie.drivers.wam.errors import WamError
-from birdie.drivers.wam.limits import N_JOINTS
+from birdie.drivers.wam.limits import N_JOINTS, JointLimits
 from birdie.drivers.wam.safety import (
     FilterMode,
     FilterStep,
@@ -109,6 +109,17 @@ class StateMachineConfig:
             )
 
 
+def check_home(home: tuple[float, ...], limits: JointLimits) -> None:
+    """Raise :class:`StateMachineError` naming the joints of ``home`` [rad] outside ``limits``."""
+    outside = [
+        j
+        for j in range(N_JOINTS)
+        if not limits.position_min[j] <= home[j] <= limits.position_max[j]
+    ]
+    if outside:
+        raise StateMachineError(f"`home_position` joints {outside} are outside the joint limits")
+
+
 class Cycle(NamedTuple):
     """One control cycle's outcome.
 
@@ -139,17 +150,8 @@ class DriverStateMachine:
         self, safety: SafetyConfig, config: StateMachineConfig = StateMachineConfig()
     ) -> None:
         self.config = config
+        check_home(config.home_position, safety.limits)
         self._home = np.array(config.home_position)
-        lim = safety.limits
-        outside = [
-            j
-            for j in range(N_JOINTS)
-            if not lim.position_min[j] <= self._home[j] <= lim.position_max[j]
-        ]
-        if outside:
-            raise StateMachineError(
-                f"`home_position` joints {outside} are outside the joint limits"
-            )
         self.filter = SafetyFilter(self._home, safety)
         self.state = DriverState.DISABLED
         self.faults: dict[str, str] = {}

@@ -155,7 +155,8 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
     """The driver homes (home 0.2 rad from the rig's start) within the limits and is READY;
     a commander process's sway is followed (STREAMING, sent and measured amplitude match);
     SIGKILL of the commander: the driver is in HOLD within the watchdog timeout + 2 cycles
-    (+ 5 ms for delivery and wake-up) of the last command, and the arm stays still."""
+    (+ 5 ms for delivery and wake-up) of the last command, and the arm stays still; when
+    the rig is killed, the driver faults naming the backend."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     home = HOME.copy()
     home[0] += 0.2
@@ -189,6 +190,9 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
                     for r in watch.state[state_mark - 1000 : state_mark]
                 ]
                 final_state = watch.state[-1].message
+                status_mark = len(watch.status)
+            kill_group(rig)
+            lost = watch.wait_state(DriverState.DRIVER_FAULT, 5.0, after=status_mark)
         finally:
             for proc in (commander, wam, rig):
                 if proc is not None:
@@ -210,6 +214,7 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
     q_after, v_after, _ = sent_arrays(after[-200:])
     assert not v_after.any() and np.ptp(q_after, axis=0).max() == 0.0
     assert max(abs(j.velocity) for j in final_state.joints) < 0.01
+    assert any(f.startswith("backend: no joint state from the rig") for f in lost.faults)
 
 
 @pytest.mark.integration
