@@ -2,8 +2,9 @@
 
 Runs the portfolio sweep (4 γ, best and plain method) and the toy-badminton sweep (14 γ) on
 two worker processes and reports, per γ, the relative gap of the learned mean portfolio to
-the optimum of the constrained problem for the best method ("npg-separated") next to the
-paper's plain risk-sensitive PG ("pg"), and the toy-badminton trend figures.
+the optimum of the constrained problem for the best method ("npg-separated-crn"), the
+separated method without common scenarios ("npg-separated") and the paper's plain
+risk-sensitive PG ("pg"), and the toy-badminton trend figures.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def run(*, quick: bool) -> dict:
         timings = {}
         gaps: dict[str, dict[str, float]] = {}
         l1: dict[str, dict[str, float]] = {}
-        for method in ("npg-separated", "pg"):
+        for method in (portfolio.BEST_METHOD, "npg-separated", "pg"):
             start = time.perf_counter()
             data = portfolio.run(
                 out,
