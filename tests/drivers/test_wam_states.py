@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from birdie.drivers.wam.backend import ArmReading, ArmSetpoint
 from birdie.drivers.wam.fake_backend import FakeBackend
@@ -232,3 +236,62 @@ def test_cycle_before_enable_and_bad_config_raise() -> None:
         StateMachineConfig(tracking_error_cycles=0)
     with pytest.raises(StateMachineError, match="outside the joint limits"):
         DriverStateMachine(SafetyConfig(), StateMachineConfig(home_position=(3.0,) * 7))
+
+
+_event = st.one_of(
+    st.tuples(st.just("jump"), st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7)),
+    st.tuples(st.just("nan"), st.integers(0, 6)),
+    st.tuples(st.just("burst"), st.integers(1, 40)),
+    st.tuples(st.just("silence"), st.integers(1, 80)),
+    st.tuples(st.just("estop"), st.just(0)),
+    st.tuples(st.just("reset"), st.just(0)),
+    st.tuples(st.just("backend"), st.just(0)),
+)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(events=st.lists(_event, min_size=3, max_size=15))
+def test_no_adversarial_stream_makes_the_setpoints_leave_the_limits(events: list) -> None:
+    """Whatever happens — target jumps anywhere (in range or not), NaN commands, bursts of
+    a drifting target, silences, e-stops, resets and backend faults — the setpoint stream
+    stays inside every limit (finite differences of the positions sent), and after a final
+    silence the driver is never left streaming."""
+    loop = Loop(AWAY)
+    loop.home()
+    rng_target = HOME.copy()
+    for kind, value in events:
+        if kind == "jump":
+            rng_target = HOME + np.array(value) * 0.3
+            for _ in range(10):
+                loop.step(loop.command(rng_target))
+        elif kind == "nan":
+            bad = rng_target.copy()
+            bad[value] = math.nan
+            loop.step(loop.command(bad))
+        elif kind == "burst":
+            for k in range(value):
+                rng_target = rng_target + 0.01 * np.sin(np.arange(7) + k)
+                loop.step(loop.command(rng_target))
+        elif kind == "silence":
+            for _ in range(value):
+                loop.step()
+        elif kind == "estop":
+            loop.machine.estop()
+            loop.step()
+        elif kind == "reset":
+            for _ in range(200):
+                loop.step()
+            loop.machine.reset(loop.arm.read(), loop.now_ns)
+            loop.step()
+        else:
+            loop.machine.backend_failed("simulated CAN error")
+            loop.step()
+    for _ in range(300):
+        loop.step()
+    assert_within_limits(loop.setpoints, JointLimits())
+    assert loop.machine.state in (
+        DriverState.HOLD,
+        DriverState.READY,
+        DriverState.FAULT,
+        DriverState.HOMING,
+    )
