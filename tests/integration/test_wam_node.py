@@ -155,7 +155,8 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
     """The driver homes (home 0.2 rad from the rig's start) within the limits and is READY;
     a commander process's sway is followed (STREAMING, sent and measured amplitude match);
     SIGKILL of the commander: the driver is in HOLD within the watchdog timeout + 2 cycles
-    (+ 5 ms for delivery and wake-up) of the last command, and the arm stays still; when
+    (+ 5 ms for wake-up and delivery) of the last command's arrival (here), and the arm
+    stays still; when
     the rig is killed, the driver faults naming the backend."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     home = HOME.copy()
@@ -182,7 +183,7 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
             kill_group(commander)
             time.sleep(0.6)
             with watch.lock:
-                last_command_ns = max(r.message.stamp_ns for r in watch.commands)
+                last_command_ns = max(r.recv_ns for r in watch.commands)
                 held_status = [s for s in watch.status if s.state == DriverState.DRIVER_HOLD]
                 streamed, after = list(watch.sent[mark - 1000 : mark]), list(watch.sent[mark:])
                 measured = [
