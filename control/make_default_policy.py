@@ -86,14 +86,14 @@ class MakerConfig:
     elevation_slope_deg_per_m: float = 0.0
     speed_fraction: float = 0.9
     n_contexts: int = 300
-    n_features: int = 200
+    n_features: int = 150
     exploration_std: float = 0.02
     duration_s: float = StrokeConfig.duration_s
     hit_phase: float = StrokeConfig.hit_phase
     normal_weight: float = 0.15
-    accel_fraction: float = 0.8
-    jerk_fraction: float = 0.5
-    min_ramp_s: float = 0.2
+    accel_fraction: float = 1.0
+    jerk_fraction: float = 0.8
+    min_ramp_s: float = 0.15
     keepout_margin_m: float = 0.03
     n_seeds: int = 1
     bandwidth_factor: float = 0.3
@@ -204,17 +204,23 @@ def hit_theta(
     point: np.ndarray, normal: np.ndarray, seed: np.ndarray, solver: HitSolver, keepout: KeepOut
 ) -> tuple[np.ndarray, float]:
     """θ (14,) for one hit from one IK seed, and its racket speed along the normal [m/s]:
-    the posture, the fastest q̇ (:meth:`HitSolver.fastest`), slowed by 10 % steps until the
-    whole stroke keeps clear of the keep-out zones (its backswing can reach the stand)."""
+    the posture, the fastest q̇ (:meth:`HitSolver.fastest`), scaled down (bisection to 2 %)
+    to the largest share whose whole stroke keeps clear of the keep-out zones (a fast
+    stroke's backswing reaches the stand and the shoulder). Speed 0: no clear stroke, or the
+    posture missed the point by more than 2 cm."""
     q = solver.posture(point, normal, seed)
     pose = racket_pose(joint_frames(q))
     qd, speed = solver.fastest(q, pose.normal)
-    for _ in range(25):
-        if clear_of_keepout(np.concatenate([q, qd]), solver.config, keepout, solver.limits):
-            break
-        qd, speed = 0.9 * qd, 0.9 * speed
-    else:
-        speed = 0.0
+    config, limits = solver.config, solver.limits
+    if not clear_of_keepout(np.concatenate([q, qd]), config, keepout, limits):
+        low, high = 0.0, 1.0
+        while high - low > 0.02:
+            middle = 0.5 * (low + high)
+            if clear_of_keepout(np.concatenate([q, middle * qd]), config, keepout, limits):
+                low = middle
+            else:
+                high = middle
+        qd, speed = low * qd, low * speed
     if np.linalg.norm(pose.centre - point) > 0.02:
         speed = 0.0
     return np.concatenate([q, qd]), speed
@@ -298,7 +304,9 @@ def make(
     )
     offset = thetas.mean(axis=0)
     start = ContextualGaussianPolicy.initial(features, offset, 1.0)
-    fitted = start.fit(thetas, np.ones(len(thetas)), contexts, ridge=config.ridge)
+    fitted = start.fit(
+        thetas, np.ones(len(thetas)), contexts, ridge=config.ridge, min_variance=1e-9
+    )
     residual = thetas - fitted.mean(contexts)
     covariance = np.cov(residual.T) + config.exploration_std**2 * np.eye(14)
     policy = ContextualGaussianPolicy(

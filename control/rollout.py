@@ -257,3 +257,36 @@ class Rollout:
 
 def _rest_state(rig: Rig) -> MotionState:
     return MotionState(np.array(rig.config.arm.home_position), np.zeros(7), np.zeros(7))
+
+
+def main() -> None:
+    """``python -m birdie.control.rollout``: the shipped policy over N in-process serves."""
+    import argparse
+
+    from birdie.control.default_policy import default_policy, default_stroke
+    from birdie.simrig.config import ServeConfig
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--serves", type=int, default=200)
+    parser.add_argument("--mode", choices=("random", "fixed"), default="random")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-safety", action="store_true", help="skip the driver's filter")
+    args = parser.parse_args()
+    config = RolloutConfig(
+        rig=RigConfig(seed=args.seed, serve=ServeConfig(mode=args.mode)),
+        safety=None if args.no_safety else SafetyConfig(),
+    )
+    rollout = Rollout(config, promp=default_stroke())
+    episodes, summary = rollout.run(default_policy().theta, args.serves)
+    landings = [e.landing_point[0] for e in episodes if e.landing_point is not None]
+    print(
+        f"{args.mode}: {summary.serves} serves, return rate {summary.return_rate:.1%},"
+        f" in target {summary.in_target_rate:.1%}, hit {sum(e.racket_speed_at_hit > 0 for e in episodes)}"
+        f", racket speed at hit {summary.mean_racket_speed_at_hit:.2f} m/s,"
+        f" landing x median {np.median(landings):.2f} m, filter rejections"
+        f" {sum(e.rejected for e in episodes)}, {summary.episodes_per_s:.2f} episodes/s"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -69,7 +69,7 @@ class StrokeConfig:
         down to this height (None: always at the plane). Why: the WAM's shoulder is at 1 m
         and its wrist reaches ≈ 0.86 m from it, so at x = 0.7 m a string bed tilted ≈ 45° up
         towards the net — what a return over the net needs against a shuttle falling at
-        ≈ 6 m/s — is out of reach above ≈ 1.2 m.
+        ≈ 6 m/s — is out of reach above ≈ 1.2–1.3 m.
     rest_position: posture to retract to after a stroke, (7,) [rad]; None: the ProMP's
         mean posture at the hit (a ready posture with the racket in the hitting area, clear
         of the keep-out zones that a backswing at rest can come near).
@@ -88,7 +88,7 @@ class StrokeConfig:
     replan_time_s: float = 0.001
     duration_s: float = 1.4
     hit_phase: float = 0.5
-    max_hit_height_m: float | None = 1.15
+    max_hit_height_m: float | None = 1.25
     gravity: float = 9.81
     drag_length_m: float = 4.96
     rest_position: tuple[float, ...] | None = None

@@ -118,8 +118,13 @@ def test_controller_commits_streams_at_500_hz_within_limits_and_reports_the_epis
             )
             episode = episodes.recv(timeout=5.0)
             last_status = None
-            for received in status.drain():
-                last_status = received.message
+            deadline = time.monotonic() + 3.0
+            while time.monotonic() < deadline:
+                received = status.recv(timeout=0.1)
+                if received is not None:
+                    last_status = received.message
+                    if any(c.name == "episodes" and c.value == 1 for c in last_status.counters):
+                        break
         finally:
             kill_group(proc)
     assert proc.returncode == 0, proc.stderr.read()
