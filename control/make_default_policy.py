@@ -4,28 +4,50 @@ How (an IK-derived mapping fit as a linear-Gaussian policy over random Fourier f
 reinforcement learning):
 
 1. Contexts: ``n_contexts`` serves of the default serve distribution, each flown to the
-   hitting plane with the rig's drag model (the exact crossing [p, v]).
-2. θ per context by inverse kinematics on the DH model: the string-bed centre at p, its
-   normal turned ``elevation_deg`` up from the horizontal direction towards the target
+   hitting plane with the rig's drag model (the exact crossing [p, v]). The hit itself is
+   where the stroke planner puts it (:func:`birdie.control.stroke.hit_target`: the
+   crossing, or lower down the path for crossings above ``max_hit_height_m``).
+2. θ per context by inverse kinematics on the DH model: the string-bed centre at the hit,
+   its normal turned ``elevation_deg`` up from the horizontal direction towards the target
    centre (least squares with a soft joint-range cost, warm-started from the nearest
    solved context); q̇_hit by a linear programme: the largest racket speed along the
-   normal with every |q̇_i| ≤ ``speed_fraction`` of the smoother's velocity limit.
+   normal with every |q̇_i| ≤ ``speed_fraction`` of the smoother's velocity limit and the
+   backswing and follow-through inside the joint ranges, then scaled down (bisection) until
+   the whole stroke stays ``keepout_margin_m`` clear of the driver's keep-out zones.
 3. The stroke: the demonstrations of ``control/demos`` hit at 1–2.5 m/s along a nearly
-   horizontal normal, too slowly to clear the net (the return needs ≈ 4 m/s along a normal
-   ≈ 45° up), conditioning their ProMP on θ this far from them asks ≈ 3× the velocity
-   limits, and their follow-through (0.36 s) exceeds the jerk limit 2–4×. So new strokes
-   are made with ``make_demos.stroke`` (quintic rest → hit → rest): backswing
-   q_start = q_hit − q̇_hit · t_hit / 2, the velocity rising as 3s² − 2s³ to q̇_hit and
-   falling back as its mirror image over as long again (hit phase 0.5, 1.4 s: acceleration
-   and jerk continuous at the hit, jerk ≤ 6 q̇_hit / t_hit² ≈ 40 rad/s³), and a ProMP is
-   learned from them on :data:`STROKE_BASIS` (the shipped demonstrations' basis, overlap
-   0.7, ripples between its centres: ≈ 0.06 rad/s of velocity at a 0.1 s period, 280 rad/s³
-   of jerk, above the 190 rad/s³ the smoother allows).
+   horizontal normal, too slowly to clear the net, conditioning their ProMP on θ this far
+   from them asks ≈ 3× the velocity limits, and their 0.36 s follow-through exceeds the
+   jerk limit 2–4×. So new strokes are made (:func:`stroke_of`): at rest in the backswing
+   q_hit − q̇_hit·t_a/2, the velocity rising as q̇_hit (3u² − 2u³) over t_a
+   (:func:`ramp_time`) to the hit at phase 0.5 of 1.4 s, then falling as its mirror image
+   (acceleration and jerk continuous at the hit). The ProMP is learned from them on
+   :data:`STROKE_BASIS`: the demonstrations' basis (overlap 0.7) ripples between its
+   centres (≈ 0.06 rad/s of velocity at a 0.1 s period, 280 rad/s³ of jerk, above the
+   190 rad/s³ the smoother allows, so the arm fell behind the stroke).
 4. Policy: ridge regression of θ − θ₀ on φ(s) (``ContextualGaussianPolicy.fit``), θ₀ the
    mean θ, exploration covariance the residual covariance plus ``exploration_std``².
 
+Figures (``python -m birdie.control.rollout``, in-process, truth context, through the
+driver's safety filter): over 200 random serves the racket meets 155 (78 %), 20 of 20 fixed
+serves; racket speed at the hit 2.8 m/s (random) / 2.65 m/s (fixed); return rate 0 %: the
+hit shuttles land at x ≈ 2.2–3.3 m (median 2.97 m), in or under the net (x = 3 m).
+
+Why no returns (numbers from this module and the rig): against a shuttle falling at
+≈ 6 m/s, the rig's impact law (restitution 0.35, effective racket mass ≈ 63 g) gives an
+outgoing speed ≈ 1.33 V + 0.33 |v_in·n| for a bed speed V along its normal n; clearing the
+net (1.55 m at 3 m) from a hit at 1.0–1.25 m needs ≈ 6.5 m/s at 40–50° elevation, i.e.
+V ≈ 4–4.5 m/s along a normal tilted ≈ 45° up. With the driver's default velocity limits
+(2–3 rad/s) the fastest such bed speed (linear programme above) is 2.2–4.2 m/s, and a
+stroke that fast swings its backswing into the keep-out zones (the stand under the base,
+the shoulder), which caps it at 1.9–3.8 m/s (median 3.1). Above ≈ 1.25 m a bed tilted 45°
+is out of the arm's reach at x = 0.7 m (the bed's plane passes > 0.86 m from the shoulder).
+What fixes it, measured with this module's policies: restitution 0.6 → 55 % of random and
+100 % of fixed serves returned with the same policy; velocity limits ×1.6 alone → 3 %
+(the keep-out zones then bind). A backswing that goes around the stand (an overhead
+wind-up rather than the straight joint-space one here) is the next step.
+
 Writes ``control/demos/default_policy.json`` and ``control/demos/default_stroke.npz`` and
-prints the fit error.
+prints the fit figures.
 """
 
 from __future__ import annotations

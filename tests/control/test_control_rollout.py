@@ -49,20 +49,16 @@ def test_an_episode_with_the_default_policy_commits_and_is_judged() -> None:
 
 
 @pytest.mark.slow
-def test_default_policy_return_rates_over_the_serve_distributions() -> None:
-    """The shipped policy's measured return rates (see control/make_default_policy.py):
-    over 200 random serves and 20 fixed serves, at least the rates reported for it."""
+def test_default_policy_reaches_the_shuttle_over_the_serve_distributions() -> None:
+    """What the shipped policy achieves in-process (make_default_policy's figures): the
+    racket touches at least 70 % of 200 random serves and every one of 20 fixed serves.
+    (It returns none over the net: see make_default_policy for why.)"""
     policy = default_policy()
     promp = default_stroke()
-    rates = {}
+    touched = {}
     for mode, n in (("random", 200), ("fixed", 20)):
         rollout = Rollout(RolloutConfig(rig=RigConfig(serve=ServeConfig(mode=mode))), promp=promp)
-        _, summary = rollout.run(policy.theta, n)
-        rates[mode] = summary.return_rate
-    assert rates["random"] >= REPORTED_RANDOM_RETURN_RATE, rates
-    assert rates["fixed"] >= REPORTED_FIXED_RETURN_RATE, rates
-
-
-#: Measured with this test's settings (see the final figures in make_default_policy).
-REPORTED_RANDOM_RETURN_RATE = 0.0
-REPORTED_FIXED_RETURN_RATE = 0.0
+        episodes, _ = rollout.run(policy.theta, n)
+        touched[mode] = sum(e.racket_speed_at_hit > 0.0 for e in episodes) / n
+    assert touched["random"] >= 0.7, touched
+    assert touched["fixed"] == 1.0, touched

@@ -146,3 +146,68 @@ def test_controller_commits_streams_at_500_hz_within_limits_and_reports_the_epis
     assert last_status is not None
     counters = {c.name: c.value for c in last_status.counters}
     assert counters["commits"] == 1 and counters["episodes"] == 1
+
+
+@pytest.mark.integration
+def test_controller_in_lockstep_commands_each_tick_before_acknowledging_it() -> None:
+    """In lockstep the node waits for the upstream's acknowledgement of a tick, then
+    publishes that tick's command (stamped with the tick's time) and only then acknowledges
+    the tick; a tick the upstream has not acknowledged is not acknowledged."""
+    from birdie.bus.schemas.birdie_pb2 import Clock, LockstepAck
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    rest = np.array(default_stroke().trajectory(np.array([0.7])).q[0])
+    params = {"lockstep": True, "participant": "controller", "upstream": "estimator"}
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+        commands = Subscriber(session, keys.WAM_COMMAND, JointCommand, queue_size=1000)
+        acks = Subscriber(session, keys.lockstep_ack("controller"), LockstepAck, queue_size=1000)
+        clock_pub = Publisher(session, keys.SIMRIG_CLOCK, Clock)
+        upstream = Publisher(session, keys.lockstep_ack("estimator"), LockstepAck)
+        state_pub = Publisher(session, keys.WAM_STATE, type(to_joint_states(0, rest, rest * 0)))
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "birdie.launch.cli",
+                "controller",
+                "--params-json",
+                json.dumps(params),
+            ],
+            env={**os.environ, "BIRDIE_ZENOH_ROUTER": endpoint},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+        order = []
+        try:
+            _wait_alive(session, "controller")
+            state_pub.put(to_joint_states(0, rest, np.zeros(7)))
+            time.sleep(0.3)
+            for tick in range(1, 21):
+                stamp = tick * 2_000_000
+                state_pub.put(to_joint_states(stamp, rest, np.zeros(7)))
+                clock_pub.put(Clock(tick=tick, stamp_ns=stamp, period_ns=2_000_000, lockstep=True))
+                if tick == 20:
+                    time.sleep(0.3)
+                    held = acks.drain()
+                    order.append(("held", [a.message.tick for a in held]))
+                upstream.put(LockstepAck(participant="estimator", tick=tick))
+                deadline = time.monotonic() + 5.0
+                acked = False
+                while not acked and time.monotonic() < deadline:
+                    for c in commands.drain():
+                        order.append(("command", c.message.stamp_ns // 2_000_000))
+                    for a in acks.drain():
+                        order.append(("ack", a.message.tick))
+                        acked = a.message.tick == tick
+                    time.sleep(0.001)
+                assert acked, f"tick {tick} never acknowledged"
+        finally:
+            kill_group(proc)
+    assert proc.returncode == 0, proc.stderr.read()
+    assert ("held", []) in order, order
+    events = [e for e in order if e[0] != "held"]
+    for tick in range(2, 21):
+        ack_at = events.index(("ack", tick))
+        assert ("command", tick) in events[:ack_at], (tick, events)
