@@ -43,6 +43,9 @@ from birdie.drivers.wam.limits import N_JOINTS, JointLimits
 from birdie.estimation.flight import FlightModel
 
 _NS = 1_000_000_000
+#: The stroke reference is kept this far inside the joint range [rad]: Ruckig has no
+#: position limits, and a target at the range's end is overshot while braking into it.
+RANGE_GUARD_RAD = 0.05
 
 
 class StrokeConfigError(ControlError):
@@ -444,7 +447,11 @@ class StrokePlanner:
             self.smoother.reset(self._last_state)
             return None
         target = self._target(arrive_ns)
-        position = np.clip(target[0], self._limits.position_min, self._limits.position_max)
+        position = np.clip(
+            target[0],
+            self._limits.position_min + RANGE_GUARD_RAD,
+            self._limits.position_max - RANGE_GUARD_RAD,
+        )
         velocity, acceleration = target[1], target[2]
         clipped = position != target[0]
         if clipped.any():
