@@ -18,7 +18,9 @@ Real time: 500 Hz on :class:`~birdie.bus.rate.Rate` (absolute deadlines), comman
 on the wall clock. Lockstep (rig backend only): one cycle per rig tick, on the rig's clock,
 following :mod:`birdie.drivers.wam.rig_backend`; with ``wait_for_command`` each tick first
 waits (up to ``command_timeout_s``) for the commander's command stamped for the tick, so
-the same commands give the same arm motion whatever the load.
+the same commands give the same arm motion whatever the load. A tick whose joint state does
+not come is a backend fault, but its (braking) setpoint is still sent and acknowledged, so
+the rig is never left waiting; only before the very first reading is nothing sent.
 
 Real-time hygiene, at the start of the loop, each where the OS permits (recorded in the
 status, never fatal): ``gc.freeze()`` + ``gc.disable()``; ``mlockall(MCL_CURRENT |
@@ -38,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import logging
 import math
 import sys
 import threading
@@ -66,6 +69,7 @@ from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget
 from birdie.drivers.wam.states import DriverState as State
 from birdie.drivers.wam.states import DriverStateMachine
 
+log = logging.getLogger("birdie.wam")
 _PROTO_STATE = {s: getattr(DriverState, f"DRIVER_{s.name}") for s in State}
 #: Longest age of the timing percentiles in the status [s].
 _TIMING_REFRESH_S = 0.5
@@ -236,7 +240,12 @@ class WamNode(Node):
             )
         self._calc_ns[seq % len(self._calc_ns)] = cycle.step.calc_ns
         self.counts["cycles"] += 1
-        self._publish_status(force=cycle.state is not self._last_state)
+        changed = cycle.state is not self._last_state
+        if changed and cycle.state in (State.READY, State.FAULT):
+            # Rare transitions only (a stderr write can block on a full pipe).
+            level = logging.WARNING if cycle.state is State.FAULT else logging.INFO
+            log.log(level, "%s", self.status_message().message)
+        self._publish_status(force=changed)
         self._last_state = cycle.state
         self._maybe_collect()
 

@@ -15,7 +15,7 @@ States and transitions (one :meth:`DriverStateMachine.cycle` per control cycle):
 - **HOMING**: the home pose is fed to the filter every cycle, so the arm moves there within
   the joint limits and keep-out zones (and the watchdog, which needs a fresh command every
   ``watchdog_timeout``, stays quiet). External commands are ignored (``ignored_homing``).
-  Reached when the setpoint is exactly home at rest and the measured position is within
+  Reached when the setpoint is at home and at rest (to 1e-6) and the measured position is within
   ``home_tolerance``; the filter is then reset at home so its sequence numbers are the
   commander's from then on. A refused home pose or ``homing_timeout_s`` is a fault.
 - **READY**: holding home, waiting for the first command.
