@@ -5,7 +5,7 @@ reinforcement learning):
 
 1. Contexts: ``n_contexts`` serves of the default serve distribution, each flown to the
    hitting plane with the rig's drag model (the exact crossing [p, v]). The hit itself is
-   where the stroke planner puts it (:func:`birdie.control.stroke.hit_target`: the
+   where the stroke planner puts it (:func:`birdie.control.prediction.hit_target`: the
    crossing, or lower down the path for crossings above ``max_hit_height_m``).
 2. θ per context by inverse kinematics on the DH model: the string-bed centre at the hit,
    its normal turned ``elevation_deg`` up from the horizontal direction towards the target
@@ -65,9 +65,10 @@ from birdie.control.default_policy import DEFAULT_STROKE_PATH
 from birdie.control.demos.make_demos import SEED_POSTURE
 from birdie.control.errors import ControlError
 from birdie.control.policy import DEFAULT_POLICY_PATH
+from birdie.control.prediction import hit_target
 from birdie.control.promp import ProMP, learn_promp
 from birdie.control.rollout import truth_intercept
-from birdie.control.stroke import StrokeConfig, hit_target
+from birdie.control.stroke import StrokeConfig
 from birdie.drivers.wam.keepout import KeepOut
 from birdie.drivers.wam.kinematics import joint_frames, racket_pose
 from birdie.drivers.wam.limits import JointLimits, LimitArrays

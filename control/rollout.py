@@ -24,10 +24,11 @@ import numpy as np
 
 from birdie.bus.schemas.birdie_pb2 import Outcome as OutcomeMsg
 from birdie.control.demos import stroke_promp
+from birdie.control.prediction import InterceptView
 from birdie.control.promp import ProMP
 from birdie.control.referee import ApproachTracker, RefereeConfig, reward
 from birdie.control.smoothing import MotionState
-from birdie.control.stroke import Decision, InterceptView, StrokeConfig, StrokePlanner
+from birdie.control.stroke import Decision, StrokeConfig, StrokePlanner
 from birdie.drivers.wam.limits import JointLimits
 from birdie.drivers.wam.safety import JointTarget, SafetyConfig, SafetyFilter
 from birdie.simrig.config import RigConfig

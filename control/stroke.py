@@ -33,14 +33,14 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, OutputParameter, Ruckig, RuckigError
 
 from birdie.bus import frames
 from birdie.control.errors import ControlError
+from birdie.control.follow import HorizonFollower
+from birdie.control.prediction import InterceptView, hit_target
 from birdie.control.promp import ProMP
 from birdie.control.smoothing import MotionState, Smoother
 from birdie.drivers.wam.limits import N_JOINTS, JointLimits
-from birdie.estimation.flight import FlightModel
 
 _NS = 1_000_000_000
 #: The stroke reference is kept this far inside the joint range [rad]: Ruckig has no
@@ -136,64 +136,6 @@ class StrokeConfig:
         return round(self.hit_phase * self.duration_s * _NS)
 
 
-class HitTarget(NamedTuple):
-    """Where and when the racket meets the shuttle: position [m] (3,), the shuttle's velocity
-    [m/s] (3,) there, and the delay after the plane crossing [s] (≥ 0)."""
-
-    position: np.ndarray
-    velocity: np.ndarray
-    delay_s: float
-
-
-def hit_target(context: np.ndarray, config: StrokeConfig) -> HitTarget:
-    """The hit for a plane crossing s = [p, v] (6,): the crossing itself, or the point where
-    the predicted path descends to ``max_hit_height_m`` (RK4 of the drag model, 1 ms steps)."""
-    position, velocity = np.array(context[:3], dtype=float), np.array(context[3:], dtype=float)
-    ceiling = config.max_hit_height_m
-    if ceiling is None or position[2] <= ceiling or velocity[2] >= 0.0:
-        return HitTarget(position, velocity, 0.0)
-    model = FlightModel(gravity=config.gravity, drag_length=config.drag_length_m)
-    state = model.state(position, velocity)
-    h, elapsed = 0.001, 0.0
-    while state[2] > ceiling and elapsed < 2.0:
-        previous = state
-        state = model.propagate(state, h, max_step=h).state
-        elapsed += h
-    f = (previous[2] - ceiling) / (previous[2] - state[2])
-    point = previous + f * (state - previous)
-    return HitTarget(point[:3], point[3:6], elapsed - h + f * h)
-
-
-class InterceptView(NamedTuple):
-    """A hitting-plane prediction as the planner needs it.
-
-    track_id: the shuttle track it belongs to; valid: the estimator had a confirmed track and
-    the shuttle will reach the plane; stamp_ns: time of the estimate [ns]; hit_stamp_ns:
-    predicted crossing of the plane [ns]; position [m] (3,), velocity [m/s] (3,) at the plane;
-    covariance: (6, 6) of [p, v] there; source_stamp_ns: camera stamp behind it (latency).
-    """
-
-    track_id: int
-    valid: bool
-    stamp_ns: int
-    hit_stamp_ns: int
-    position: np.ndarray
-    velocity: np.ndarray
-    covariance: np.ndarray
-    source_stamp_ns: int = 0
-
-    @property
-    def context(self) -> np.ndarray:
-        """The policy's context s = [p, v] (6,)."""
-        return np.concatenate([self.position, self.velocity])
-
-    @property
-    def position_std(self) -> float:
-        """Largest standard deviation of the predicted position [m]."""
-        block = 0.5 * (self.covariance[:3, :3] + self.covariance[:3, :3].T)
-        return math.sqrt(max(0.0, float(np.linalg.eigvalsh(block)[-1])))
-
-
 class Decision(enum.Enum):
     """What the planner did with one prediction."""
 
@@ -244,59 +186,6 @@ class Setpoint(NamedTuple):
     acceleration: np.ndarray
 
 
-class _Follower:
-    """Receding-horizon Ruckig tracking of a reference (see the module docstring)."""
-
-    def __init__(self, limits: JointLimits, dt: float) -> None:
-        self._otg = Ruckig(N_JOINTS, dt)
-        self._input = InputParameter(N_JOINTS)
-        self._output = OutputParameter(N_JOINTS)
-        self._input.max_velocity = list(limits.velocity)
-        self._input.max_acceleration = list(limits.acceleration)
-        self._input.max_jerk = list(limits.jerk)
-        self._brake = InputParameter(N_JOINTS)
-        self._brake.max_velocity = list(limits.velocity)
-        self._brake.max_acceleration = list(limits.acceleration)
-        self._brake.max_jerk = list(limits.jerk)
-        self._brake.control_interface = ControlInterface.Velocity
-        self._brake.target_velocity = [0.0] * N_JOINTS
-        self._brake.target_acceleration = [0.0] * N_JOINTS
-        self.fallbacks = 0
-
-    def reset(self, state: MotionState) -> None:
-        """Continue from ``state``."""
-        self._input.current_position = state.position.tolist()
-        self._input.current_velocity = state.velocity.tolist()
-        self._input.current_acceleration = state.acceleration.tolist()
-
-    def step(
-        self, target: tuple[np.ndarray, np.ndarray, np.ndarray], horizon: float
-    ) -> MotionState:
-        """One cycle towards ``target`` (position, velocity, acceleration) due in ``horizon`` [s].
-
-        Ruckig raising on a state it produced itself is caught: the cycle brakes instead.
-        """
-        inp = self._input
-        inp.target_position = target[0].tolist()
-        inp.target_velocity = target[1].tolist()
-        inp.target_acceleration = target[2].tolist()
-        inp.minimum_duration = horizon
-        try:
-            self._otg.update(inp, self._output)
-        except RuckigError:
-            self.fallbacks += 1
-            brake = self._brake
-            brake.current_position = inp.current_position
-            brake.current_velocity = inp.current_velocity
-            brake.current_acceleration = inp.current_acceleration
-            self._otg.update(brake, self._output)
-        self._output.pass_to_input(inp)
-        out = self._output
-        return MotionState(
-            np.array(out.new_position), np.array(out.new_velocity), np.array(out.new_acceleration)
-        )
-
-
 def split_theta(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """θ (14,) → (q_hit (7,) [rad], q̇_hit (7,) [rad/s]); raises ControlError otherwise."""
     values = np.asarray(theta, dtype=float)
@@ -326,7 +215,7 @@ class StrokePlanner:
         self.config = config if config is not None else StrokeConfig()
         self.promp = promp.with_duration(self.config.duration_s)
         self.smoother = Smoother(initial, limits=limits, dt=dt)
-        self.follower = _Follower(self.smoother.limits, dt)
+        self.follower = HorizonFollower(self.smoother.limits, dt)
         self.dt = dt
         self._dt_ns = round(dt * _NS)
         self._limits = self.smoother.limits.arrays()
