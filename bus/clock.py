@@ -34,15 +34,23 @@ class SimClock:
     """Follows the rig's clock on ``birdie/simrig/clock``; ``now_ns`` is the latest tick's stamp.
 
     on_tick: optional callback with each Clock message, on Zenoh's thread.
+    direct: handle Clock messages on Zenoh's network thread (see :class:`Subscriber`), so
+        they keep their order relative to other direct subscriptions from the same source.
     """
 
     def __init__(
-        self, session: zenoh.Session, on_tick: Callable[[Clock], None] | None = None
+        self,
+        session: zenoh.Session,
+        on_tick: Callable[[Clock], None] | None = None,
+        *,
+        direct: bool = False,
     ) -> None:
         self._cond = threading.Condition()
         self._latest: Clock | None = None
         self._on_tick = on_tick
-        self._subscriber = Subscriber(session, keys.SIMRIG_CLOCK, Clock, self._receive)
+        self._subscriber = Subscriber(
+            session, keys.SIMRIG_CLOCK, Clock, self._receive, direct=direct
+        )
 
     def _receive(self, received: Received[Clock]) -> None:
         with self._cond:

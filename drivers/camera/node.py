@@ -30,6 +30,7 @@ from collections import deque
 from typing import Any
 
 import numpy as np
+import zenoh
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
@@ -166,11 +167,15 @@ class TrackerNode(Node):
             c: runtime.publisher(keys.tracker_detections(c), BallDetections)
             for c in self.config.cameras
         }
-        self.ball_pub = runtime.publisher(keys.TRACKER_BALL, BallObservation, express=True)
+        self.ball_pub = runtime.publisher(
+            keys.TRACKER_BALL, BallObservation, express=True, priority=zenoh.Priority.REAL_TIME
+        )
         self.status_pub = runtime.publisher(keys.TRACKER_STATUS, DriverStatus)
         runtime.subscriber(keys.CAMERA_CALIBRATIONS, CameraCalibration, self._on_calibration)
         runtime.subscriber(keys.TF, FrameTransforms, self._on_transforms)
-        runtime.subscriber(keys.CAMERA_IMAGES, RawImage, self._on_image)
+        # Images and the rig's Clock are handled on Zenoh's network thread (direct), so a
+        # Clock never overtakes the frames the rig published before it.
+        runtime.subscriber(keys.CAMERA_IMAGES, RawImage, self._on_image, direct=True)
         runtime.add_counters(self.counters)
         self.participant = None
         if self.config.lockstep:
@@ -178,7 +183,7 @@ class TrackerNode(Node):
             self.participant = runtime.close_later(
                 LockstepParticipant(session, self.config.participant)
             )
-            runtime.close_later(SimClock(session, on_tick=self._on_tick))
+            runtime.close_later(SimClock(session, on_tick=self._on_tick, direct=True))
 
     def _on_calibration(self, received: Received[CameraCalibration]) -> None:
         camera_id = self._frame_ids.get(received.message.frame_id)
@@ -222,6 +227,8 @@ class TrackerNode(Node):
     def _on_tick(self, clock: Any) -> None:
         with self._lock:
             self._ticks.append((clock.tick, clock.stamp_ns, self.queue.received, time.monotonic()))
+        # A tick with no frame to wait for is acknowledged at once, not after read's timeout.
+        self.queue.wake()
 
     # --- run ---
     def run(self, runtime: NodeRuntime) -> None:

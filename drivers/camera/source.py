@@ -162,6 +162,7 @@ class QueueSource(FrameSource):
         self._capacity = capacity
         self._ready = threading.Condition()
         self._open = False
+        self._woken = False
         self.received = 0
         self.dropped = 0
 
@@ -196,17 +197,26 @@ class QueueSource(FrameSource):
             self._ready.notify()
             return kept_all
 
+    def wake(self) -> None:
+        """Make a waiting :meth:`read` return now (with None if no frame is queued)."""
+        with self._ready:
+            self._woken = True
+            self._ready.notify_all()
+
     def read(self, timeout: float) -> Frame | None:
-        """The oldest queued frame, waiting up to ``timeout`` [s]; None on timeout or close."""
+        """The oldest queued frame, waiting up to ``timeout`` [s]; None on timeout, close or
+        :meth:`wake`."""
         deadline = time.monotonic() + max(0.0, timeout)
         with self._ready:
             if not self._open:
                 raise SourceError("QueueSource.read() called on a closed source; call open()")
             while not self._frames:
                 remaining = deadline - time.monotonic()
-                if remaining <= 0 or not self._open:
+                if remaining <= 0 or not self._open or self._woken:
+                    self._woken = False
                     return None
                 self._ready.wait(remaining)
+            self._woken = False
             return self._frames.popleft()
 
     def __len__(self) -> int:

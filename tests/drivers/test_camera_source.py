@@ -146,3 +146,18 @@ def test_missing_video_raises(tmp_path: Path) -> None:
         source.open()
     with pytest.raises(SourceError, match="before open"):
         source.read(0.1)
+
+
+def test_wake_returns_a_waiting_read_early() -> None:
+    """wake() makes a blocked read return None at once instead of after its timeout."""
+    import threading
+    import time
+
+    from birdie.drivers.camera.source import QueueSource
+
+    source = QueueSource(capacity=2)
+    source.open()
+    threading.Timer(0.05, source.wake).start()
+    start = time.monotonic()
+    assert source.read(5.0) is None
+    assert time.monotonic() - start < 1.0
