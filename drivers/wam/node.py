@@ -12,8 +12,9 @@ Keys (:mod:`birdie.bus.keys`):
   calculation time p50/p99/max, loop lateness p50/p99/max and missed deadlines, GC passes),
   the last rejection reason and message, the real-time settings granted and denied.
 
-Per cycle: read the backend → take the newest command → :class:`DriverStateMachine`
-(:mod:`birdie.drivers.wam.states`) and its safety filter → ``backend.send`` → publish.
+Per cycle: read the backend → publish the joint state → take the newest command →
+:class:`DriverStateMachine` (:mod:`birdie.drivers.wam.states`) and its safety filter →
+``backend.send`` → publish what was sent (and the status when due).
 Real time: 500 Hz on :class:`~birdie.bus.rate.Rate` (absolute deadlines), commands judged
 on the wall clock. Lockstep (rig backend only): one cycle per rig tick, on the rig's clock,
 following :mod:`birdie.drivers.wam.rig_backend`; with ``wait_for_command`` each tick first
@@ -207,6 +208,12 @@ class WamNode(Node):
                 self._publish_status()
                 return
             machine.enable(reading, now_ns)
+        if reading is not None:
+            # First, so that a lockstep commander computing this tick's command sees it.
+            self.state_pub.put(
+                to_joint_states(reading.stamp_ns, reading.q, reading.qd, reading.tau),
+                stamp_ns=reading.stamp_ns,
+            )
         if self._estop.is_set():
             self._estop.clear()
             machine.estop()
@@ -221,11 +228,6 @@ class WamNode(Node):
         if cycle.step.accepted and command is not None and cycle.forwarded is command:
             self._source_stamp_ns = int(received.message.source_stamp_ns)
         seq = self.counts["cycles"]
-        if reading is not None:
-            self.state_pub.put(
-                to_joint_states(reading.stamp_ns, reading.q, reading.qd, reading.tau),
-                stamp_ns=reading.stamp_ns,
-            )
         if sent is not None:
             self.sent_pub.put(
                 JointCommand(

@@ -439,8 +439,8 @@ def test_lockstep_every_tick_is_commanded_and_the_commanders_tick_is_sent() -> N
     and exits 0 (no missed acknowledgement or command); the driver's joint states and sent
     setpoints cover every tick in order; and once the commander moves, every setpoint sent
     equals (1e-12) a replay through the state machine given the command stamped for the
-    same tick (a replay one tick late differs by 2e-7 rad within the first
-    ticks of the motion, 1e-4 rad later)."""
+    same tick (a replay one tick late differs by 2e-7 rad in the first ticks
+    of the motion, and by up to v·dt ≈ 6e-4 rad later)."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
         watch = Watch(session)
