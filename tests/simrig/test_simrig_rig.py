@@ -32,7 +32,8 @@ def _swing_command(
 def test_scripted_stroke_returns_the_shuttle_over_the_net():
     """A lift through the fixed serve's path (IK for the meeting point, a joint swing along the
     string-bed normal, timed by a dry run) hits once, sends the shuttle back over the net into
-    the far court, at 1.1–1.6× the racket's speed."""
+    the far court, faster than the racket (1.48× for a resting shuttle at e = 0.6; the falling
+    shuttle's own speed adds to it) but below 2×."""
     rig = Rig(RigConfig(serve=ServeConfig(mode="fixed")))
     serve = rig.serve_machine.next()
     rig.reset(serve, arm_position=PARKED)
@@ -73,7 +74,7 @@ def test_scripted_stroke_returns_the_shuttle_over_the_net():
     assert len(result.hits) == 1
     hit = result.hits[0]
     ratio = np.linalg.norm(hit.velocity_out) / np.linalg.norm(hit.racket_velocity)
-    assert 1.1 < ratio < 1.6
+    assert 1.3 < ratio < 2.0
     assert result.outcome in (Outcome.RETURNED, Outcome.TARGET)
     assert any(c.over and c.velocity[0] > 0 for c in result.net_crossings)
     assert result.landing.in_court
