@@ -137,7 +137,7 @@ def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchS
     nodes = []
     for node in base.nodes:
         node_params = dict(node.params)
-        if "lockstep" in node_params or node is rig:
+        if "lockstep" in node_params:
             node_params["lockstep"] = bool(args.lockstep)
         if node.name == "controller" and args.policy:
             node_params["policy"] = str(Path(args.policy).resolve())
