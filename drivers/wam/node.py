@@ -16,7 +16,8 @@ Per cycle: read the backend → publish the joint state → take the newest comm
 :class:`DriverStateMachine` (:mod:`birdie.drivers.wam.states`) and its safety filter →
 ``backend.send`` → publish what was sent (and the status when due).
 Real time: 500 Hz on :class:`~birdie.bus.rate.Rate` (absolute deadlines), commands judged
-on the wall clock. Lockstep (rig backend only): one cycle per rig tick, on the rig's clock,
+on the arm's clock (the rig's stamps, as the controller stamps its commands) or the wall
+clock (``clock``). Lockstep (rig backend only): one cycle per rig tick, on the rig's clock,
 following :mod:`birdie.drivers.wam.rig_backend`; with ``wait_for_command`` each tick first
 waits (up to ``command_timeout_s``) for the commander's command stamped for the tick, so
 the same commands give the same arm motion whatever the load. A tick whose joint state does
@@ -110,6 +111,7 @@ class WamNode(Node):
         self._last_state: State | None = None
         self._last_gc = time.monotonic()
         self._source_stamp_ns = 0
+        self._arm_stamp = (0, time.monotonic_ns())
         self._timing_cache: dict[str, int] = {}
         self._timing_at = -math.inf
 
@@ -176,9 +178,10 @@ class WamNode(Node):
     def _run_realtime(self, runtime: NodeRuntime) -> None:
         rate = Rate(self.config.rate_hz, spin_s=self.config.spin_s, window=self.config.stats_window)
         self._rate = runtime.rate = rate
+        wall = self.config.clock == "wall"
         while not runtime.stopping.is_set():
             rate.sleep()
-            self._cycle(time.time_ns())
+            self._cycle(time.time_ns() if wall else None)
             runtime.loop_iterations += 1
 
     def _run_lockstep(self, runtime: NodeRuntime) -> None:
@@ -196,13 +199,16 @@ class WamNode(Node):
             self._cycle(clock.stamp_ns)
             runtime.loop_iterations += 1
 
-    def _cycle(self, now_ns: int) -> None:
+    def _cycle(self, now_ns: int | None) -> None:
+        """One cycle at ``now_ns`` [ns] (None: on the arm's clock, see :meth:`_arm_now`)."""
         machine, backend = self.machine, self.backend
         reading: ArmReading | None = None
         try:
             reading = backend.read()
         except BackendError as exc:
             self._backend_failed(exc)
+        if now_ns is None:
+            now_ns = self._arm_now(reading)
         if machine.state is State.DISABLED:
             if reading is None:
                 self._publish_status()
@@ -250,6 +256,15 @@ class WamNode(Node):
         self._publish_status(force=changed)
         self._last_state = cycle.state
         self._maybe_collect()
+
+    def _arm_now(self, reading: ArmReading | None) -> int:
+        """The arm's clock: the newest reading's stamp; without a reading, the last stamp
+        plus the wall time since it was read (so the watchdog keeps running) [ns]."""
+        now = time.monotonic_ns()
+        if reading is not None and reading.stamp_ns != self._arm_stamp[0]:
+            self._arm_stamp = (reading.stamp_ns, now)
+        stamp, read_at = self._arm_stamp
+        return stamp if reading is not None else stamp + now - read_at
 
     def _backend_failed(self, exc: BackendError) -> None:
         self.counts["backend_errors"] += 1

@@ -22,6 +22,7 @@ from birdie.drivers.wam.safety import SafetyConfig
 from birdie.drivers.wam.states import DEFAULT_HOME, StateMachineConfig, check_home
 
 BACKENDS = ("rig", "barrett")
+CLOCKS = ("auto", "sim", "wall")
 
 
 class WamConfigError(WamError):
@@ -34,6 +35,11 @@ class WamNodeConfig:
 
     backend: "rig" (the sim rig on the bus) or "barrett" (the real WAM through libbarrett).
     lockstep: one cycle per rig tick on the rig's clock (rig backend only).
+    clock: what commands are judged on in real time (their age, the watchdog): "sim" = the
+        arm's own clock, the stamp of the newest reading (the rig's sim clock, which the
+        controller stamps with by default), "wall" = ``time.time_ns()`` (the lab's
+        commanders; required with the Barrett backend), or "auto": "sim" with the rig,
+        "wall" with the Barrett backend. Lockstep always uses the tick.
     participant: lockstep participant name (the rig's ``command_participant``).
     wait_for_command: lockstep: wait each tick for a command stamped for it.
     command_timeout_s: the longest such wait [s], > 0 (then the tick goes on without one).
@@ -60,6 +66,7 @@ class WamNodeConfig:
 
     backend: str = "rig"
     lockstep: bool = False
+    clock: str = "auto"
     participant: str = "wam"
     wait_for_command: bool = False
     command_timeout_s: float = 1.0
@@ -88,6 +95,12 @@ class WamNodeConfig:
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
             raise WamConfigError(f"`backend` must be one of {BACKENDS}, got {self.backend!r}")
+        if self.clock not in CLOCKS:
+            raise WamConfigError(f"`clock` must be one of {CLOCKS}, got {self.clock!r}")
+        if self.clock == "auto":
+            object.__setattr__(self, "clock", "sim" if self.backend == "rig" else "wall")
+        if self.clock == "sim" and self.backend != "rig":
+            raise WamConfigError("`clock` = 'sim' needs `backend` = 'rig'; use 'wall'")
         if self.lockstep and self.backend != "rig":
             raise WamConfigError("`lockstep` needs `backend` = 'rig' (the rig's clock)")
         try:

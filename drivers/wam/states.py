@@ -15,8 +15,8 @@ States and transitions (one :meth:`DriverStateMachine.cycle` per control cycle):
 - **HOMING**: the home pose is fed to the filter every cycle, so the arm moves there within
   the joint limits and keep-out zones (and the watchdog, which needs a fresh command every
   ``watchdog_timeout``, stays quiet). External commands are ignored (``ignored_homing``).
-  Reached when the setpoint is at home and at rest (to 1e-6) and the measured position is within
-  ``home_tolerance``; the filter is then reset at home so its sequence numbers are the
+  Reached when the setpoint is at home and at rest (to 1e-6) and the measured position is
+  within ``home_tolerance``; the filter is then reset at home so its sequence numbers are the
   commander's from then on. A refused home pose or ``homing_timeout_s`` is a fault.
 - **READY**: holding home, waiting for the first command.
 - **STREAMING**: the filter is tracking accepted commands.
@@ -95,7 +95,8 @@ class StateMachineConfig:
         home = tuple(float(v) for v in self.home_position)
         if len(home) != N_JOINTS or not all(map(math.isfinite, home)):
             raise StateMachineError(
-                f"`home_position` must be {N_JOINTS} finite angles [rad], got {self.home_position!r}"
+                f"`home_position` must be {N_JOINTS} finite angles [rad], "
+                f"got {self.home_position!r}"
             )
         object.__setattr__(self, "home_position", home)
         for name in ("home_tolerance", "homing_timeout_s", "tracking_error_bound"):
@@ -126,7 +127,8 @@ class Cycle(NamedTuple):
     setpoint: what to send to the arm. state: the state after the cycle.
     step: the safety filter's result (its rejection reason, mode, calc time).
     forwarded: the command given to the filter this cycle (the home pose while homing), or None.
-    tracking_error: max |q_measured − q_sent previously| over the joints [rad] (0 without a reading).
+    tracking_error: max |q_measured − q_sent previously| over the joints [rad] (0 without a
+        reading).
     """
 
     setpoint: ArmSetpoint

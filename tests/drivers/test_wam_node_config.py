@@ -32,6 +32,8 @@ def parse(*argv: str) -> argparse.Namespace:
         ({"queue_size": 0}, "queue_size"),
         ({"max_command_age_s": float("nan")}, "max_command_age_s"),
         ({"rate": 500}, "unknown wam parameter"),
+        ({"clock": "gps"}, "clock"),
+        ({"backend": "barrett", "clock": "sim"}, "clock"),
     ],
 )
 def test_invalid_parameters_name_the_field(params: dict, field: str) -> None:
@@ -46,6 +48,12 @@ def test_invalid_home_pose_is_refused_at_construction() -> None:
         WamNodeConfig(home_position=(0.0,) * 6)
     with pytest.raises(StateMachineError, match="outside the joint limits"):
         WamNodeConfig(home_position=(3.0,) * 7)
+
+
+def test_auto_clock_is_the_rigs_for_the_rig_and_wall_for_the_barrett_arm() -> None:
+    """clock "auto" resolves to "sim" with the rig backend and "wall" with the Barrett one."""
+    assert WamNodeConfig().clock == "sim"
+    assert WamNodeConfig(backend="barrett").clock == "wall"
 
 
 def test_flags_override_parameters_and_build_the_filter() -> None:

@@ -46,6 +46,7 @@ HOME = np.array(DEFAULT_HOME)
 LIM = JointLimits()
 WATCHDOG_S = 0.05
 PERIOD_S = 0.002
+WALL = {"clock": "wall"}  # for the commands a test stamps with time.time_ns()
 QUIET_RIG = {"first_serve_s": 1000.0, "scene_hz": 0, "truth_hz": 10.0}
 
 
@@ -153,7 +154,8 @@ def assert_within_limits(sent: list[Received[JointCommand]]) -> None:
 @pytest.mark.integration
 def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
     """The driver homes (home 0.2 rad from the rig's start) within the limits and is READY;
-    a commander process's sway is followed (STREAMING, sent and measured amplitude match);
+    a commander process's sway, stamped with the rig's clock (the driver's default clock),
+    is followed (STREAMING, sent and measured amplitude match);
     SIGKILL of the commander: the driver is in HOLD within the watchdog timeout + 2 cycles
     (+ 5 ms for wake-up and delivery) of the last command's arrival (here), and the arm
     stays still; when
@@ -229,7 +231,7 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
         watch = Watch(session)
         commands = Publisher(session, keys.WAM_COMMAND, JointCommand)
         rig = start(endpoint, "simrig", "--no-cameras", params=QUIET_RIG)
-        wam = start(endpoint, "wam")
+        wam = start(endpoint, "wam", params=WALL)
         seq = iter(range(1000, 10_000))
 
         def put(position, velocity=None, *, stamp_shift_s: float = 0.0, seq_: int | None = None):
@@ -305,7 +307,7 @@ def test_a_killed_and_restarted_driver_comes_back_in_hold_and_ignores_the_old_tr
         watch = Watch(session)
         commands = Publisher(session, keys.WAM_COMMAND, JointCommand)
         rig = start(endpoint, "simrig", "--no-cameras", params=QUIET_RIG)
-        first = start(endpoint, "wam")
+        first = start(endpoint, "wam", params=WALL)
         second = None
         try:
             watch.wait_state(DriverState.DRIVER_READY, 30.0)
@@ -332,7 +334,7 @@ def test_a_killed_and_restarted_driver_comes_back_in_hold_and_ignores_the_old_tr
                 killed_at = watch.state[-1].message.joints[0].position
                 status_mark = len(watch.status)
                 sent_mark = len(watch.sent)
-            second = start(endpoint, "wam")
+            second = start(endpoint, "wam", params=WALL)
             for message in ramp[500:]:
                 commands.put(message)
                 time.sleep(0.002)
@@ -504,19 +506,21 @@ def test_barrett_backend_fails_at_start_with_the_missing_library_message() -> No
 
 
 def _commander(endpoint: str, home_offset: float) -> None:
-    """Stream the sway (about home + ``home_offset`` on joint 0) at 500 Hz until killed."""
+    """Stream the sway (about home + ``home_offset`` on joint 0) at 500 Hz until killed,
+    stamped with the rig's clock as the controller stamps its commands."""
     with open_session(SessionOptions(connect=(endpoint,))) as session:
         publisher = Publisher(
             session, keys.WAM_COMMAND, JointCommand, express=True, priority=zenoh.Priority.REAL_TIME
         )
+        clock = SimClock(session)
         rate, t0, seq = Rate(500.0), time.monotonic(), 0
         while True:
             p, v, a = sway(time.monotonic() - t0)
             p[0] += home_offset
+            stamp = clock.now_ns()
             publisher.put(
-                JointCommand(
-                    stamp_ns=time.time_ns(), seq=seq, position=p, velocity=v, acceleration=a
-                )
+                JointCommand(stamp_ns=stamp, seq=seq, position=p, velocity=v, acceleration=a),
+                stamp_ns=stamp,
             )
             seq += 1
             rate.sleep()
