@@ -27,24 +27,22 @@ reinforcement learning):
 4. Policy: ridge regression of θ − θ₀ on φ(s) (``ContextualGaussianPolicy.fit``), θ₀ the
    mean θ, exploration covariance the residual covariance plus ``exploration_std``².
 
-Figures (``python -m birdie.control.rollout``, in-process, truth context, through the
-driver's safety filter): over 200 random serves the racket meets 155 (78 %), 20 of 20 fixed
-serves; racket speed at the hit 2.8 m/s (random) / 2.65 m/s (fixed); return rate 0 %: the
-hit shuttles land at x ≈ 2.2–3.3 m (median 2.97 m), in or under the net (x = 3 m).
+Figures (``python -m birdie.control.rollout [--mode fixed]``, in-process, truth context,
+through the driver's safety filter, rig restitution 0.6): 200 random serves: 61.5 %
+returned (159 touched), none in the target, racket speed at the hit 2.9 m/s, landing x
+median 4.1 m, no command refused; 20 fixed serves: 100 % returned; ≈ 4–6 episodes/s.
 
-Why no returns (numbers from this module and the rig): against a shuttle falling at
-≈ 6 m/s, the rig's impact law (restitution 0.35, effective racket mass ≈ 63 g) gives an
-outgoing speed ≈ 1.33 V + 0.33 |v_in·n| for a bed speed V along its normal n; clearing the
-net (1.55 m at 3 m) from a hit at 1.0–1.25 m needs ≈ 6.5 m/s at 40–50° elevation, i.e.
-V ≈ 4–4.5 m/s along a normal tilted ≈ 45° up. With the driver's default velocity limits
-(2–3 rad/s) the fastest such bed speed (linear programme above) is 2.2–4.2 m/s, and a
-stroke that fast swings its backswing into the keep-out zones (the stand under the base,
-the shoulder), which caps it at 1.9–3.8 m/s (median 3.1). Above ≈ 1.25 m a bed tilted 45°
-is out of the arm's reach at x = 0.7 m (the bed's plane passes > 0.86 m from the shoulder).
-What fixes it, measured with this module's policies: restitution 0.6 → 55 % of random and
-100 % of fixed serves returned with the same policy; velocity limits ×1.6 alone → 3 %
-(the keep-out zones then bind). A backswing that goes around the stand (an overhead
-wind-up rather than the straight joint-space one here) is the next step.
+Limits of this stroke (numbers from this module and the rig): against a shuttle falling at
+≈ 6 m/s the impact law gives an outgoing speed ≈ V (1 + e) μ + e μ |v_in·n| (μ ≈ 0.93 from
+the ≈ 63 g effective racket mass) for a bed speed V along its normal n. With the rig's
+former restitution 0.35 clearing the net (1.55 m at 3 m) from a hit at 1.0–1.25 m needed
+V ≈ 4–4.5 m/s along a normal ≈ 45° up, and this policy, at the same V, returned none (hit
+shuttles landed at x ≈ 2.2–3.3 m, in or under the net). With the driver's default velocity
+limits (2–3 rad/s) the fastest such bed speed (the linear programme above) is 2.2–4.2 m/s,
+and a stroke that fast swings its backswing into the keep-out zones (the stand under the
+base, the shoulder), which caps it at 1.9–3.8 m/s (median 3.2). Above ≈ 1.25 m a bed
+tilted 45° is out of the arm's reach at x = 0.7 m (its plane passes > 0.86 m from the
+shoulder). The target (5.5–7.5 m) needs ≈ 10 m/s off the strings: out of reach here.
 
 Writes ``control/demos/default_policy.json`` and ``control/demos/default_stroke.npz`` and
 prints the fit figures.
@@ -108,8 +106,8 @@ class MakerConfig:
     elevation_deg: float = 45.0
     elevation_slope_deg_per_m: float = 0.0
     speed_fraction: float = 0.9
-    n_contexts: int = 300
-    n_features: int = 150
+    n_contexts: int = 400
+    n_features: int = 250
     exploration_std: float = 0.02
     duration_s: float = StrokeConfig.duration_s
     hit_phase: float = StrokeConfig.hit_phase
@@ -119,7 +117,7 @@ class MakerConfig:
     min_ramp_s: float = 0.15
     keepout_margin_m: float = 0.03
     n_seeds: int = 1
-    bandwidth_factor: float = 0.3
+    bandwidth_factor: float = 0.1
     ridge: float = 1e-9
     seed: int = 0
 

@@ -49,16 +49,15 @@ def test_an_episode_with_the_default_policy_commits_and_is_judged() -> None:
 
 
 @pytest.mark.slow
-def test_default_policy_reaches_the_shuttle_over_the_serve_distributions() -> None:
-    """What the shipped policy achieves in-process (make_default_policy's figures): the
-    racket touches at least 70 % of 200 random serves and every one of 20 fixed serves.
-    (It returns none over the net: see make_default_policy for why.)"""
+def test_default_policy_return_rates_over_the_serve_distributions() -> None:
+    """The shipped policy's in-process figures (make_default_policy): at least 60 % of 200
+    random serves and 95 % of 20 fixed serves returned over the net."""
     policy = default_policy()
     promp = default_stroke()
-    touched = {}
+    rates = {}
     for mode, n in (("random", 200), ("fixed", 20)):
         rollout = Rollout(RolloutConfig(rig=RigConfig(serve=ServeConfig(mode=mode))), promp=promp)
-        episodes, _ = rollout.run(policy.theta, n)
-        touched[mode] = sum(e.racket_speed_at_hit > 0.0 for e in episodes) / n
-    assert touched["random"] >= 0.7, touched
-    assert touched["fixed"] == 1.0, touched
+        _, summary = rollout.run(policy.theta, n)
+        rates[mode] = summary.return_rate
+    assert rates["random"] >= 0.6, rates
+    assert rates["fixed"] >= 0.95, rates
