@@ -112,6 +112,7 @@ class WamNode(Node):
         self._last_gc = time.monotonic()
         self._source_stamp_ns = 0
         self._arm_stamp = (0, time.monotonic_ns())
+        self._arm_now_ns = 0
         self._timing_cache: dict[str, int] = {}
         self._timing_at = -math.inf
 
@@ -258,13 +259,15 @@ class WamNode(Node):
         self._maybe_collect()
 
     def _arm_now(self, reading: ArmReading | None) -> int:
-        """The arm's clock: the newest reading's stamp; without a reading, the last stamp
-        plus the wall time since it was read (so the watchdog keeps running) [ns]."""
+        """The arm's clock [ns]: the newest reading's stamp plus the wall time since this
+        driver first saw it (so a reading that reached this thread late, or a silent arm,
+        does not stop the clock), never going backwards."""
         now = time.monotonic_ns()
         if reading is not None and reading.stamp_ns != self._arm_stamp[0]:
             self._arm_stamp = (reading.stamp_ns, now)
-        stamp, read_at = self._arm_stamp
-        return stamp if reading is not None else stamp + now - read_at
+        stamp, seen_at = self._arm_stamp
+        self._arm_now_ns = max(self._arm_now_ns, stamp + now - seen_at)
+        return self._arm_now_ns
 
     def _backend_failed(self, exc: BackendError) -> None:
         self.counts["backend_errors"] += 1

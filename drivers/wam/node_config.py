@@ -36,8 +36,8 @@ class WamNodeConfig:
     backend: "rig" (the sim rig on the bus) or "barrett" (the real WAM through libbarrett).
     lockstep: one cycle per rig tick on the rig's clock (rig backend only).
     clock: what commands are judged on in real time (their age, the watchdog): "sim" = the
-        arm's own clock, the stamp of the newest reading (the rig's sim clock, which the
-        controller stamps with by default), "wall" = ``time.time_ns()`` (the lab's
+        arm's own clock, the stamp of the newest reading extrapolated by the wall time since
+        it was read (the rig's sim clock, which the controller stamps with by default), "wall" = ``time.time_ns()`` (the lab's
         commanders; required with the Barrett backend), or "auto": "sim" with the rig,
         "wall" with the Barrett backend. Lockstep always uses the tick.
     participant: lockstep participant name (the rig's ``command_participant``).
