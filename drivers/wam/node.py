@@ -30,9 +30,10 @@ MCL_FUTURE)`` (``lock_memory``); ``SCHED_FIFO`` at ``realtime_priority`` for the
 thread. With the collector off, reference counting still frees all acyclic garbage, but a
 reference cycle made by any thread would stay; every ``gc_collect_period_s`` the loop runs
 ``gc.collect(1)`` right after a cycle's sends and publications (outside the critical part,
-its longest pass counted in ``gc_collect_max_us``): the young generations hold only what
-was allocated since the last pass, so a pass is short and rarer than the interpreter's own
-(every 700 allocations).
+its longest pass in ``gc_collect_max_us``, the unreachable objects it found in
+``gc_collected``): the young generations hold only what was allocated since the last pass,
+so a pass is short, and far rarer than the interpreter's own (every 700 allocations).
+Cyclic garbage that survives into the oldest generation waits for the end of the run.
 
 Parameters (launch ``params`` or ``--params-json``; flags override): see
 :class:`WamNodeConfig`.
@@ -102,7 +103,8 @@ class WamNode(Node):
         self.denied: list[str] = []
         self.counts = dict.fromkeys(
             ("cycles", "commands_received", "commands_superseded", "commands_late",
-             "backend_errors", "estop_requests", "gc_collections", "gc_collect_max_us"), 0,
+             "backend_errors", "estop_requests", "gc_collections", "gc_collected",
+             "gc_collect_max_us"), 0,
         )  # fmt: skip
         self._estop = threading.Event()
         self._calc_ns = np.zeros(config.stats_window)
@@ -304,7 +306,7 @@ class WamNode(Node):
         if period <= 0 or time.monotonic() - self._last_gc < period:
             return
         start = time.perf_counter_ns()
-        gc.collect(1)
+        self.counts["gc_collected"] += gc.collect(1)
         took_us = (time.perf_counter_ns() - start) // 1000
         self._last_gc = time.monotonic()
         self.counts["gc_collections"] += 1
