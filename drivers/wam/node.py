@@ -49,8 +49,6 @@ import sys
 import threading
 import time
 import weakref
-from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 import zenoh
@@ -65,7 +63,13 @@ from birdie.bus.schemas.birdie_pb2 import Counter, DriverState, DriverStatus, Jo
 from birdie.drivers.wam.backend import ArmBackend, ArmReading
 from birdie.drivers.wam.barrett_backend import BarrettBackend
 from birdie.drivers.wam.errors import BackendError
-from birdie.drivers.wam.node_config import BACKENDS, WamConfigError, WamNodeConfig
+from birdie.drivers.wam.node_config import (
+    BACKENDS,
+    CLOCKS,
+    WamConfigError,
+    WamNodeConfig,
+    config_from_args,
+)
 from birdie.drivers.wam.realtime import apply_realtime_hygiene, release_gc
 from birdie.drivers.wam.rig_backend import RigBackend
 from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget
@@ -413,30 +417,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--watchdog-timeout", type=float, default=None, help="[s]")
     group.add_argument("--max-command-age", type=float, default=None, help="[s]")
     group.add_argument("--tracking-error-bound", type=float, default=None, help="[rad]")
-
-
-def config_from_args(args: argparse.Namespace, params: Mapping[str, Any]) -> WamNodeConfig:
-    """The node's settings: ``params`` with the flags of :func:`add_arguments` over them."""
-    home = None
-    if args.home is not None:
-        try:
-            home = tuple(float(v) for v in args.home.split(","))
-        except ValueError as exc:
-            raise WamConfigError(
-                f"`--home` must be 7 comma-separated numbers [rad]: {exc}"
-            ) from exc
-    overrides = {
-        "backend": args.backend,
-        "lockstep": args.lockstep,
-        "participant": args.participant,
-        "rate_hz": args.rate,
-        "home_position": home,
-        "limits_scale": args.limits_scale,
-        "watchdog_timeout_s": args.watchdog_timeout,
-        "max_command_age_s": args.max_command_age,
-        "tracking_error_bound": args.tracking_error_bound,
-    }
-    return WamNodeConfig.from_params(params, overrides)
+    group.add_argument("--clock", choices=CLOCKS, default=None, help="real-time command clock")
 
 
 def run(args: argparse.Namespace) -> int:

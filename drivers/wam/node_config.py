@@ -8,6 +8,7 @@ field and the allowed range); it builds the safety filter's
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -183,3 +184,28 @@ def _check(name: str, value: Any, allowed: str, ok: Any) -> None:
         number = math.nan
     if isinstance(value, bool) or not (math.isfinite(number) and ok(number)):
         raise WamConfigError(f"`{name}` must be finite and {allowed}, got {value!r}")
+
+
+def config_from_args(args: argparse.Namespace, params: Mapping[str, Any]) -> WamNodeConfig:
+    """The node's settings: ``params`` with the flags of :func:`birdie.drivers.wam.node.add_arguments` over them."""
+    home = None
+    if args.home is not None:
+        try:
+            home = tuple(float(v) for v in args.home.split(","))
+        except ValueError as exc:
+            raise WamConfigError(
+                f"`--home` must be 7 comma-separated numbers [rad]: {exc}"
+            ) from exc
+    overrides = {
+        "backend": args.backend,
+        "lockstep": args.lockstep,
+        "participant": args.participant,
+        "rate_hz": args.rate,
+        "home_position": home,
+        "limits_scale": args.limits_scale,
+        "watchdog_timeout_s": args.watchdog_timeout,
+        "max_command_age_s": args.max_command_age,
+        "tracking_error_bound": args.tracking_error_bound,
+        "clock": args.clock,
+    }
+    return WamNodeConfig.from_params(params, overrides)
