@@ -131,6 +131,8 @@ def run(*, quick: bool = False) -> dict:
         "cycles": values["cycles"],
         "filter_calc_p50_us": values["calc_p50_us"],
         "filter_calc_p99_us": values["calc_p99_us"],
+        "read_to_send_p50_us": values["read_to_send_p50_us"],
+        "read_to_send_p99_us": values["read_to_send_p99_us"],
         "accepted": values["accepted"],
         "watchdog_stops": values["watchdog_stops"],
         "gc_collections": values["gc_collections"],

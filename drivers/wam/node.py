@@ -9,12 +9,14 @@ Keys (:mod:`birdie.bus.keys`):
 - out ``birdie/wam/sent`` birdie.JointCommand actually sent to the arm, every cycle;
 - out ``birdie/wam/status`` birdie.DriverStatus at ``status_hz`` and on every state change:
   state, faults, counters (every rejection reason, watchdog stops, ignored commands, filter
-  calculation time p50/p99/max, loop lateness p50/p99/max and missed deadlines, GC passes),
+  calculation time p50/p99/max, time from the cycle's start (the read) to the send done
+  p50/p99, loop lateness p50/p99/max and missed deadlines, GC passes),
   the last rejection reason and message, the real-time settings granted and denied.
 
-Per cycle: read the backend → publish the joint state → take the newest command →
-:class:`DriverStateMachine` (:mod:`birdie.drivers.wam.states`) and its safety filter →
-``backend.send`` → publish what was sent (and the status when due).
+Per cycle: read the backend → take the newest command → :class:`DriverStateMachine`
+(:mod:`birdie.drivers.wam.states`) and its safety filter → ``backend.send`` → publish the
+joint state and what was sent (and the status when due). In lockstep the joint state goes
+out right after the read, before waiting for the tick's command, for the commander.
 Real time: 500 Hz on :class:`~birdie.bus.rate.Rate` (absolute deadlines), commands judged
 on the arm's clock (the rig's stamps, as the controller stamps its commands) or the wall
 clock (``clock``). Lockstep (rig backend only): one cycle per rig tick, on the rig's clock,
@@ -112,6 +114,7 @@ class WamNode(Node):
         )  # fmt: skip
         self._estop = threading.Event()
         self._calc_ns = np.zeros(config.stats_window)
+        self._send_ns = np.zeros(config.stats_window)
         self._rate: Rate | None = None
         self._last_status = -math.inf
         self._last_state: State | None = None
@@ -208,6 +211,7 @@ class WamNode(Node):
 
     def _cycle(self, now_ns: int | None) -> None:
         """One cycle at ``now_ns`` [ns] (None: on the arm's clock, see :meth:`_arm_now`)."""
+        start = time.perf_counter_ns()
         machine, backend = self.machine, self.backend
         reading: ArmReading | None = None
         try:
@@ -221,12 +225,10 @@ class WamNode(Node):
                 self._publish_status()
                 return
             machine.enable(reading, now_ns)
-        if reading is not None:
-            # First, so that a lockstep commander computing this tick's command sees it.
-            self.state_pub.put(
-                to_joint_states(reading.stamp_ns, reading.q, reading.qd, reading.tau),
-                stamp_ns=reading.stamp_ns,
-            )
+        lockstep = self.config.lockstep
+        if reading is not None and lockstep:
+            # First in lockstep, so that a commander computing this tick's command sees it.
+            self._publish_reading(reading)
         if self._estop.is_set():
             self._estop.clear()
             machine.estop()
@@ -238,9 +240,12 @@ class WamNode(Node):
         except BackendError as exc:
             self._backend_failed(exc)
             sent = None
+        to_send_ns = time.perf_counter_ns() - start
         if cycle.step.accepted and command is not None and cycle.forwarded is command:
             self._source_stamp_ns = int(received.message.source_stamp_ns)
         seq = self.counts["cycles"]
+        if reading is not None and not lockstep:
+            self._publish_reading(reading)
         if sent is not None:
             self.sent_pub.put(
                 JointCommand(
@@ -254,6 +259,7 @@ class WamNode(Node):
                 stamp_ns=now_ns,
             )
         self._calc_ns[seq % len(self._calc_ns)] = cycle.step.calc_ns
+        self._send_ns[seq % len(self._send_ns)] = to_send_ns
         self.counts["cycles"] += 1
         changed = cycle.state is not self._last_state
         if changed and cycle.state in (State.READY, State.FAULT):
@@ -263,6 +269,12 @@ class WamNode(Node):
         self._publish_status(force=changed)
         self._last_state = cycle.state
         self._maybe_collect()
+
+    def _publish_reading(self, reading: ArmReading) -> None:
+        self.state_pub.put(
+            to_joint_states(reading.stamp_ns, reading.q, reading.qd, reading.tau),
+            stamp_ns=reading.stamp_ns,
+        )
 
     def _arm_now(self, reading: ArmReading | None) -> int:
         """The arm's clock [ns]: the newest reading's stamp plus the wall time since this
@@ -340,6 +352,8 @@ class WamNode(Node):
             p50, p99 = np.percentile(self._calc_ns[:n], [50, 99]) / 1e3
             timing.update(calc_p50_us=round(p50), calc_p99_us=round(p99))
             timing["calc_max_us"] = round(float(self._calc_ns[:n].max()) / 1e3)
+            p50, p99 = np.percentile(self._send_ns[:n], [50, 99]) / 1e3
+            timing.update(read_to_send_p50_us=round(p50), read_to_send_p99_us=round(p99))
         if self._rate is not None:
             stats = self._rate.stats()
             timing.update(
