@@ -109,6 +109,12 @@ def node_options_from_args(args: argparse.Namespace) -> NodeOptions:
     return NodeOptions(name=name, session=SessionOptions.from_args(args), params=params)
 
 
+def _force_exit(name: str, timeout_s: float) -> None:
+    sys.stderr.write(f"{name}: shutdown did not finish within {timeout_s} s, exiting forcibly\n")
+    sys.stderr.flush()
+    os._exit(EXIT_FORCED)
+
+
 class NodeRuntime:
     """Session, liveliness, heartbeat and signals of one node process (a context manager).
 
@@ -142,6 +148,7 @@ class NodeRuntime:
     def __exit__(self, *exc: object) -> None:
         self.state = "shutdown"
         self.stopping.set()
+
         if self._heartbeat_thread is not None:
             self._heartbeat_thread.join(timeout=2.0)
         for item in reversed(self._closables):
@@ -162,17 +169,15 @@ class NodeRuntime:
             sys.stderr.write(f"{self.name}: second signal {signum}, exiting now\n")
             os._exit(128 + signum)
         self.stopping.set()
-        timer = threading.Timer(self.options.shutdown_timeout_s, self._force_exit)
+        # The timer holds only plain values, not the runtime: it still bounds the interpreter's
+        # own teardown, without keeping the node's objects alive until then.
+        timer = threading.Timer(
+            self.options.shutdown_timeout_s,
+            _force_exit,
+            args=(self.name, self.options.shutdown_timeout_s),
+        )
         timer.daemon = True
         timer.start()
-
-    def _force_exit(self) -> None:
-        sys.stderr.write(
-            f"{self.name}: shutdown did not finish within {self.options.shutdown_timeout_s} s, "
-            "exiting forcibly\n"
-        )
-        sys.stderr.flush()
-        os._exit(EXIT_FORCED)
 
     # --- resources ---
     def _require_session(self) -> zenoh.Session:

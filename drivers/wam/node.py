@@ -5,6 +5,8 @@ Keys (:mod:`birdie.bus.keys`):
 - in ``birdie/wam/command`` (birdie.JointCommand: position, velocity, optional acceleration
   (7,), stamp_ns, seq), read from a bounded queue; each cycle takes the newest;
 - in ``birdie/wam/estop``: any put, whatever its payload, latches an e-stop (FAULT);
+- in ``birdie/wam/reset``: any put clears the e-stop or fault once the arm is at a
+  standstill, and the driver homes again (commands stamped before the reset are ignored);
 - out ``birdie/wam/state`` foxglove.JointStates of the backend's reading, every cycle;
 - out ``birdie/wam/sent`` birdie.JointCommand actually sent to the arm, every cycle;
 - out ``birdie/wam/status`` birdie.DriverStatus at ``status_hz`` and on every state change:
@@ -109,10 +111,11 @@ class WamNode(Node):
         self.denied: list[str] = []
         self.counts = dict.fromkeys(
             ("cycles", "commands_received", "commands_superseded", "commands_late",
-             "backend_errors", "estop_requests", "gc_collections", "gc_collected",
-             "gc_collect_max_us"), 0,
+             "backend_errors", "estop_requests", "reset_requests", "resets", "resets_refused",
+             "gc_collections", "gc_collected", "gc_collect_max_us"), 0,
         )  # fmt: skip
         self._estop = threading.Event()
+        self._reset = threading.Event()
         self._calc_ns = np.zeros(config.stats_window)
         self._send_ns = np.zeros(config.stats_window)
         self._rate: Rate | None = None
@@ -149,7 +152,7 @@ class WamNode(Node):
         self.command_sub = runtime.subscriber(
             keys.WAM_COMMAND, JointCommand, queue_size=config.queue_size
         )
-        counts, latch = self.counts, self._estop
+        counts, latch, reset = self.counts, self._estop, self._reset
 
         # A plain closure, not a bound method: Zenoh may keep a callback alive past its
         # undeclaration, and it must not keep the node (and its Ruckig objects) with it.
@@ -157,7 +160,12 @@ class WamNode(Node):
             counts["estop_requests"] += 1
             latch.set()
 
+        def on_reset(_sample: zenoh.Sample) -> None:
+            counts["reset_requests"] += 1
+            reset.set()
+
         runtime.close_later(runtime.session.declare_subscriber(keys.WAM_ESTOP, on_estop))
+        runtime.close_later(runtime.session.declare_subscriber(keys.WAM_RESET, on_reset))
         # Weakly: the runtime outlives the run in its shutdown timer thread, and a node still
         # alive at exit makes nanobind report its Ruckig objects as leaked.
         counters = weakref.WeakMethod(self.counters)
@@ -232,6 +240,10 @@ class WamNode(Node):
         if self._estop.is_set():
             self._estop.clear()
             machine.estop()
+        if self._reset.is_set() and reading is not None:
+            self._reset.clear()
+            counts_key = "resets" if machine.reset(reading, now_ns) else "resets_refused"
+            self.counts[counts_key] += 1
         received = self._newest_command(now_ns)
         command = None if received is None else command_target(received.message)
         cycle = machine.cycle(now_ns, reading, command)

@@ -225,7 +225,8 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
     """Against the rig: wrong-size, non-finite, stale, future, out-of-order, out-of-range,
     overshooting and keep-out commands are each rejected with their reason in the status
     (counter and last reason) while every sent setpoint stays at home at rest; a put on the
-    e-stop key makes a latched FAULT in which a valid command is rejected ('estop')."""
+    e-stop key makes a latched FAULT in which a valid command is rejected ('estop'), and a put
+    on the reset key clears it: the driver homes again and is READY."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
         watch = Watch(session)
@@ -277,6 +278,10 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
             final = watch.last_status()
             with watch.lock:
                 sent = list(watch.sent)
+            with watch.lock:
+                before_reset = len(watch.status)
+            session.put(keys.WAM_RESET, b"")
+            after_reset = watch.wait_state(DriverState.DRIVER_READY, 15.0, after=before_reset)
         finally:
             kill_group(wam)
             kill_group(rig)
@@ -290,6 +295,7 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
     assert any(f.startswith("estop") for f in fault.faults)
     assert counters(rejected)["estop"] >= 1
     assert final.state == DriverState.DRIVER_FAULT and counters(final)["estop_requests"] == 1
+    assert counters(after_reset)["resets"] == 1 and not after_reset.faults
     hygiene = " ".join([*final.realtime_granted, *final.realtime_denied])
     assert "gc_frozen" in final.realtime_granted
     assert "mlockall" in hygiene and "SCHED_FIFO" in hygiene
