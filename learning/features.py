@@ -31,6 +31,10 @@ def average_pairwise_distance(points: np.ndarray) -> float:
     return float(np.sqrt(np.maximum(gram[upper], 0.0)).mean())
 
 
+#: Relative spread below which a context dimension counts as constant.
+_CONSTANT_SPREAD = 1e-9
+
+
 class RandomFourierFeatures:
     """A fixed random Fourier feature map from contexts (input_dim,) to features (feature_dim,).
 
@@ -94,7 +98,11 @@ class RandomFourierFeatures:
             raise InvalidParameterError(f"`n_features` must be an integer ≥ 1, got {n_features!r}")
         offset = values.mean(axis=0)
         spread = values.std(axis=0)
-        scale = np.where(spread > 0.0, spread, 1.0)
+        # A dimension that does not vary (e.g. x = x_hit of every plane crossing) has a
+        # round-off spread (~1e-15); dividing by it would turn a 1e-12 change into a random
+        # feature, so it gets scale 1 instead.
+        constant = spread <= _CONSTANT_SPREAD * np.maximum(1.0, np.abs(offset))
+        scale = np.where(constant, 1.0, spread)
         if bandwidth is None:
             bandwidth = average_pairwise_distance((values - offset) / scale)
             if bandwidth <= 0.0:

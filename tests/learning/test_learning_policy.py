@@ -207,3 +207,21 @@ def test_natural_direction_solves_the_fisher_system():
     np.testing.assert_allclose(
         policy.fisher(s) @ policy.natural_direction(g, s), g, rtol=1e-8, atol=1e-10
     )
+
+
+def test_constant_context_dimension_is_not_amplified() -> None:
+    """A context dimension that is constant up to round-off (x = x_hit) gets scale 1, so a
+    1e-12 change of it leaves the features unchanged to 1e-9."""
+    import numpy as np
+
+    from birdie.learning.features import RandomFourierFeatures
+
+    rng = np.random.default_rng(0)
+    contexts = rng.normal(size=(400, 3))
+    contexts[:, 0] = 0.7 + rng.normal(scale=1e-16, size=400)
+    features = RandomFourierFeatures.from_contexts(contexts, 50, np.random.default_rng(1))
+    assert features.scale[0] == 1.0
+    s = contexts[0].copy()
+    shifted = s.copy()
+    shifted[0] += 1e-12
+    assert np.max(np.abs(features(s) - features(shifted))) < 1e-9
