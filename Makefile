@@ -1,18 +1,22 @@
 # The two set-up commands of the README. Each creates .venv if it is missing.
-#   make demo   runs the main job (the demo graph: talker -> listener, recorded and replayed)
+#   make rally  runs the main job: a 10-serve lockstep sim rally, out/rally/rally.{json,mcap}
 #   make test   runs the whole default test suite
+# Also: make demo (the talker/listener graph, recorded and replayed), make bench, make lint.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 OUT := out
 
-.PHONY: demo test lint bench
+.PHONY: rally demo test lint bench
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $@
+
+rally: $(VENV)/.installed
+	$(VENV)/bin/birdie rally --serves 10 --lockstep --out $(OUT)/rally
 
 demo: $(VENV)/.installed
 	$(VENV)/bin/birdie launch launch/files/demo.toml --record $(OUT)/demo.mcap --duration 5
