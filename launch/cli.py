@@ -28,26 +28,60 @@ class Command(NamedTuple):
 
 
 COMMANDS: tuple[Command, ...] = (
-    Command("launch", "run a launch file's graph of nodes (foreground or --detach)", "birdie.launch.commands"),
+    Command(
+        "launch",
+        "run a launch file's graph of nodes (foreground or --detach)",
+        "birdie.launch.commands",
+    ),
     Command("status", "show the nodes of a detached launch", "birdie.launch.commands_status"),
     Command("stop", "stop a detached launch in reverse start order", "birdie.launch.commands_stop"),
     Command("record", "record bus traffic to MCAP", "birdie.bus.record"),
     Command("replay", "republish an MCAP file on its original keys", "birdie.bus.replay"),
-    Command("info", "summarise an MCAP file: channels, counts, rates, gaps, provenance", "birdie.bus.info"),
+    Command(
+        "info",
+        "summarise an MCAP file: channels, counts, rates, gaps, provenance",
+        "birdie.bus.info",
+    ),
     Command("topic", "live keys: list, echo KEY, hz KEY", "birdie.bus.inspect"),
     Command("nodes", "live nodes: liveliness and heartbeat", "birdie.bus.inspect_nodes"),
-    Command("router", "host the embedded Zenoh router for a single-machine graph", "birdie.bus.router"),
+    Command(
+        "router", "host the embedded Zenoh router for a single-machine graph", "birdie.bus.router"
+    ),
     Command("demo-talker", "demo node: publish JointStates at 500 Hz", "birdie.bus.demo_talker"),
-    Command("demo-listener", "demo node: subscribe JointStates and report", "birdie.bus.demo_listener"),
-    Command("simrig", "the MuJoCo sim rig node (cameras, WAM, shuttle, serve machine)", "birdie.simrig.node"),
-    Command("simrig-views", "write a PNG strip or MP4 of the rig cameras' views", "birdie.simrig.views"),
-    Command("tracker", "camera tracker driver node: detect, undistort, triangulate", "birdie.drivers.camera.node"),
+    Command(
+        "demo-listener", "demo node: subscribe JointStates and report", "birdie.bus.demo_listener"
+    ),
+    Command(
+        "simrig",
+        "the MuJoCo sim rig node (cameras, WAM, shuttle, serve machine)",
+        "birdie.simrig.node",
+    ),
+    Command(
+        "simrig-views", "write a PNG strip or MP4 of the rig cameras' views", "birdie.simrig.views"
+    ),
+    Command(
+        "tracker",
+        "camera tracker driver node: detect, undistort, triangulate",
+        "birdie.drivers.camera.node",
+    ),
     Command("estimator", "shuttle EKF and interception predictor node", "birdie.estimation.node"),
     Command("wam", "WAM joint driver node with the safety filter", "birdie.drivers.wam.node"),
-    Command("controller", "hitting controller node (policy -> ProMP -> Ruckig)", "birdie.control.node"),
-    Command("rally", "the main job: serve shuttles to the simulated WAM and return them", "birdie.launch.rally"),
-    Command("eval", "evaluations against rig ground truth (eval tracking)", "birdie.estimation.evaluate"),
-    Command("experiment", "the paper's experiments: portfolio, exploration, toy-badminton", "birdie.learning.experiments.cli"),
+    Command(
+        "controller", "hitting controller node (policy -> ProMP -> Ruckig)", "birdie.control.node"
+    ),
+    Command(
+        "rally",
+        "the main job: serve shuttles to the simulated WAM and return them",
+        "birdie.launch.rally",
+    ),
+    Command(
+        "eval", "evaluations against rig ground truth (eval tracking)", "birdie.estimation.evaluate"
+    ),
+    Command(
+        "experiment",
+        "the paper's experiments: portfolio, exploration, toy-badminton",
+        "birdie.learning.experiments.cli",
+    ),
     Command("bench", "run benchmarks and print one JSON object", "birdie.benchmarks.cli"),
 )
 
