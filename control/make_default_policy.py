@@ -28,9 +28,11 @@ reinforcement learning):
    mean θ, exploration covariance the residual covariance plus ``exploration_std``².
 
 Figures (``python -m birdie.control.rollout [--mode fixed]``, in-process, truth context,
-through the driver's safety filter, rig restitution 0.6): 200 random serves: 61.5 %
-returned (159 touched), none in the target, racket speed at the hit 2.9 m/s, landing x
-median 4.1 m, no command refused; 20 fixed serves: 100 % returned; ≈ 4–6 episodes/s.
+through the driver's safety filter, rig restitution 0.6, feature seed 2): 200 random serves:
+60.5 % returned (164 touched), none in the target, racket speed at the hit 2.9 m/s, landing
+x median 4.1 m, no command refused; 20 fixed serves: 100 % returned; ≈ 2–6 episodes/s.
+Through the bus (``birdie rally --lockstep``, estimator context): 11 of 20 random serves
+(55 %) and 5 of 5 fixed serves returned.
 
 Limits of this stroke (numbers from this module and the rig): against a shuttle falling at
 ≈ 6 m/s the impact law gives an outgoing speed ≈ V (1 + e) μ + e μ |v_in·n| (μ ≈ 0.93 from
