@@ -47,8 +47,9 @@ def _bare_loop(duration_s: float, spin_s: float) -> dict:
     }
 
 
-def _birdie_loop(duration_s: float, spin_s: float) -> dict:
-    rate = Rate(HZ, spin_s=spin_s)
+def birdie_loop(duration_s: float, spin_s: float = 0.0003) -> dict:
+    """Lateness summary of birdie's Rate at 500 Hz for ``duration_s`` seconds."""
+    rate = Rate(HZ, spin_s=spin_s, window=int(duration_s * HZ) + 10)
     for _ in range(int(duration_s * HZ)):
         rate.sleep()
     s = rate.stats()
@@ -66,7 +67,7 @@ def run(*, quick: bool = False) -> dict:
     duration = 5.0 if quick else 30.0
     spin = 0.0003
     bare = _bare_loop(duration, spin)
-    ours = _birdie_loop(duration, spin)
+    ours = birdie_loop(duration, spin)
     return {
         "hz": HZ,
         "duration_s": duration,

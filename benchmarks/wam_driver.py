@@ -19,9 +19,9 @@ import sys
 import threading
 import time
 
+from birdie.benchmarks.rate_loop import birdie_loop
 from birdie.bus import keys
 from birdie.bus.pubsub import Subscriber
-from birdie.bus.rate import Rate
 from birdie.bus.schemas.birdie_pb2 import DriverState, DriverStatus
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 
@@ -76,20 +76,6 @@ class _Latest:
         raise RuntimeError(f"the driver did not reach {DriverState.Name(state)} in {timeout} s")
 
 
-def _bare_rate(duration_s: float) -> dict:
-    rate = Rate(HZ, window=int(duration_s * HZ) + 10)
-    for _ in range(int(duration_s * HZ)):
-        rate.sleep()
-    s = rate.stats()
-    return {
-        "p50_us": round(s.p50_us, 1),
-        "p99_us": round(s.p99_us, 1),
-        "max_us": round(s.max_us, 1),
-        "missed": s.missed,
-        "cycles": s.cycles,
-    }
-
-
 def run(*, quick: bool = False) -> dict:
     """Driver loop lateness and missed deadlines next to a bare Rate loop, same period."""
     duration = 5.0 if quick else 20.0
@@ -116,7 +102,7 @@ def run(*, quick: bool = False) -> dict:
             latest.wait(DriverState.DRIVER_READY, 60.0)
             procs.append(_start(endpoint, "birdie.benchmarks._wam_commander", endpoint))
             latest.wait(DriverState.DRIVER_STREAMING, 30.0)
-            bare = _bare_rate(duration)
+            bare = birdie_loop(duration)
             with latest.lock:
                 final = latest.status
         finally:
