@@ -88,6 +88,19 @@ def lockstep_ack(participant: str) -> str:
 LOCKSTEP_ACKS = f"{ROOT}/lockstep/ack/*"
 
 
+def check_participants(*, participant: str, upstream: str = "") -> None:
+    """Validate a lockstep participant name and its optional upstream ("" = none).
+
+    Raises ValueError naming the field (`participant` or `upstream`) that is not a key part.
+    """
+    for field, value in (("participant", participant), ("upstream", upstream)):
+        if value or field == "participant":
+            try:
+                lockstep_ack(value)
+            except ValueError as exc:
+                raise ValueError(f"`{field}`: {exc}") from exc
+
+
 # --- node health ---
 def node_liveliness(node: str) -> str:
     """Liveliness token key of a node (declared while its process is up)."""

@@ -107,13 +107,10 @@ class ControllerConfig:
         for name in ("rate_hz", "status_hz"):
             if not getattr(self, name) > 0:
                 raise ControllerConfigError(f"`{name}` must be > 0 Hz, got {getattr(self, name)!r}")
-        for name in ("participant", "upstream"):
-            value = getattr(self, name)
-            if value or name == "participant":
-                try:
-                    keys.lockstep_ack(value)
-                except ValueError as exc:
-                    raise ControllerConfigError(f"`{name}`: {exc}") from exc
+        try:
+            keys.check_participants(participant=self.participant, upstream=self.upstream)
+        except ValueError as exc:
+            raise ControllerConfigError(str(exc)) from exc
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> ControllerConfig:

@@ -84,13 +84,10 @@ class EstimatorNodeConfig:
             raise ConfigError(
                 f"`queue_observations` must be an integer >= 1, got {self.queue_observations!r}"
             )
-        for name in ("participant", "upstream"):
-            value = getattr(self, name)
-            if value or name == "participant":
-                try:
-                    keys.lockstep_ack(value)
-                except ValueError as exc:
-                    raise ConfigError(f"`{name}`: {exc}") from exc
+        try:
+            keys.check_participants(participant=self.participant, upstream=self.upstream)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from exc
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> EstimatorNodeConfig:
