@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 import zenoh
@@ -88,10 +88,19 @@ class SimClock:
 
 
 class LockstepParticipant:
-    """One participant's side of the barrier: ``ack(tick)`` after consuming up to ``tick``."""
+    """One participant's side of the barrier: ``ack(tick)`` after consuming up to ``tick``.
 
-    def __init__(self, session: zenoh.Session, name: str) -> None:
+    outputs: the publishers of the participant's data for the tick; every acknowledgement
+        carries how many messages each had published (``LockstepAck.published``), so that
+        a downstream participant can wait for exactly those, whatever order Zenoh delivers
+        the acknowledgement and the data in (each subscription has its own thread).
+    """
+
+    def __init__(
+        self, session: zenoh.Session, name: str, *, outputs: Iterable[Publisher] = ()
+    ) -> None:
         self.name = name
+        self.outputs = tuple(outputs)
         self._publisher = Publisher(
             session,
             keys.lockstep_ack(name),
@@ -104,12 +113,60 @@ class LockstepParticipant:
     def ack(self, tick: int) -> None:
         """Acknowledge every tick up to and including ``tick``."""
         if tick > self.last_acked:
-            self._publisher.put(LockstepAck(participant=self.name, tick=tick))
+            published = {p.key: p.next_seq for p in self.outputs}
+            self._publisher.put(LockstepAck(participant=self.name, tick=tick, published=published))
             self.last_acked = tick
 
     def close(self) -> None:
         """Undeclare the acknowledgement publisher."""
         self._publisher.close()
+
+
+class SeqWatermark:
+    """Per key, the next sequence number after the highest one consumed (thread-safe).
+
+    The downstream half of ``LockstepAck.published`` / ``Clock.published``: a tick's data
+    is all consumed once :meth:`covers` its published counts. Sequence numbers restart at
+    0 when a publisher restarts; the watermark keeps the highest, so a restarted upstream
+    never holds a tick back (its first ticks are then matched by arrival only). A consumer
+    that joins late seeds it (:meth:`seed`) from the first counts it sees.
+
+    consumed: the keys this consumer subscribes; counts for other keys in an
+        acknowledgement (an upstream's outputs that go elsewhere) are ignored.
+    """
+
+    def __init__(self, consumed: Iterable[str]) -> None:
+        self.consumed = frozenset(consumed)
+        self._lock = threading.Lock()
+        self._next: dict[str, int] = {}
+
+    def relevant(self, published: Mapping[str, int]) -> dict[str, int]:
+        """The counts of ``published`` for the consumed keys."""
+        return {k: n for k, n in published.items() if k in self.consumed}
+
+    def note(self, key: str, seq: int) -> None:
+        """Record that the message ``seq`` on ``key`` was consumed (processed or dropped)."""
+        with self._lock:
+            if seq + 1 > self._next.get(key, 0):
+                self._next[key] = seq + 1
+
+    def seed(self, published: Mapping[str, int]) -> None:
+        """Take ``published`` as consumed for the keys never seen: a participant that joins
+        (or restarts) mid-run cannot receive what was published before it subscribed."""
+        with self._lock:
+            for key, n in self.relevant(published).items():
+                self._next.setdefault(key, n)
+
+    def covers(self, published: Mapping[str, int]) -> bool:
+        """Whether every message counted in ``published`` has been consumed."""
+        with self._lock:
+            return all(self._next.get(k, 0) >= n for k, n in self.relevant(published).items())
+
+    def missing(self, published: Mapping[str, int]) -> dict[str, int]:
+        """Per key, how many of ``published`` are not consumed yet (for reports)."""
+        with self._lock:
+            gaps = {k: n - self._next.get(k, 0) for k, n in self.relevant(published).items()}
+        return {k: gap for k, gap in gaps.items() if gap > 0}
 
 
 @dataclass(frozen=True)

@@ -107,6 +107,11 @@ class Publisher(Generic[M]):
         )
 
     @property
+    def next_seq(self) -> int:
+        """The sequence number the next put will carry (= messages published so far)."""
+        return self._seq
+
+    @property
     def has_subscribers(self) -> bool:
         """True when some subscriber matches this publisher's key."""
         return self._publisher.matching_status.matching

@@ -15,9 +15,9 @@ closest approach, racket speed at the hit, evaluation flag) and a ``DriverStatus
 Clock: ``clock = "sim"`` follows the rig's ``birdie/simrig/clock`` (what the cameras, the
 estimator and the driver stamp with in the sim); ``"wall"`` uses the wall clock (the lab).
 Lockstep (``lockstep: true``, sim clock): for each rig tick the controller waits for the
-``upstream`` participant's acknowledgement (the estimator: its intercepts for the tick are
-out), processes what arrived, publishes the tick's command and then acknowledges the tick
-as ``participant``.
+``upstream`` participant's acknowledgement and for the intercepts it counts
+(``LockstepAck.published``) and the driver's joint state stamped with the tick, processes
+them, publishes the tick's command and then acknowledges the tick as ``participant``.
 
 Parameters: ``mode`` (evaluation | learning), ``policy`` (file; "" = the shipped default),
 ``stroke`` (ProMP .npz; "" = the default policy's stroke), ``seed``, ``referee`` (rig | lab),
@@ -41,13 +41,14 @@ import zenoh
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 
 from birdie.bus import keys
-from birdie.bus.clock import LockstepParticipant, SimClock, WallClock
+from birdie.bus.clock import LockstepParticipant, SeqWatermark, SimClock, WallClock
 from birdie.bus.errors import BusError
 from birdie.bus.joint_states import from_joint_states
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.pubsub import Received
 from birdie.bus.rate import Rate
 from birdie.bus.schemas.birdie_pb2 import (
+    Clock,
     Counter,
     DriverState,
     DriverStatus,
@@ -66,6 +67,9 @@ from birdie.control.promp import ProMP
 from birdie.control.referee import LabReferee, Referee, RefereeConfig, RigReferee, Verdict
 from birdie.control.smoothing import MotionState
 from birdie.control.stroke import Phase, StrokeConfig, StrokePlanner
+
+#: Lockstep: the longest wait for the joint state of a tick [s] before going on without it.
+LOCKSTEP_STATE_WAIT_S = 1.0
 
 _NODE_PARAMS = (
     "mode", "policy", "stroke", "seed", "referee", "clock", "lockstep", "participant",
@@ -159,12 +163,14 @@ class ControllerNode(Node):
         self._intercepts: list[InterceptView] = []
         self._state: tuple[int, np.ndarray, np.ndarray] | None = None
         self._upstream_tick = -1
+        self._upstream_published: dict[str, int] = {}
+        self._consumed = SeqWatermark([keys.ESTIMATOR_INTERCEPT])
         self.planner: StrokePlanner | None = None
         self.referee: Referee | None = None
         self.participant: LockstepParticipant | None = None
         self.counts = dict.fromkeys(
             ("commands", "episodes", "commits", "replans", "bad_intercepts", "bad_states",
-             "policy_updates", "policy_refused", "no_state_cycles"), 0,
+             "policy_updates", "policy_refused", "no_state_cycles", "lockstep_state_late"), 0,
         )  # fmt: skip
         self._decisions: dict[str, int] = {}
         self._episode_id = 0
@@ -192,7 +198,7 @@ class ControllerNode(Node):
         runtime.add_counters(self.counters)
         if self.config.lockstep:
             self.participant = runtime.close_later(
-                LockstepParticipant(session, self.config.participant)
+                LockstepParticipant(session, self.config.participant, outputs=[self.command_pub])
             )
             if self.config.upstream:
                 runtime.subscriber(
@@ -204,9 +210,11 @@ class ControllerNode(Node):
             view = intercept_view(received.message)
         except (ValueError, TypeError):
             self.counts["bad_intercepts"] += 1
-            return
+            view = None
         with self._lock:
-            self._intercepts.append(view)
+            if view is not None:
+                self._intercepts.append(view)
+            self._consumed.note(received.key, received.seq)
 
     def _on_state(self, received: Received[JointStates]) -> None:
         try:
@@ -224,8 +232,13 @@ class ControllerNode(Node):
         self.counts[key] += 1
 
     def _on_upstream(self, received: Received[LockstepAck]) -> None:
+        ack = received.message
         with self._lock:
-            self._upstream_tick = max(self._upstream_tick, int(received.message.tick))
+            if self._upstream_tick < 0:
+                self._consumed.seed(ack.published)
+            if ack.tick > self._upstream_tick:
+                self._upstream_tick = int(ack.tick)
+                self._upstream_published = dict(ack.published)
 
     # --- run ---
     def run(self, runtime: NodeRuntime) -> None:
@@ -255,16 +268,36 @@ class ControllerNode(Node):
             target = clock.tick
             if tick < 0:
                 tick = target - 1
-            while self.config.upstream and not runtime.stopping.is_set():
-                with self._lock:
-                    if self._upstream_tick >= target:
-                        break
-                time.sleep(0.0002)
+            self._wait_for_tick_inputs(clock, runtime)
             for k in range(tick + 1, target + 1):
                 self._cycle(clock.stamp_ns - (target - k) * clock.period_ns)
             tick = target
             self.participant.ack(target)
             runtime.loop_iterations += 1
+
+    def _wait_for_tick_inputs(self, clock: Clock, runtime: NodeRuntime) -> None:
+        """Lockstep: wait until the upstream acknowledged the tick and its intercepts up to
+        then (``LockstepAck.published``) have arrived, and, once the driver is up, for the
+        joint state stamped with the tick (the driver publishes it before it waits for this
+        tick's command). Matching by sequence number and stamp, never by arrival order,
+        makes a run the same whatever the load; a joint state later than
+        ``LOCKSTEP_STATE_WAIT_S`` (a driver that is restarting) is counted and not waited for.
+        """
+        deadline = time.monotonic() + LOCKSTEP_STATE_WAIT_S
+        while not runtime.stopping.is_set():
+            with self._lock:
+                upstream_done = not self.config.upstream or (
+                    self._upstream_tick >= clock.tick
+                    and self._consumed.covers(self._upstream_published)
+                )
+                state = self._state
+            state_done = state is None or state[0] >= clock.stamp_ns
+            if upstream_done and not state_done and time.monotonic() > deadline:
+                self.counts["lockstep_state_late"] += 1
+                return
+            if upstream_done and state_done:
+                return
+            time.sleep(0.0002)
 
     def _measured(self) -> tuple[int, np.ndarray, np.ndarray] | None:
         with self._lock:

@@ -15,11 +15,13 @@ lockstep on each rig tick's stamp, otherwise on the last observation's stamp plu
 wall time elapsed since it arrived. A change of track state is published at once.
 
 Lockstep (``lockstep: true``): tick T is acknowledged once the upstream participant (the
-tracker, ``upstream``) has acknowledged T and every observation that arrived before that
-acknowledgement has been processed; with ``upstream: ""`` the rig's Clock message plays
-that role. Tick 0 (the initial state, before any frame) is acknowledged on the rig's
-Clock: the upstream may have acknowledged it before this node subscribed. The upstream must publish its observations before its acknowledgement, at the
-same priority, for the barrier to be exact.
+tracker, ``upstream``) has acknowledged T and every observation it had published by then
+(``LockstepAck.published``, matched by sequence number: Zenoh delivers the acknowledgement
+and the observations on different threads, in either order) has been processed; with
+``upstream: ""`` the rig's Clock message plays that role, matched by arrival. Tick 0 (the
+initial state, before any frame) is acknowledged on the rig's Clock: the upstream may have
+acknowledged it before this node subscribed. Each acknowledgement carries the number of
+estimates and intercepts published so far, for the controller's side of the same rule.
 
 Parameters: ``lockstep``, ``participant``, ``upstream``, ``status_hz``,
 ``queue_observations``, and the estimator's own sections ``flight``, ``noise``, ``ekf``,
@@ -39,7 +41,7 @@ from typing import Any
 import zenoh
 
 from birdie.bus import keys
-from birdie.bus.clock import LockstepParticipant, SimClock
+from birdie.bus.clock import LockstepParticipant, SeqWatermark, SimClock
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.pubsub import Received
 from birdie.bus.schemas.birdie_pb2 import (
@@ -109,7 +111,10 @@ class EstimatorNode(Node):
         self._received = 0
         self._processed = 0
         self._queue_drops = 0
-        self._closing: deque[tuple[int, int]] = deque()  # (tick, observations received by then)
+        # (tick, observations received by then, the upstream's published counts)
+        self._closing: deque[tuple[int, int, Mapping[str, int]]] = deque()
+        self._consumed = SeqWatermark([keys.TRACKER_BALL])
+        self._upstream_seen = False
         self._tick_stamps: dict[int, int] = {}
         self._last_stamp_ns: int | None = None
         self._last_arrival = 0.0
@@ -129,7 +134,9 @@ class EstimatorNode(Node):
         if self.config.lockstep:
             session = runtime.session
             self.participant = runtime.close_later(
-                LockstepParticipant(session, self.config.participant)
+                LockstepParticipant(
+                    session, self.config.participant, outputs=[self.ball_pub, self.intercept_pub]
+                )
             )
             runtime.close_later(SimClock(session, on_tick=self._on_clock))
             if self.config.upstream:
@@ -140,9 +147,10 @@ class EstimatorNode(Node):
     def _on_observation(self, received: Received[BallObservation]) -> None:
         with self._cond:
             if len(self._queue) >= self.config.queue_observations:
-                self._queue.popleft()
+                dropped = self._queue.popleft()
                 self._queue_drops += 1
                 self._processed += 1
+                self._consumed.note(dropped.key, dropped.seq)
             self._queue.append(received)
             self._received += 1
             self._cond.notify()
@@ -151,12 +159,16 @@ class EstimatorNode(Node):
         with self._cond:
             self._tick_stamps[clock.tick] = clock.stamp_ns
             if not self.config.upstream or clock.tick == 0:
-                self._closing.append((clock.tick, self._received))
+                self._closing.append((clock.tick, self._received, {}))
             self._cond.notify()
 
     def _on_upstream_ack(self, received: Received[LockstepAck]) -> None:
         with self._cond:
-            self._closing.append((received.message.tick, self._received))
+            published = dict(received.message.published)
+            if not self._upstream_seen:
+                self._upstream_seen = True
+                self._consumed.seed(published)
+            self._closing.append((received.message.tick, self._received, published))
             self._cond.notify()
 
     # --- run ---
@@ -186,6 +198,7 @@ class EstimatorNode(Node):
         output = self.estimator.observe(received.message)
         with self._cond:
             self._processed += 1
+            self._consumed.note(received.key, received.seq)
         if output is None:
             self._fault_at = time.monotonic()
             return
@@ -204,8 +217,12 @@ class EstimatorNode(Node):
         assert self.participant is not None
         latest = None
         with self._cond:
-            while self._closing and self._closing[0][1] <= self._processed:
-                latest = self._closing.popleft()[0]
+            while self._closing:
+                tick, received, published = self._closing[0]
+                if received > self._processed or not self._consumed.covers(published):
+                    break
+                self._closing.popleft()
+                latest = tick
             stamp = self._tick_stamps.get(latest) if latest is not None else None
             for tick in [t for t in self._tick_stamps if latest is not None and t <= latest]:
                 del self._tick_stamps[tick]

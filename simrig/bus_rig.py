@@ -214,13 +214,20 @@ class BusRig:
         self.scene_pub.put(scene_update.static_scene(self.config.rig, stamp), stamp_ns=stamp)
 
     def publish_clock(self) -> None:
-        """The current tick's Clock: everything stamped up to it has been published."""
+        """The current tick's Clock: everything stamped up to it has been published (in
+        lockstep with the frame and joint-state counts, ``Clock.published``)."""
+        published = (
+            {p.key: p.next_seq for p in (self.state_pub, *self.image_pubs)}
+            if self.config.lockstep
+            else None
+        )
         self.clock_pub.put(
             Clock(
                 tick=self.tick,
                 stamp_ns=self.stamp_ns,
                 period_ns=self.period_ns,
                 lockstep=self.config.lockstep,
+                published=published,
             ),
             stamp_ns=self.stamp_ns,
         )

@@ -269,24 +269,42 @@ class Policy(_message.Message):
     def __init__(self, stamp_ns: _Optional[int] = ..., version: _Optional[int] = ..., name: _Optional[str] = ..., theta_dim: _Optional[int] = ..., features: _Optional[_Union[FeatureMap, _Mapping]] = ..., mean_weights: _Optional[_Iterable[float]] = ..., covariance_cholesky: _Optional[_Iterable[float]] = ..., theta_offset: _Optional[_Iterable[float]] = ..., gamma: _Optional[float] = ..., algorithm: _Optional[str] = ...) -> None: ...
 
 class Clock(_message.Message):
-    __slots__ = ("tick", "stamp_ns", "period_ns", "lockstep")
+    __slots__ = ("tick", "stamp_ns", "period_ns", "lockstep", "published")
+    class PublishedEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: int
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[int] = ...) -> None: ...
     TICK_FIELD_NUMBER: _ClassVar[int]
     STAMP_NS_FIELD_NUMBER: _ClassVar[int]
     PERIOD_NS_FIELD_NUMBER: _ClassVar[int]
     LOCKSTEP_FIELD_NUMBER: _ClassVar[int]
+    PUBLISHED_FIELD_NUMBER: _ClassVar[int]
     tick: int
     stamp_ns: int
     period_ns: int
     lockstep: bool
-    def __init__(self, tick: _Optional[int] = ..., stamp_ns: _Optional[int] = ..., period_ns: _Optional[int] = ..., lockstep: _Optional[bool] = ...) -> None: ...
+    published: _containers.ScalarMap[str, int]
+    def __init__(self, tick: _Optional[int] = ..., stamp_ns: _Optional[int] = ..., period_ns: _Optional[int] = ..., lockstep: _Optional[bool] = ..., published: _Optional[_Mapping[str, int]] = ...) -> None: ...
 
 class LockstepAck(_message.Message):
-    __slots__ = ("participant", "tick")
+    __slots__ = ("participant", "tick", "published")
+    class PublishedEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: int
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[int] = ...) -> None: ...
     PARTICIPANT_FIELD_NUMBER: _ClassVar[int]
     TICK_FIELD_NUMBER: _ClassVar[int]
+    PUBLISHED_FIELD_NUMBER: _ClassVar[int]
     participant: str
     tick: int
-    def __init__(self, participant: _Optional[str] = ..., tick: _Optional[int] = ...) -> None: ...
+    published: _containers.ScalarMap[str, int]
+    def __init__(self, participant: _Optional[str] = ..., tick: _Optional[int] = ..., published: _Optional[_Mapping[str, int]] = ...) -> None: ...
 
 class Heartbeat(_message.Message):
     __slots__ = ("node", "stamp_ns", "pid", "state", "uptime_s", "counters", "loop_iterations", "missed_deadlines")

@@ -13,10 +13,12 @@ behind, the oldest frame is dropped and counted, never queued without bound. Bad
 stops) becomes a fault in the status message; the node keeps running.
 
 Lockstep (``lockstep: true``): the node acknowledges tick T of the rig's clock once it has
-processed every frame stamped up to T's stamp: those that arrived before the Clock, and
-those each camera's frame period says are due (the Clock may overtake the images, since
-Zenoh delivers each subscription on its own thread); a due frame that never comes (the rig
-dropped it) holds the tick back at most ``lockstep_frame_wait_s``.
+taken every frame the rig published up to T, as counted per image key in the Clock
+(``Clock.published``): Zenoh delivers each subscription on its own thread, so frames are
+matched to ticks by sequence number, never by arrival order. A frame that never comes (lost,
+or dropped by a full queue) holds the tick back at most ``lockstep_frame_wait_s``, then the
+tick is acknowledged late and counted. Each acknowledgement carries the number of
+observations published so far, for the estimator's side of the same rule.
 
 Parameters: see :mod:`birdie.drivers.camera.node_config`.
 """
@@ -27,16 +29,16 @@ import argparse
 import threading
 import time
 from collections import deque
+from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
 import zenoh
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from birdie.bus import keys
-from birdie.bus.clock import LockstepParticipant, SimClock
+from birdie.bus.clock import LockstepParticipant, SeqWatermark, SimClock
 from birdie.bus.frames import camera_frame
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.pubsub import Publisher, Received
@@ -95,45 +97,12 @@ def _same_content(previous: Any, message: Any) -> bool:
     return stamped[0].SerializeToString() == stamped[1].SerializeToString()
 
 
-class FrameCadence:
-    """Per camera: the last processed frame stamp and the frame period, to know what is due.
-
-    The period is the median of the last 8 intervals between consecutive frames [ns]; a
-    stamp going backwards (a clock reset) forgets the camera's intervals.
-    """
-
-    def __init__(self) -> None:
-        self._last: dict[str, int] = {}
-        self._intervals: dict[str, deque[int]] = {}
-
-    def note(self, camera_id: str, stamp_ns: int) -> None:
-        """Record a processed frame of ``camera_id`` stamped ``stamp_ns`` [ns]."""
-        intervals = self._intervals.setdefault(camera_id, deque(maxlen=8))
-        last = self._last.get(camera_id)
-        if last is not None:
-            if stamp_ns > last:
-                intervals.append(stamp_ns - last)
-            elif stamp_ns < last:
-                intervals.clear()
-        self._last[camera_id] = stamp_ns
-
-    def period_ns(self, camera_id: str) -> int | None:
-        """The camera's frame period [ns], None before two frames."""
-        intervals = self._intervals.get(camera_id)
-        return int(np.median(intervals)) if intervals else None
-
-    def due_by(self, camera_id: str, stamp_ns: int) -> bool:
-        """Whether a frame of the camera newer than the last processed one is due by ``stamp_ns``."""
-        period = self.period_ns(camera_id)
-        return period is not None and self._last[camera_id] + period <= stamp_ns
-
-
 class TrackerNode(Node):
     """The camera tracker node (see the module docstring)."""
 
     def __init__(self, config: TrackerNodeConfig) -> None:
         self.config = config
-        self.queue = QueueSource(capacity=config.queue_frames)
+        self.queue = QueueSource(capacity=config.queue_frames, on_drop=self._note_frame)
         self.pipeline: TrackerPipeline | None = None
         self._lock = threading.Lock()
         self._calibrations: dict[str, CameraCalibration] = {}
@@ -144,9 +113,9 @@ class TrackerNode(Node):
         self._first_frame: float | None = None
         self._groups_seen = (0, 0)
         self.name = "tracker"
-        self._ticks: deque[tuple[int, int, int, float]] = deque()
-        self.cadence = FrameCadence()
-        self._taken = 0
+        self._ticks: deque[tuple[int, Mapping[str, int], float]] = deque()
+        self._image_keys = {c: keys.camera_image(c) for c in config.cameras}
+        self._frames_done = SeqWatermark(self._image_keys.values())
         self.counts = {
             "bad_images": 0,
             "unknown_camera_images": 0,
@@ -181,7 +150,7 @@ class TrackerNode(Node):
         if self.config.lockstep:
             session = runtime.session
             self.participant = runtime.close_later(
-                LockstepParticipant(session, self.config.participant)
+                LockstepParticipant(session, self.config.participant, outputs=[self.ball_pub])
             )
             runtime.close_later(SimClock(session, on_tick=self._on_tick, direct=True))
 
@@ -225,10 +194,16 @@ class TrackerNode(Node):
         self.queue.put(frame)
 
     def _on_tick(self, clock: Any) -> None:
+        frames = self._frames_done.relevant(clock.published)
         with self._lock:
-            self._ticks.append((clock.tick, clock.stamp_ns, self.queue.received, time.monotonic()))
+            self._ticks.append((clock.tick, frames, time.monotonic()))
         # A tick with no frame to wait for is acknowledged at once, not after read's timeout.
         self.queue.wake()
+
+    def _note_frame(self, frame: Frame) -> None:
+        """A frame taken from the queue or dropped by it: it no longer holds a tick back."""
+        if frame.seq >= 0:
+            self._frames_done.note(self._image_keys[frame.camera_id], frame.seq)
 
     # --- run ---
     def run(self, runtime: NodeRuntime) -> None:
@@ -238,8 +213,8 @@ class TrackerNode(Node):
         while not runtime.stopping.is_set():
             frame = self.queue.read(0.01)
             if frame is not None:
-                self._taken += 1
                 self._process(frame)
+                self._note_frame(frame)
             self._acknowledge()
             now = time.monotonic()
             if now >= next_status:
@@ -249,7 +224,6 @@ class TrackerNode(Node):
         self.queue.close()
 
     def _process(self, frame: Frame) -> None:
-        self.cadence.note(frame.camera_id, frame.stamp_ns)
         now = time.monotonic()
         self._last_frame[frame.camera_id] = now
         if self._first_frame is None:
@@ -300,24 +274,15 @@ class TrackerNode(Node):
         return self.pipeline
 
     def _acknowledge(self) -> None:
-        """Acknowledge the ticks whose frames are all processed.
-
-        Tick k (stamp T) is done when every frame that arrived before its Clock has been
-        taken from the queue and no camera has a frame due by T (its last processed stamp
-        plus its frame period <= T): Zenoh delivers each subscription on its own thread,
-        so the Clock can overtake the images it follows. A frame that does not come within
-        ``lockstep_frame_wait_s`` (dropped by the rig) no longer holds the tick back.
-        """
+        """Acknowledge the ticks whose frames are all taken (see the module docstring)."""
         if self.participant is None:
             return
-        done = self._taken + self.queue.dropped
         latest = None
         now = time.monotonic()
         with self._lock:
             while self._ticks:
-                tick, stamp_ns, received, arrived = self._ticks[0]
-                due = any(self.cadence.due_by(c, stamp_ns) for c in self.config.cameras)
-                if received > done or due:
+                tick, frames, arrived = self._ticks[0]
+                if not self._frames_done.covers(frames):
                     if now - arrived <= self.config.lockstep_frame_wait_s:
                         break
                     self.counts["lockstep_late_acks"] += 1

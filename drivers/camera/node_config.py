@@ -49,7 +49,8 @@ class TrackerNodeConfig:
     more than this fraction of the frame groups closed since the last status (at least
     10) missed a camera, the status reports that the cameras do not pair (unsynchronised
     beyond the sync tolerance, or dropping frames), in (0, 1]. lockstep_frame_wait_s: how
-    long a tick waits for a camera frame its period says is due [s] (> 0).
+    long a tick waits for a frame the rig's Clock counts for it [s] (> 0); after that the
+    frame is taken as lost and the tick is acknowledged late (counted).
     pipeline: processing settings.
     """
 
@@ -61,7 +62,7 @@ class TrackerNodeConfig:
     stale_after_s: float = 1.0
     fault_hold_s: float = 2.0
     incomplete_fault_fraction: float = 0.5
-    lockstep_frame_wait_s: float = 0.1
+    lockstep_frame_wait_s: float = 1.0
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
     def __post_init__(self) -> None:

@@ -152,10 +152,13 @@ class QueueSource(FrameSource):
 
     When full, :meth:`put` drops the oldest frame and counts it in :attr:`dropped`: the
     tracker always works on the newest frames and memory stays bounded.
-    capacity: maximum frames held (>= 1).
+    capacity: maximum frames held (>= 1). on_drop: called with each dropped frame (under
+    the queue's lock: keep it short).
     """
 
-    def __init__(self, *, capacity: int = 4) -> None:
+    def __init__(
+        self, *, capacity: int = 4, on_drop: Callable[[Frame], None] | None = None
+    ) -> None:
         if capacity < 1:
             raise CameraConfigError(f"QueueSource capacity must be >= 1, got {capacity}")
         self._frames: collections.deque[Frame] = collections.deque()
@@ -163,6 +166,7 @@ class QueueSource(FrameSource):
         self._ready = threading.Condition()
         self._open = False
         self._woken = False
+        self._on_drop = on_drop
         self.received = 0
         self.dropped = 0
 
@@ -190,9 +194,11 @@ class QueueSource(FrameSource):
                 return False
             kept_all = True
             if len(self._frames) >= self._capacity:
-                self._frames.popleft()
+                dropped = self._frames.popleft()
                 self.dropped += 1
                 kept_all = False
+                if self._on_drop is not None:
+                    self._on_drop(dropped)
             self._frames.append(frame)
             self._ready.notify()
             return kept_all

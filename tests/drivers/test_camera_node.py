@@ -30,7 +30,6 @@ from birdie.bus.schemas.birdie_pb2 import (
 )
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.drivers.camera.errors import CameraConfigError
-from birdie.drivers.camera.node import FrameCadence
 from birdie.drivers.camera.node_config import TrackerNodeConfig
 from birdie.simrig.camera_config import default_camera_set
 from birdie.simrig.render import renderers_for, to_raw_image
@@ -236,7 +235,15 @@ def run_lockstep(
                 time.sleep(0.1)
             for tick in range(ticks):
                 stamp = rig.renderers[0].camera.mid_exposure_ns(tick)
-                tick_clock = Clock(tick=tick, stamp_ns=stamp, period_ns=5_000_000, lockstep=True)
+                # The rig's count of frames per image key, this tick's frames included.
+                published = {p.key: p.next_seq + 1 for p in rig.images.values()}
+                tick_clock = Clock(
+                    tick=tick,
+                    stamp_ns=stamp,
+                    period_ns=5_000_000,
+                    lockstep=True,
+                    published=published,
+                )
                 if clock_first:
                     clock.put(tick_clock)
                     time.sleep(0.02)
@@ -247,9 +254,8 @@ def run_lockstep(
                 with arrived:
                     done = arrived.wait_for(lambda k=tick: any(t >= k for t, _ in arrivals), 5.0)
                 assert done, f"tick {tick} was not acknowledged"
-                # From tick 2 on the node knows the frame period (two frames seen).
                 when = min(moment for t, moment in arrivals if t >= tick)
-                assert tick < 2 or when >= publishing, f"tick {tick} acknowledged before its frames"
+                assert when >= publishing, f"tick {tick} acknowledged before its frames"
             time.sleep(0.3)
             observations = [m.message for m in balls.drain()]
             counters = {c.name: c.value for c in status.drain()[-1].message.counters}
@@ -280,23 +286,10 @@ def test_lockstep_acknowledges_every_tick_and_is_deterministic() -> None:
 @pytest.mark.integration
 def test_lockstep_waits_for_frames_overtaken_by_the_clock() -> None:
     """When a tick's Clock arrives before its frames, the node acknowledges the tick only
-    after those frames (their camera's period says they are due), with no late acks."""
+    after those frames (the Clock counts them), with no late acks."""
     observations, acked, counters = run_lockstep(seed=6, ticks=20, clock_first=True)
     assert acked[-1] == 19 and counters["lockstep_late_acks"] == 0
     assert counters["frames"] == 40 and observations
-
-
-def test_frame_cadence_knows_what_is_due() -> None:
-    """After two frames the cadence expects the next one a period later, and forgets the
-    period when the clock goes back."""
-    cadence = FrameCadence()
-    cadence.note("0", 1_000)
-    assert not cadence.due_by("0", 10**9)
-    cadence.note("0", 6_000)
-    assert cadence.period_ns("0") == 5_000
-    assert not cadence.due_by("0", 10_999) and cadence.due_by("0", 11_000)
-    cadence.note("0", 0)
-    assert cadence.period_ns("0") is None and not cadence.due_by("0", 10**9)
 
 
 def test_node_parameters_are_validated() -> None:
