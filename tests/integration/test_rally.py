@@ -1,7 +1,9 @@
-"""The main job end to end: a short lockstep rally through real processes returns shuttles."""
+"""The main job end to end: a short lockstep rally through real processes returns shuttles,
+and gives the same command stream on a loaded machine as on a quiet one."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -9,17 +11,100 @@ import sys
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 
 from birdie.bus.info import summarize
+from birdie.bus.schemas.birdie_pb2 import Intercept, JointCommand
 from tests.conftest import free_tcp_port, kill_group
+
+#: Streams that must not depend on the load, with the wall-clock field each carries.
+STREAMS = {
+    "birdie/estimator/intercept": Intercept,
+    "birdie/wam/command": JointCommand,
+    "birdie/wam/sent": JointCommand,
+}
+
+
+def run_rally(out: Path, *, loaded: bool) -> str:
+    """Run a two-serve fixed lockstep rally into ``out``; with ``loaded``, next to two
+    busy-looping processes (more than the machine's two cores can give everyone)."""
+    hogs = []
+    if loaded:
+        for _ in range(2):
+            hogs.append(
+                subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            )
+    try:
+        return _rally(out)
+    finally:
+        for hog in hogs:
+            kill_group(hog)
+
+
+def stream_digests(path: Path) -> dict[str, tuple[int, str]]:
+    """Per stream: message count and a digest of the messages without their wall-clock
+    ``source_stamp_ns`` (arrival times differ between runs by nature)."""
+    digests = {key: hashlib.sha256() for key in STREAMS}
+    counts = dict.fromkeys(STREAMS, 0)
+    with path.open("rb") as stream:
+        for _, channel, record in make_reader(stream).iter_messages(topics=list(STREAMS)):
+            message = STREAMS[channel.topic]()
+            message.ParseFromString(record.data)
+            message.ClearField("source_stamp_ns")
+            digests[channel.topic].update(message.SerializeToString())
+            counts[channel.topic] += 1
+    return {key: (counts[key], digests[key].hexdigest()) for key in STREAMS}
+
+
+@pytest.fixture(scope="module")
+def rallies(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, Path]:
+    base = tmp_path_factory.mktemp("rally")
+    quiet, loaded = base / "quiet", base / "loaded"
+    log = run_rally(quiet, loaded=False)
+    run_rally(loaded, loaded=True)
+    return quiet, log, loaded
 
 
 @pytest.mark.integration
-def test_short_lockstep_rally_returns_fixed_serves(tmp_path: Path) -> None:
+def test_short_lockstep_rally_returns_fixed_serves(rallies: tuple[Path, str, Path]) -> None:
     """`birdie rally --lockstep` over two fixed serves (rig, tracker, estimator, controller,
     WAM driver, recorder as separate processes) returns both shuttles over the net, writes
     rally.json with the issue's fields and a readable rally.mcap, and exits 0."""
-    out = tmp_path / "rally"
+    out, log, _ = rallies
+    result = json.loads((out / "rally.json").read_text())
+    assert result["serves"] == 2, log[-3000:]
+    assert result["returned"] == 2, result
+    assert result["return_rate"] == 1.0
+    for field in ("in_target", "racket_speed_at_hit", "latency_ms"):
+        assert field in result
+    assert result["racket_speed_at_hit"]["mean"] > 1.0
+    assert result["latency_ms"]["camera_to_command"]["n"] > 0
+    summary = summarize(str(out / "rally.mcap"))
+    keys = {c.key for c in summary.channels}
+    assert {
+        "birdie/wam/command",
+        "birdie/estimator/intercept",
+        "birdie/simrig/truth/outcome",
+    } <= keys
+    assert not summary.truncated
+
+
+@pytest.mark.integration
+def test_lockstep_rally_is_the_same_under_load(rallies: tuple[Path, str, Path]) -> None:
+    """Lockstep matches every tick's data by stamp and sequence number, never by arrival
+    order or wall time: with two busy loops competing for the cores, the intercepts, the
+    controller's commands and what the driver sent are message for message the same."""
+    quiet, _, loaded = rallies
+    a, b = stream_digests(quiet / "rally.mcap"), stream_digests(loaded / "rally.mcap")
+    assert all(n > 1000 for n, _ in a.values()), a
+    assert a == b
+    quiet_result = json.loads((quiet / "rally.json").read_text())
+    loaded_result = json.loads((loaded / "rally.json").read_text())
+    assert quiet_result["racket_speed_at_hit"] == loaded_result["racket_speed_at_hit"]
+
+
+def _rally(out: Path) -> str:
+    """``birdie rally --lockstep --serves 2 --serve-mode fixed``; returns its log."""
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -43,23 +128,8 @@ def test_short_lockstep_rally_returns_fixed_serves(tmp_path: Path) -> None:
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:
-        log, _ = proc.communicate(timeout=240)
+        log, _ = proc.communicate(timeout=300)
     finally:
         kill_group(proc)
     assert proc.returncode == 0, log[-3000:]
-    result = json.loads((out / "rally.json").read_text())
-    assert result["serves"] == 2
-    assert result["returned"] == 2, result
-    assert result["return_rate"] == 1.0
-    for field in ("in_target", "racket_speed_at_hit", "latency_ms"):
-        assert field in result
-    assert result["racket_speed_at_hit"]["mean"] > 1.0
-    assert result["latency_ms"]["camera_to_command"]["n"] > 0
-    summary = summarize(str(out / "rally.mcap"))
-    keys = {c.key for c in summary.channels}
-    assert {
-        "birdie/wam/command",
-        "birdie/estimator/intercept",
-        "birdie/simrig/truth/outcome",
-    } <= keys
-    assert not summary.truncated
+    return log
