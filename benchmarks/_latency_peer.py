@@ -1,7 +1,8 @@
 """The echo side of the bus latency benchmark (run as a separate process).
 
 ``python -m birdie.benchmarks._latency_peer VARIANT ENDPOINT`` echoes every ping back on the
-reply channel until it receives a message of zero length (or is signalled).
+reply channel until it receives a message of zero length (or is signalled). Each zenoh
+variant pings on its own keys (:func:`keys_for`), so all can run side by side.
 
 variants: bus and bus-poll (typed helpers, callback; "poll" is the ping side's receive
 path), bus-direct (callbacks on Zenoh's network thread), zenoh (raw bytes, callback),
@@ -13,8 +14,10 @@ from __future__ import annotations
 import sys
 import threading
 
-PING_KEY = "birdie/bench/ping"
-PONG_KEY = "birdie/bench/pong"
+
+def keys_for(variant: str) -> tuple[str, str]:
+    """The ping and pong keys of a variant."""
+    return f"birdie/bench/{variant}/ping", f"birdie/bench/{variant}/pong"
 
 
 def _zenoh_session(endpoint: str):
@@ -23,17 +26,18 @@ def _zenoh_session(endpoint: str):
     return open_session(SessionOptions(connect=(endpoint,)))
 
 
-def echo_bus(endpoint: str, direct: bool) -> None:
+def echo_bus(variant: str, endpoint: str, direct: bool) -> None:
     """Decode each JointStates ping and publish it back through the typed helpers."""
     import zenoh
     from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 
     from birdie.bus.pubsub import Publisher, Subscriber
 
+    ping_key, pong_key = keys_for(variant)
     done = threading.Event()
     with _zenoh_session(endpoint) as session:
         pub = Publisher(
-            session, PONG_KEY, JointStates, express=True, priority=zenoh.Priority.REAL_TIME
+            session, pong_key, JointStates, express=True, priority=zenoh.Priority.REAL_TIME
         )
 
         def on_ping(received) -> None:
@@ -42,18 +46,19 @@ def echo_bus(endpoint: str, direct: bool) -> None:
                 return
             pub.put(received.message, stamp_ns=received.stamp_ns)
 
-        Subscriber(session, PING_KEY, JointStates, on_ping, direct=direct)
+        Subscriber(session, ping_key, JointStates, on_ping, direct=direct)
         print("ready", flush=True)
         done.wait()
 
 
-def echo_zenoh(endpoint: str) -> None:
+def echo_zenoh(variant: str, endpoint: str) -> None:
     """Publish each raw ping payload back."""
     import zenoh
 
+    ping_key, pong_key = keys_for(variant)
     done = threading.Event()
     with _zenoh_session(endpoint) as session:
-        pub = session.declare_publisher(PONG_KEY, express=True, priority=zenoh.Priority.REAL_TIME)
+        pub = session.declare_publisher(pong_key, express=True, priority=zenoh.Priority.REAL_TIME)
 
         def on_ping(sample) -> None:
             payload = sample.payload.to_bytes()
@@ -62,7 +67,7 @@ def echo_zenoh(endpoint: str) -> None:
                 return
             pub.put(payload)
 
-        session.declare_subscriber(PING_KEY, on_ping)
+        session.declare_subscriber(ping_key, on_ping)
         print("ready", flush=True)
         done.wait()
 
@@ -87,9 +92,9 @@ def echo_zmq(endpoint: str) -> None:
 def main() -> int:
     variant, endpoint = sys.argv[1], sys.argv[2]
     if variant in ("bus", "bus-poll", "bus-direct"):
-        echo_bus(endpoint, direct=variant == "bus-direct")
+        echo_bus(variant, endpoint, direct=variant == "bus-direct")
     elif variant == "zenoh":
-        echo_zenoh(endpoint)
+        echo_zenoh(variant, endpoint)
     elif variant == "zmq":
         echo_zmq(endpoint)
     else:

@@ -1,13 +1,16 @@
 """One-way latency (rtt/2) of a 7-joint JointStates between two processes at 500 Hz.
 
-Side by side in one run: birdie's typed helpers (callback receive; and, on the measuring
-side, a busy-polled queue: the path of a loop that is awake anyway), raw zenoh-python
-bytes, and pyzmq PAIR. One ping
-is in flight at a time, paced by the rate loop; the echo runs in its own process.
+Side by side in one run: birdie's typed helpers (callback receive; callbacks on Zenoh's
+network thread; and, on the measuring side, a busy-polled queue: the path of a loop that is
+awake anyway), raw zenoh-python bytes, and pyzmq PAIR. One ping is in flight at a time,
+paced by the rate loop; each variant's echo runs in its own process, all started together,
+and the variants take turns in blocks of 100 pings so that load from other processes falls
+on all of them alike.
 """
 
 from __future__ import annotations
 
+import abc
 import os
 import subprocess
 import sys
@@ -73,121 +76,178 @@ def _summary(rtt_ns: list[int]) -> dict[str, float]:
     }
 
 
-def _run_zenoh_variant(variant: str, n: int) -> dict[str, float]:
-    import zenoh
-    from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+class _Pinger(abc.ABC):
+    """The measuring side of one variant: ``ping()`` sends one message and returns the
+    round-trip time [ns], or None when no reply came within 0.5 s."""
 
-    from birdie.benchmarks._latency_peer import PING_KEY, PONG_KEY
-    from birdie.bus.pubsub import Publisher, Subscriber
+    def __init__(self, variant: str, proc: subprocess.Popen) -> None:
+        self.variant = variant
+        self.proc = proc
+        self.rtts: list[int] = []
+        self._got = threading.Event()
+        self._t_recv = 0
+
+    def _on_reply(self, _sample: object) -> None:
+        self._t_recv = time.perf_counter_ns()
+        self._got.set()
+
+    @abc.abstractmethod
+    def _send(self) -> None:
+        """Send one ping."""
+
+    def _wait(self) -> bool:
+        return self._got.wait(0.5)
+
+    def ping(self) -> int | None:
+        self._got.clear()
+        t_send = time.perf_counter_ns()
+        self._send()
+        return self._t_recv - t_send if self._wait() else None
+
+    def finish(self) -> None:
+        """Tell the echo process to stop and wait for it."""
+        _stop_peer(self.proc)
+
+
+class _ZenohPinger(_Pinger):
+    """Raw zenoh-python bytes (``variant`` "zenoh") or birdie's typed helpers: "bus"
+    (callback), "bus-direct" (callbacks on Zenoh's network thread), "bus-poll" (the reply
+    busy-polled from a ring channel)."""
+
+    def __init__(self, variant: str, session, endpoint: str) -> None:
+        import zenoh
+        from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+
+        from birdie.benchmarks._latency_peer import keys_for
+        from birdie.bus.pubsub import Publisher, Subscriber
+
+        super().__init__(variant, _start_peer(variant, endpoint))
+        ping_key, pong_key = keys_for(variant)
+        self._msg = _message()
+        fast = {"express": True, "priority": zenoh.Priority.REAL_TIME}
+        self._sub = None
+        if variant == "zenoh":
+            self._raw = session.declare_publisher(ping_key, **fast)
+            self._payload = self._msg.SerializeToString()
+            session.declare_subscriber(pong_key, self._on_reply)
+        else:
+            self._typed = Publisher(session, ping_key, JointStates, **fast)
+            if variant == "bus-poll":
+                self._sub = Subscriber(session, pong_key, JointStates, queue_size=1024, ring=True)
+            else:
+                Subscriber(
+                    session,
+                    pong_key,
+                    JointStates,
+                    self._on_reply,
+                    direct=variant == "bus-direct",
+                )
+
+    def _send(self) -> None:
+        if self.variant == "zenoh":
+            self._raw.put(self._payload)
+        else:
+            self._typed.put(self._msg)
+
+    def _wait(self) -> bool:
+        if self._sub is None:
+            return super()._wait()
+        deadline = time.perf_counter() + 0.5
+        while self._sub.poll() is None:
+            if time.perf_counter() > deadline:
+                return False
+        self._t_recv = time.perf_counter_ns()
+        return True
+
+    def finish(self) -> None:
+        from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+
+        if self.variant == "zenoh":
+            self._raw.put(b"")
+        else:
+            self._typed.put(JointStates())
+        super().finish()
+
+
+class _ZmqPinger(_Pinger):
+    """pyzmq PAIR over loopback TCP, the same payload."""
+
+    def __init__(self) -> None:
+        import zmq
+
+        self._context = zmq.Context()
+        self._socket = self._context.socket(zmq.PAIR)
+        port = self._socket.bind_to_random_port("tcp://127.0.0.1")
+        super().__init__("zmq", _start_peer("zmq", f"tcp://127.0.0.1:{port}"))
+        self._payload = _message().SerializeToString()
+
+    def _send(self) -> None:
+        self._socket.send(self._payload)
+
+    def _wait(self) -> bool:
+        if not self._socket.poll(500):
+            return False
+        self._socket.recv()
+        self._t_recv = time.perf_counter_ns()
+        return True
+
+    def finish(self) -> None:
+        self._socket.send(b"")
+        super().finish()
+        self._socket.close(linger=0)
+        self._context.term()
+
+
+#: Result name -> echo variant, in the order each block runs them.
+VARIANTS = {
+    "bus": "bus",
+    "bus_poll": "bus-poll",
+    "bus_direct": "bus-direct",
+    "zenoh_raw": "zenoh",
+    "pyzmq_pair": "zmq",
+}
+BLOCK = 100
+
+
+def _measure(n: int) -> dict[str, dict[str, float]]:
+    """Every variant, interleaved in blocks of ``BLOCK`` pings at 500 Hz, so that load from
+    other processes falls on all of them alike."""
     from birdie.bus.rate import Rate
     from birdie.bus.session import SessionOptions, open_session
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     session = open_session(SessionOptions(listen=(endpoint,), connect=()))
-    proc = _start_peer(variant, endpoint)
-    got = threading.Event()
-    t_recv = [0]
-    rtts: list[int] = []
+    pingers: dict[str, _Pinger] = {}
     try:
-        msg = _message()
-        payload = msg.SerializeToString()
-        if variant == "zenoh":
-            pub = session.declare_publisher(
-                PING_KEY, express=True, priority=zenoh.Priority.REAL_TIME
+        for name, variant in VARIANTS.items():
+            pingers[name] = (
+                _ZmqPinger() if variant == "zmq" else _ZenohPinger(variant, session, endpoint)
             )
-
-            def on_pong(_sample) -> None:
-                t_recv[0] = time.perf_counter_ns()
-                got.set()
-
-            session.declare_subscriber(PONG_KEY, on_pong)
-            send = pub.put
-            arg = payload
-        else:
-            typed = Publisher(
-                session, PING_KEY, JointStates, express=True, priority=zenoh.Priority.REAL_TIME
-            )
-            if variant == "bus-poll":
-                sub = Subscriber(session, PONG_KEY, JointStates, queue_size=1024, ring=True)
-            else:
-
-                def on_typed(_received) -> None:
-                    t_recv[0] = time.perf_counter_ns()
-                    got.set()
-
-                sub = Subscriber(
-                    session, PONG_KEY, JointStates, on_typed, direct=variant == "bus-direct"
-                )
-            send = typed.put
-            arg = msg
         time.sleep(1.0)
-        rate = Rate(RATE_HZ)
         warmup = 50
-        for i in range(n + warmup):
-            got.clear()
-            t_send = time.perf_counter_ns()
-            send(arg)
-            if variant == "bus-poll":
-                deadline = time.perf_counter() + 0.5
-                while sub.poll() is None and time.perf_counter() < deadline:
-                    pass
-                t_recv[0] = time.perf_counter_ns()
-                ok = time.perf_counter() < deadline
-            else:
-                ok = got.wait(0.5)
-            if ok and i >= warmup:
-                rtts.append(t_recv[0] - t_send)
-            rate.sleep()
-        if variant == "zenoh":
-            pub.put(b"")
-        else:
-            typed.put(JointStates())
-    finally:
-        _stop_peer(proc)
-        session.close()
-    return _summary(rtts)
-
-
-def _run_zmq(n: int) -> dict[str, float]:
-    import zmq
-
-    from birdie.bus.rate import Rate
-
-    context = zmq.Context()
-    socket = context.socket(zmq.PAIR)
-    port = socket.bind_to_random_port("tcp://127.0.0.1")
-    proc = _start_peer("zmq", f"tcp://127.0.0.1:{port}")
-    payload = _message().SerializeToString()
-    rtts: list[int] = []
-    try:
-        time.sleep(0.5)
         rate = Rate(RATE_HZ)
-        for i in range(n + 50):
-            t_send = time.perf_counter_ns()
-            socket.send(payload)
-            if socket.poll(500):
-                socket.recv()
-                if i >= 50:
-                    rtts.append(time.perf_counter_ns() - t_send)
-            rate.sleep()
-        socket.send(b"")
+        for pinger in pingers.values():
+            for _ in range(warmup):
+                pinger.ping()
+                rate.sleep()
+        for _ in range(max(1, n // BLOCK)):
+            for pinger in pingers.values():
+                for _ in range(BLOCK):
+                    rtt = pinger.ping()
+                    if rtt is not None:
+                        pinger.rtts.append(rtt)
+                    rate.sleep()
     finally:
-        _stop_peer(proc)
-        socket.close(linger=0)
-        context.term()
-    return _summary(rtts)
+        for pinger in pingers.values():
+            pinger.finish()
+        session.close()
+    return {name: _summary(pinger.rtts) for name, pinger in pingers.items()}
 
 
 def run(*, quick: bool = False) -> dict:
     """Latency of each variant and the ratios the goals are stated in."""
     n = 500 if quick else 5000
-    results = {
-        "bus": _run_zenoh_variant("bus", n),
-        "bus_poll": _run_zenoh_variant("bus-poll", n),
-        "bus_direct": _run_zenoh_variant("bus-direct", n),
-        "zenoh_raw": _run_zenoh_variant("zenoh", n),
-        "pyzmq_pair": _run_zmq(n),
-    }
+    results: dict = _measure(n)
     bus, raw, zmq_ = results["bus"], results["zenoh_raw"], results["pyzmq_pair"]
     best = min(
         results["bus"], results["bus_poll"], results["bus_direct"], key=lambda r: r["p50_us"]
@@ -200,5 +260,8 @@ def run(*, quick: bool = False) -> dict:
         "bus_direct_vs_zenoh_p99": round(results["bus_direct"]["p99_us"] / raw["p99_us"], 2),
         "best_bus_path_vs_pyzmq_p50": round(best["p50_us"] / zmq_["p50_us"], 2),
     }
-    results["message"] = "foxglove.JointStates, 7 joints, ~240 B; rtt/2; 500 Hz; one in flight"
+    results["message"] = (
+        "foxglove.JointStates, 7 joints, ~240 B; rtt/2; 500 Hz; one in flight; variants "
+        f"interleaved in blocks of {BLOCK}"
+    )
     return results
