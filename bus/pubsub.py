@@ -202,7 +202,9 @@ class Subscriber(Generic[M]):
             counters = self._counters[key] = KeyCounters()
         return counters
 
-    def _decode(self, sample: zenoh.Sample) -> Received[M] | None:
+    def _decode(self, sample: zenoh.Sample, *, counted: bool = True) -> Received[M] | None:
+        """Decode a sample and count it; ``counted``: its ``received`` was counted already
+        (when it was queued), else it is counted here, under the same lock."""
         key = str(sample.key_expr)
         recv_ns = time.time_ns()
         stamp = codec.unpack_attachment(
@@ -215,6 +217,8 @@ class Subscriber(Generic[M]):
         except DecodeError as exc:
             with self._lock:
                 counters = self._count(key)
+                if not counted:
+                    counters.received += 1
                 if exc.reason == "wrong type":
                     counters.wrong_type += 1
                 else:
@@ -226,6 +230,8 @@ class Subscriber(Generic[M]):
             return None
         with self._lock:
             counters = self._count(key)
+            if not counted:
+                counters.received += 1
             counters.delivered += 1
             if stamp is None:
                 counters.no_attachment += 1
@@ -236,9 +242,7 @@ class Subscriber(Generic[M]):
         return Received(key, message, stamp.stamp_ns, stamp.seq, recv_ns)
 
     def _on_sample_callback(self, sample: zenoh.Sample) -> None:
-        with self._lock:
-            self._count(str(sample.key_expr)).received += 1
-        received = self._decode(sample)
+        received = self._decode(sample, counted=False)
         if received is not None:
             self._callback(received)
 
@@ -258,9 +262,7 @@ class Subscriber(Generic[M]):
             sample = self._subscriber.try_recv()
             if sample is None:
                 return None
-            with self._lock:
-                self._count(str(sample.key_expr)).received += 1
-            received = self._decode(sample)
+            received = self._decode(sample, counted=False)
             if received is not None:
                 return received
         while True:
