@@ -21,12 +21,14 @@ across keys; the command's stamp makes the rig's side exact.
 
 So the same seed and the same command stream give the same ticks, whatever the load.
 
-Tick 0 (the initial state) waits up to ``start_timeout_s`` for the participants to join,
-re-sending the static messages, tick 0's joint state and ``Clock(0)`` every ``rejoin_s``,
-since a participant whose subscription was not yet known to the router when they were
-first sent would never see them. Every later tick waits ``ack_timeout_s``; a participant that has not acknowledged
-by then is a fault: reported (counted, in the status, on stderr), and by default the run
-ends with exit status 3. A tick is never skipped.
+Tick 0 (the initial state) waits up to ``start_timeout_s`` for the participants to join;
+every later tick waits ``ack_timeout_s``. While a tick waits, the static messages, the tick's
+joint state and its Clock are re-sent every ``rejoin_s``: a participant whose subscription
+was not yet known to the router when they were first sent (at the start, or after the
+launcher restarted it mid-run) would otherwise never see them and never acknowledge.
+Participants take a repeated Clock as what it is (the same tick again). A participant that
+has not acknowledged by the timeout is a fault: reported (counted, in the status, on
+stderr), and by default the run ends with exit status 3. A tick is never skipped.
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ class LockstepGate:
     """Waits on the barrier of ``participants`` and records the faults.
 
     session: the node's Zenoh session; ack_timeout_s: per-tick wait [s]; start_timeout_s:
-    wait for tick 0 [s]; rejoin_s: re-send period while waiting for tick 0 [s];
+    wait for tick 0 [s]; rejoin_s: re-send period while a tick waits [s];
     name: the node name written in stderr reports.
     """
 
@@ -85,6 +87,7 @@ class LockstepGate:
         self.missed: list[MissedAck] = []
         self.wait_s_total = 0.0
         self.waits = 0
+        self.resends = 0
 
     @property
     def participants(self) -> tuple[str, ...]:
@@ -94,8 +97,8 @@ class LockstepGate:
     def wait(
         self, tick: int, resend: Callable[[], None], stopping: Callable[[], bool]
     ) -> BarrierResult:
-        """Wait for every acknowledgement of ``tick``; ``resend`` re-publishes tick 0's
-        messages while waiting for the start. Returns the barrier's result; a result with
+        """Wait for every acknowledgement of ``tick``; ``resend`` re-publishes the tick's
+        messages every ``rejoin_s`` while it waits. Returns the barrier's result; a result with
         ``missing`` was recorded as a fault (and written to stderr). Returns early (with
         ``missing``, not recorded) when ``stopping()`` turns true."""
         timeout = self.start_timeout_s if tick == 0 else self.ack_timeout_s
@@ -103,7 +106,7 @@ class LockstepGate:
         while True:
             elapsed = time.monotonic() - start
             remaining = timeout - elapsed
-            slice_s = min(remaining, self.rejoin_s if tick == 0 else 0.1)
+            slice_s = min(remaining, self.rejoin_s)
             result = self.barrier.wait(tick, max(slice_s, 1e-3))
             waited = time.monotonic() - start
             if result.ok:
@@ -118,8 +121,8 @@ class LockstepGate:
                 sys.stderr.write(f"{self.name}: fault: {missed.describe()}\n")
                 sys.stderr.flush()
                 return BarrierResult(tick, result.missing, waited)
-            if tick == 0:
-                resend()
+            self.resends += 1
+            resend()
 
     def close(self) -> None:
         """Stop listening for acknowledgements."""

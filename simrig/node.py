@@ -221,6 +221,7 @@ class SimRigNode(Node):
             values["lockstep_missed_acks"] = len(self.gate.missed)
             values["lockstep_missing_commands"] = self.missing_commands
             values["lockstep_unknown_acks"] = self.gate.barrier.unknown_acks
+            values["lockstep_resends"] = self.gate.resends
             values["lockstep_wait_us_mean"] = round(
                 1e6 * self.gate.wait_s_total / max(1, self.gate.waits)
             )

@@ -57,13 +57,20 @@ def scripted_command(tick: int, stamp_ns: int) -> JointCommand:
 
 class ScriptedWam:
     """Acknowledges every tick after sending its command (unless ``commands`` is False),
-    until ``stop_after`` (None: never)."""
+    until ``stop_after`` (None: never). ``joining``: start at the first tick seen, as a
+    restarted driver does, instead of at tick 0."""
 
     def __init__(
-        self, session: zenoh.Session, stop_after: int | None = None, commands: bool = True
+        self,
+        session: zenoh.Session,
+        stop_after: int | None = None,
+        commands: bool = True,
+        joining: bool = False,
     ) -> None:
         self.stop_after = stop_after
         self.commands = commands
+        self.joining = joining
+        self.acked: list[int] = []
         self.states: set[int] = set()
         self._arrived = threading.Condition()
         self._state = Subscriber(session, keys.SIMRIG_WAM_STATE, JointStates, self._on_state)
@@ -92,6 +99,8 @@ class ScriptedWam:
             clock = self.clock.wait_for_tick(last, 0.1)
             if clock is None:
                 continue
+            if self.joining and last < 0:
+                last = clock.tick - 1
             for tick in range(last + 1, clock.tick + 1):
                 if self.stop_after is not None and tick > self.stop_after:
                     return
@@ -102,6 +111,7 @@ class ScriptedWam:
                 if self.commands:
                     self.command.put(scripted_command(tick, stamp))
                 self.participant.ack(tick)
+                self.acked.append(tick)
             last = clock.tick
 
     def close(self) -> None:
@@ -243,3 +253,53 @@ def test_an_acknowledgement_without_its_command_is_a_reported_fault() -> None:
     assert proc.returncode == 3, err
     assert "wam acknowledged tick 0 but its command stamped 0 ns did not arrive" in err
     assert last_tick == 0
+
+
+@pytest.mark.integration
+def test_a_restarted_participant_rejoins_the_waiting_tick() -> None:
+    """A participant that dies after tick 40 and comes back in a new session half a second
+    later (as the launcher restarts a killed driver) sees the waiting tick's Clock and joint
+    state again (the rig re-sends them while it waits), acknowledges it, and the run goes on
+    to the serve's outcome with no missed acknowledgement."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
+        statuses: list[DriverStatus] = []
+        status = Subscriber(
+            session, keys.SIMRIG_STATUS, DriverStatus, lambda r: statuses.append(r.message)
+        )
+        first = ScriptedWam(session, stop_after=40)
+        proc = start_rig(
+            endpoint,
+            "--lockstep",
+            "--participants",
+            "wam",
+            "--serves",
+            "1",
+            "--serve-mode",
+            "fixed",
+            "--no-cameras",
+            "--ack-timeout",
+            "5",
+            "--params-json",
+            '{"first_serve_s": 0.02, "scene_hz": 0, "status_hz": 20}',
+        )
+        second = None
+        try:
+            deadline = time.monotonic() + 30
+            while (not first.acked or first.acked[-1] < 40) and time.monotonic() < deadline:
+                time.sleep(0.01)
+            first.close()
+            time.sleep(0.5)
+            with open_session(SessionOptions(connect=(endpoint,))) as restarted:
+                second = ScriptedWam(restarted, joining=True)
+                _, err = proc.communicate(timeout=60)
+                second.close()
+            time.sleep(0.2)
+        finally:
+            kill_group(proc)
+            status.close()
+    assert proc.returncode == 0, err
+    assert first.acked[-1] == 40 and second is not None and second.acked[0] == 41
+    assert second.missing_state == 0
+    counters = {c.name: c.value for c in statuses[-1].counters}
+    assert counters["lockstep_missed_acks"] == 0 and counters["lockstep_resends"] >= 1
