@@ -44,6 +44,9 @@ from birdie.drivers.wam.errors import CommandRejected, SafetyConfigError
 from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig, PlanGuard
 from birdie.drivers.wam.limits import N_JOINTS, JointLimits
 
+#: A measured joint speed at or above this [rad/s] is an arm in motion (see ``reset``).
+MOVING_SPEED = 0.01
+
 #: Machine-readable rejection reasons, in the order the checks run.
 REJECTION_REASONS = (
     "wrong_size",  # position or velocity is not 7 numbers
@@ -229,15 +232,26 @@ class SafetyFilter:
         self._estop_latched = False
         self.reset(initial_position, now_ns=0)
 
-    def reset(self, position: np.ndarray, *, now_ns: int) -> None:
-        """Hold still at a measured position (start-up, re-homing); forgets sequence numbers.
+    def reset(
+        self, position: np.ndarray, *, now_ns: int, velocity: np.ndarray | None = None
+    ) -> None:
+        """Start from a measured state (start-up, re-homing); forgets sequence numbers.
+
+        An arm at rest is held where it is. An arm still moving (a driver restarted while
+        the arm coasts on its last setpoint) is caught: braked from its measured velocity
+        to a standstill within the limits, then held — starting it at rest instead would
+        leave the arm running past the setpoint into a tracking-error fault.
 
         position: joint positions [rad], (7,), finite.
         now_ns: current time [ns].
+        velocity: measured joint velocities [rad/s], (7,), finite; None: at rest.
         """
         q = np.asarray(position, dtype=float)
         if q.shape != (N_JOINTS,) or not np.isfinite(q).all():
             raise SafetyConfigError(f"position must be 7 finite numbers [rad], got {position!r}")
+        qd = np.zeros(N_JOINTS) if velocity is None else np.asarray(velocity, dtype=float)
+        if qd.shape != (N_JOINTS,) or not np.isfinite(qd).all():
+            raise SafetyConfigError(f"velocity must be 7 finite numbers [rad/s], got {velocity!r}")
         self._p = q.tolist()
         self._v = [0.0] * N_JOINTS
         self._a = [0.0] * N_JOINTS
@@ -249,6 +263,20 @@ class SafetyFilter:
         self._last_seq = -1
         self._last_fresh_ns = now_ns
         self._mode = FilterMode.ESTOP if self._estop_latched else FilterMode.HOLD
+        if float(np.max(np.abs(qd))) < MOVING_SPEED:
+            return
+        brake = self._stop_input
+        brake.current_position, brake.current_velocity = self._p, qd.tolist()
+        brake.current_acceleration = self._a
+        try:
+            self._otg.calculate(brake, self._stop)
+        except RuckigError:
+            self.counters["stop_errors"] += 1  # no brake from this state: hold it
+            return
+        self._v = qd.tolist()
+        self._segment = _Segment.STOP
+        if not self._estop_latched:
+            self._mode = FilterMode.STOPPING
 
     @property
     def mode(self) -> FilterMode:

@@ -280,7 +280,7 @@ class DriverStateMachine:
         return error
 
     def _begin_homing(self, reading: ArmReading, now_ns: int) -> None:
-        self.filter.reset(reading.q, now_ns=now_ns)
+        self.filter.reset(reading.q, now_ns=now_ns, velocity=reading.qd)
         self.start_ns = now_ns
         self._homing_start_ns = now_ns
         self._homing_seq = 0

@@ -427,6 +427,29 @@ def test_reset_holds_a_new_position_and_forgets_sequence() -> None:
     assert filt.step(_now(11), _target(READY + 0.05, k=11, seq=1)).accepted
 
 
+def test_reset_catches_a_moving_arm_and_brakes_it_within_the_limits() -> None:
+    """reset() with a measured velocity (an arm still coasting when a restarted driver
+    starts) continues from that velocity and brakes to a standstill within the velocity,
+    acceleration and jerk limits, then holds; the first setpoint moves on from the measured
+    position the way the arm does instead of jumping back to rest."""
+    filt = _fresh()
+    qd = np.array([1.2, -0.8, 0.5, 1.0, -1.5, 0.9, 2.0])
+    filt.reset(READY, now_ns=_now(0), velocity=qd)
+    steps = [filt.step(_now(k)) for k in range(1, 400)]
+    positions = np.array([s.setpoint.position for s in steps])
+    velocities = np.array([s.setpoint.velocity for s in steps])
+    accelerations = np.array([s.setpoint.acceleration for s in steps])
+    _assert_within_limits(positions, velocities, accelerations)
+    np.testing.assert_allclose(positions[0], READY + qd * DT, atol=1e-5)
+    jerk = np.diff(accelerations, axis=0) / DT
+    assert np.all(np.abs(jerk) <= np.asarray(LIMITS.jerk) * (1 + 1e-6) + 1e-6)
+    assert steps[0].mode is FilterMode.STOPPING and steps[-1].mode is FilterMode.HOLD
+    assert np.abs(velocities[-1]).max() == 0.0
+    assert filt.counters["stop_errors"] == 0
+    with pytest.raises(SafetyConfigError, match="velocity must be 7 finite"):
+        filt.reset(READY, now_ns=0, velocity=np.full(7, np.nan))
+
+
 def test_config_is_validated() -> None:
     """Non-positive periods and a watchdog shorter than a cycle are refused."""
     with pytest.raises(SafetyConfigError, match="dt"):

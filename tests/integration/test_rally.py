@@ -6,8 +6,11 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -133,3 +136,56 @@ def _rally(out: Path) -> str:
         kill_group(proc)
     assert proc.returncode == 0, log[-3000:]
     return log
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_a_driver_killed_mid_rally_is_restarted_and_the_rally_goes_on(tmp_path: Path) -> None:
+    """SIGKILL the WAM driver of a lockstep rally mid-run: the launcher restarts it, the rig
+    re-sends the waiting tick so the new driver rejoins, the driver catches the coasting
+    arm and homes without a fault, and the rally plays every serve to the end and returns
+    shuttles after the restart."""
+    out = tmp_path / "rally"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "birdie.launch.cli",
+            "rally",
+            "--serves",
+            "3",
+            "--lockstep",
+            "--serve-mode",
+            "fixed",
+            "--out",
+            str(out),
+            "--router",
+            f"tcp/127.0.0.1:{free_tcp_port()}",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")))
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120
+        while not any("wam: ready after" in line for line in lines):
+            assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)[-3000:]
+            time.sleep(0.1)
+        time.sleep(20.0)  # into the first serves
+        started = next(line for line in lines if "wam: started pid" in line)
+        os.kill(int(started.split("pid ")[1].split(":")[0]), signal.SIGKILL)
+        proc.wait(timeout=400)
+    finally:
+        kill_group(proc)
+        reader.join(timeout=10)
+    log = "".join(lines)
+    assert proc.returncode == 0, log[-3000:]
+    assert "wam: restart 1/3" in log and "wam: fault" not in log, log[-3000:]
+    assert "did not acknowledge" not in log
+    result = json.loads((out / "rally.json").read_text())
+    assert result["serves"] == 3 and result["returned"] >= 1, result
