@@ -105,7 +105,7 @@ class MakerConfig:
     seed: generator seed (serves, features).
     """
 
-    elevation_deg: float = 45.0
+    elevation_deg: float = 55.0
     elevation_slope_deg_per_m: float = 0.0
     speed_fraction: float = 0.9
     n_contexts: int = 400
@@ -114,8 +114,8 @@ class MakerConfig:
     duration_s: float = StrokeConfig.duration_s
     hit_phase: float = StrokeConfig.hit_phase
     normal_weight: float = 0.15
-    accel_fraction: float = 1.0
-    jerk_fraction: float = 0.8
+    accel_fraction: float = 0.7
+    jerk_fraction: float = 0.6
     min_ramp_s: float = 0.15
     keepout_margin_m: float = 0.03
     n_seeds: int = 1
