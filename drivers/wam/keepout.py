@@ -276,8 +276,8 @@ class PlanGuard:
         *,
         acceleration_bound: np.ndarray,
         check_interval: float,
-        certificates: int = 8,
-        horizon: float = 0.2,
+        certificates: int = 12,
+        horizon: float = 0.4,
     ) -> None:
         if not (math.isfinite(check_interval) and check_interval > 0.0):
             raise KeepOutError(f"`check_interval` must be > 0 [s], got {check_interval}")
@@ -294,6 +294,7 @@ class PlanGuard:
         self._centres = np.zeros((certificates, kin.N_JOINTS))
         self._centre_lists = self._centres.tolist()
         self._radii = np.full(certificates, -1.0)
+        self._radii_list = self._radii.tolist()
         self._last_hit = 0
         self._tube_q = np.zeros((0, kin.N_JOINTS))
         self._tube_clear = np.zeros(0)
@@ -303,6 +304,7 @@ class PlanGuard:
     def forget(self) -> None:
         """Drop the certificates and the tube: the next plan gets a full check."""
         self._radii[:] = -1.0
+        self._radii_list = self._radii.tolist()
         self._tube_q = np.zeros((0, kin.N_JOINTS))
         self._tube_clear = np.zeros(0)
 
@@ -321,26 +323,25 @@ class PlanGuard:
         return self._full_check(approach, np.array(low), np.array(high), brake)
 
     def _ball_covers(self, low: list[float], high: list[float]) -> bool:
-        # The ball that covered the last approach most likely covers this one: test it in
-        # plain Python (7 numbers) before the vectorised test over all balls.
-        last = self._last_hit
-        if self._radii[last] > 0.0:
-            centre = self._centre_lists[last]
+        # Plain Python on 7 numbers per ball, starting from the ball that covered the last
+        # approach (a streamed approach moves along the balls' path, so it or the next one
+        # nearly always covers): cheaper than any vectorised test at this size.
+        lever = self._lever_list
+        count = len(self._radii_list)
+        for i in range(count):
+            k = (self._last_hit + i) % count
+            radius = self._radii_list[k]
+            if radius <= 0.0:
+                continue
+            centre = self._centre_lists[k]
             reach = 0.0
             for j in range(kin.N_JOINTS):
-                reach += self._lever_list[j] * max(
-                    abs(low[j] - centre[j]), abs(high[j] - centre[j])
-                )
-            if reach <= self._radii[last]:
+                reach += lever[j] * max(abs(low[j] - centre[j]), abs(high[j] - centre[j]))
+                if reach > radius:
+                    break
+            else:
+                self._last_hit = k
                 return True
-        low_a, high_a = np.array(low), np.array(high)
-        reach_all = (
-            np.maximum(np.abs(low_a - self._centres), np.abs(high_a - self._centres)) @ self._lever
-        )
-        inside = np.nonzero(reach_all <= self._radii)[0]
-        if len(inside):
-            self._last_hit = int(inside[0])
-            return True
         return False
 
     def _tube_covers(self, brake: object) -> bool:
@@ -387,6 +388,7 @@ class PlanGuard:
         self._centres = q[n:]
         self._centre_lists = self._centres.tolist()
         self._radii = clear[n:]
+        self._radii_list = self._radii.tolist()
         self._last_hit = 0
         if len(segments) == 2:
             first = len(parts[0][0])

@@ -157,6 +157,23 @@ class _Segment(enum.Enum):
     STOP = 2
 
 
+def _seven_floats(name: str, values: object) -> list[float]:
+    """A command field as 7 Python floats, or CommandRejected("wrong_size")."""
+    try:
+        if isinstance(values, np.ndarray):
+            if values.shape != (N_JOINTS,):
+                raise CommandRejected(
+                    "wrong_size", f"{name} has shape {values.shape}; it must be (7,)"
+                )
+            return values.astype(float, copy=False).tolist()
+        out = [float(x) for x in values]
+    except (TypeError, ValueError) as err:
+        raise CommandRejected("wrong_size", f"{name} is not 7 numbers: {err}") from err
+    if len(out) != N_JOINTS:
+        raise CommandRejected("wrong_size", f"{name} has {len(out)} values; it must have 7")
+    return out
+
+
 def _set_limits(inp: InputParameter, limits: JointLimits) -> None:
     inp.max_velocity = list(limits.velocity)
     inp.max_acceleration = list(limits.acceleration)
@@ -337,29 +354,13 @@ class SafetyFilter:
     def _validated(self, command: JointTarget, now_ns: int) -> tuple[list, list, list]:
         """The command's target as three lists of 7 floats, or CommandRejected. Plain Python
         on 7 numbers: cheaper here than a dozen small numpy calls."""
-        try:
-            position = np.asarray(command.position, dtype=float)
-            velocity = np.asarray(command.velocity, dtype=float)
-            acceleration = (
-                np.zeros(N_JOINTS)
-                if command.acceleration is None
-                else np.asarray(command.acceleration, dtype=float)
-            )
-        except (TypeError, ValueError) as err:
-            raise CommandRejected(
-                "wrong_size", f"position/velocity/acceleration are not numbers: {err}"
-            ) from err
-        if (
-            position.shape != (N_JOINTS,)
-            or velocity.shape != (N_JOINTS,)
-            or acceleration.shape != (N_JOINTS,)
-        ):
-            raise CommandRejected(
-                "wrong_size",
-                f"position {position.shape}, velocity {velocity.shape} and acceleration "
-                f"{acceleration.shape} must all be (7,)",
-            )
-        p, v, a = position.tolist(), velocity.tolist(), acceleration.tolist()
+        p = _seven_floats("position", command.position)
+        v = _seven_floats("velocity", command.velocity)
+        a = (
+            [0.0] * N_JOINTS
+            if command.acceleration is None
+            else _seven_floats("acceleration", command.acceleration)
+        )
         # One sum is finite when every term is (a finite sum that overflowed gets the full test).
         if not math.isfinite(sum(p) + sum(v) + sum(a)) and not all(
             map(math.isfinite, (*p, *v, *a))
