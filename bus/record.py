@@ -45,7 +45,9 @@ class RecordConfig:
     keyexprs: key expressions to subscribe.
     compression: chunk compression, "lz4" (default: fast enough for camera frames),
         "zstd" (smaller, ≈ 250 noisy frames/s on one core) or "none".
-    chunk_size: chunk size [bytes] before a chunk is closed early.
+    chunk_size: chunk size [bytes] before a chunk is closed (1 MiB, the mcap library's
+        default: its chunk buffer grows by copying, so each camera frame added to a large
+        chunk copies the whole chunk again).
     flush_s: flush interval [s] (a crash loses at most this much).
     split_size: start a new file past this many bytes (0: never).
     split_duration_s: start a new file after this many seconds (0: never).
@@ -57,7 +59,7 @@ class RecordConfig:
     output: Path
     keyexprs: tuple[str, ...] = (keys.ALL,)
     compression: str = "lz4"
-    chunk_size: int = 4 << 20
+    chunk_size: int = 1 << 20
     flush_s: float = 1.0
     split_size: int = 0
     split_duration_s: float = 0.0
@@ -294,6 +296,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", required=True, help="output MCAP file")
     parser.add_argument("--compression", default="lz4", choices=sorted(COMPRESSION))
     parser.add_argument(
+        "--chunk-size", type=float, default=1.0, metavar="MiB", help="MCAP chunk size [MiB]"
+    )
+    parser.add_argument(
         "--split-size", type=float, default=0, metavar="MB", help="new file past this size [MB]"
     )
     parser.add_argument(
@@ -326,6 +331,7 @@ def config_from_args(args: argparse.Namespace) -> RecordConfig:
         output=Path(args.output),
         keyexprs=tuple(args.keyexprs or [keys.ALL]),
         compression=args.compression,
+        chunk_size=max(1, int(args.chunk_size * (1 << 20))),
         split_size=int(args.split_size * 1e6),
         split_duration_s=float(args.split_duration),
         metadata=metadata,
