@@ -106,16 +106,16 @@ def test_lockstep_rally_is_the_same_under_load(rallies: tuple[Path, str, Path]) 
     assert quiet_result["racket_speed_at_hit"] == loaded_result["racket_speed_at_hit"]
 
 
-def _rally(out: Path) -> str:
-    """``birdie rally --lockstep --serves 2 --serve-mode fixed``; returns its log."""
-    proc = subprocess.Popen(
+def start_fixed_rally(out: Path, *, serves: int) -> subprocess.Popen:
+    """Start ``birdie rally --lockstep --serve-mode fixed`` in its own process group."""
+    return subprocess.Popen(
         [
             sys.executable,
             "-m",
             "birdie.launch.cli",
             "rally",
             "--serves",
-            "2",
+            str(serves),
             "--lockstep",
             "--serve-mode",
             "fixed",
@@ -130,6 +130,11 @@ def _rally(out: Path) -> str:
         start_new_session=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
+
+
+def _rally(out: Path) -> str:
+    """``birdie rally --lockstep --serves 2 --serve-mode fixed``; returns its log."""
+    proc = start_fixed_rally(out, serves=2)
     try:
         log, _ = proc.communicate(timeout=300)
     finally:
@@ -146,28 +151,7 @@ def test_a_driver_killed_mid_rally_is_restarted_and_the_rally_goes_on(tmp_path: 
     arm and homes without a fault, and the rally plays every serve to the end and returns
     shuttles after the restart."""
     out = tmp_path / "rally"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "birdie.launch.cli",
-            "rally",
-            "--serves",
-            "3",
-            "--lockstep",
-            "--serve-mode",
-            "fixed",
-            "--out",
-            str(out),
-            "--router",
-            f"tcp/127.0.0.1:{free_tcp_port()}",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
+    proc = start_fixed_rally(out, serves=3)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")))
     reader.start()
