@@ -9,6 +9,8 @@ channels: when the writer falls behind, the channel fills and reliable publisher
 back rather than samples being lost. Per-key sequence gaps (drops upstream, e.g. by
 ``CongestionControl.DROP`` publishers) are counted and reported. The file is flushed about
 once a second, so a SIGKILLed recorder leaves a file readable up to its last chunk.
+The MCAP writing runs on its own thread (:mod:`birdie.bus.record_thread`), overlapped
+with receiving.
 """
 
 from __future__ import annotations
@@ -29,6 +31,10 @@ from birdie.bus.errors import RecordError
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.provenance import provenance
 from birdie.bus.pubsub import KeyCounters
+from birdie.bus.record_thread import Sample, WriterThread
+
+#: Payload bytes the receive loop gathers before handing a batch to the writer thread.
+BATCH_BYTES = 8 << 20
 
 COMPRESSION = {
     "zstd": CompressionType.ZSTD,
@@ -212,6 +218,7 @@ class Recorder(Node):
 
     def configure(self, runtime: NodeRuntime) -> None:
         self.sink = McapSink(self.config)
+        self.writer = WriterThread(self.sink)
         session = runtime.session
         self._handlers = [
             runtime.close_later(
@@ -222,8 +229,11 @@ class Recorder(Node):
         runtime.add_counters(lambda: {"received": self.received, "written": self.sink.written})
 
     def _drain(self, subscriber: zenoh.Subscriber, budget: int) -> int:
-        n = 0
-        while n < budget:
+        """Take up to ``budget`` samples (and about BATCH_BYTES of payload) from one
+        subscription and hand them to the writer; returns how many."""
+        batch: list[Sample] = []
+        size = 0
+        while len(batch) < budget and size < BATCH_BYTES:
             sample = subscriber.try_recv()
             if sample is None:
                 break
@@ -238,17 +248,17 @@ class Recorder(Node):
             counters.received += 1
             if stamp is not None:
                 counters.note_seq(stamp.seq)
-            self.sink.write(
-                key, str(sample.encoding), sample.payload.to_bytes(), time.time_ns(), stamp
-            )
-            n += 1
-        self.received += n
-        return n
+            payload = sample.payload.to_bytes()
+            size += len(payload)
+            batch.append(Sample(key, str(sample.encoding), payload, time.time_ns(), stamp))
+        if batch:
+            self.writer.put(batch)
+        self.received += len(batch)
+        return len(batch)
 
     def run(self, runtime: NodeRuntime) -> None:
         while not runtime.stopping.is_set():
             got = sum(self._drain(sub, 10_000) for sub in self._handlers)
-            self.sink.tick()
             if not got:
                 time.sleep(0.0005)
         # What arrived before the stop request is still written.
@@ -267,6 +277,7 @@ class Recorder(Node):
         }
 
     def shutdown(self, runtime: NodeRuntime) -> None:
+        self.writer.close()
         summary = self.summary()
         self.sink.close(summary)
         files = ", ".join(str(p) for p in self.sink.files)
