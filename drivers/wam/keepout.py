@@ -249,6 +249,11 @@ class PlanGuard:
     (half-width τ) when its clearance is at least ``Σ_j L_j (|v_j| τ + a_j τ² / 2)`` (a_j: the
     acceleration bound) — a bound on how far any point of the robot can move in τ.
 
+    Escape: a plan that starts inside a margin (the unchecked brake after an accepted target,
+    or the watchdog's brake, can end there) is accepted when no sample is deeper than the
+    start (counted in ``escapes``), so that the arm can be led out rather than held inside
+    with every command refused.
+
     Fast paths, so that a smoothly streamed reference rarely pays for forward kinematics:
 
     - approach: the last full check left *certificates*, configurations q_k with clearance
@@ -300,6 +305,7 @@ class PlanGuard:
         self._tube_clear = np.zeros(0)
         self.full_checks = 0
         self.certificate_hits = 0
+        self.escapes = 0
 
     def forget(self) -> None:
         """Drop the certificates and the tube: the next plan gets a full check."""
@@ -365,14 +371,16 @@ class PlanGuard:
             for seg in segments
         ]
         n = sum(len(part[0]) for part in parts)
-        q = np.empty((n + len(self._ahead), kin.N_JOINTS))
+        m = len(self._ahead)
+        q = np.empty((n + m + 1, kin.N_JOINTS))
         q[:n] = np.concatenate([part[0] for part in parts])
         _, end_velocity, end_acceleration = approach.at_time(approach.duration)
-        q[n:] = (
+        q[n : n + m] = (
             0.5 * (low + high)
             + self._ahead * np.array(end_velocity)
             + 0.5 * self._ahead**2 * np.array(end_acceleration)
         )
+        q[-1] = approach.at_time(0.0)[0]  # where the plan starts
         speed = np.abs(np.concatenate([part[1] for part in parts])) @ self._lever
         half = np.concatenate([np.full(len(part[0]), part[2]) for part in parts])
         zones = self.keepout.zone_clearances(self.keepout.points(q))
@@ -381,13 +389,19 @@ class PlanGuard:
         worst = int(np.argmin(margin))
         if margin[worst] < 0.0:
             self.forget()
+            if clear[-1] < 0.0 and clear[:n].min() >= clear[-1]:
+                # The arm is already inside a margin (an unchecked brake ended there): a plan
+                # that goes no deeper is let through, so the arm can be led out again
+                # instead of being held inside for good.
+                self.escapes += 1
+                return None
             zone, link = np.unravel_index(np.argmin(zones[:, worst, :]), zones[:, worst, :].shape)
             return Violation(
                 zone=ZONES[zone], link=PARTS[link], sample=worst, clearance=float(margin[worst])
             )
-        self._centres = q[n:]
+        self._centres = q[n : n + m]
         self._centre_lists = self._centres.tolist()
-        self._radii = clear[n:]
+        self._radii = clear[n : n + m]
         self._radii_list = self._radii.tolist()
         self._last_hit = 0
         if len(segments) == 2:

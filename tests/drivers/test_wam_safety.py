@@ -403,6 +403,30 @@ def test_default_checks_only_the_way_to_the_target() -> None:
     assert KeepOut().first_violation(final.setpoint.position[None]).zone == "floor"
 
 
+def test_an_arm_left_inside_a_margin_can_be_led_out_but_not_deeper() -> None:
+    """When the unchecked stop after an accepted target leaves the racket inside the floor
+    margin, a command back towards the start (never deeper) is accepted as an escape, one
+    that would go deeper is still refused, and streaming the start pose leads the arm out."""
+    filt = SafetyFilter(SWING_START, SafetyConfig(watchdog_timeout=5.0))
+    assert filt.step(_now(0), _target(*_swing_target(), k=0, seq=1)).accepted
+    held = [filt.step(_now(k)) for k in range(1, 1000)][-1].setpoint.position
+    inside = KeepOut().clearance(held[None]).world[0]
+    assert inside < 0.0
+    deeper = held.copy()
+    deeper[5] += 0.05
+    refused = filt.step(_now(1000), _target(deeper, k=1000, seq=2))
+    assert refused.rejection == "keep_out"
+    out = held + 0.01 * (SWING_START - held) / np.abs(SWING_START - held).max()
+    assert filt.step(_now(1001), _target(out, k=1001, seq=3)).accepted
+    assert filt.guard.escapes >= 1
+    steps = [
+        filt.step(_now(1002 + i), _target(SWING_START, k=1002 + i, seq=4 + i)) for i in range(400)
+    ]
+    final = steps[-1].setpoint.position
+    assert KeepOut().clearance(final[None]).world[0] > 0.0  # led out of the margin
+    assert steps[-1].accepted
+
+
 def test_rejected_commands_do_not_feed_the_watchdog() -> None:
     """A stream of rejected (NaN) commands after a move does not keep the arm tracking: the
     watchdog still stops it."""
