@@ -27,12 +27,55 @@ reinforcement learning):
 4. Policy: ridge regression of θ − θ₀ on φ(s) (``ContextualGaussianPolicy.fit``), θ₀ the
    mean θ, exploration covariance the residual covariance plus ``exploration_std``².
 
-Figures (``python -m birdie.control.rollout [--mode fixed]``, in-process, truth context,
-through the driver's safety filter, rig restitution 0.6, feature seed 2): 200 random serves:
-60.5 % returned (164 touched), none in the target, racket speed at the hit 2.9 m/s, landing
-x median 4.1 m, no command refused; 20 fixed serves: 100 % returned; ≈ 2–6 episodes/s.
-Through the bus (``birdie rally --lockstep``, estimator context): 11 of 20 random serves
-(55 %) and 5 of 5 fixed serves returned.
+Figures (``python -m birdie.control.make_default_policy`` ≈ 15–35 s, then
+``python -m birdie.control.rollout --serves 200`` and ``--mode fixed --serves 20``:
+in-process, truth context, rig seed 0, through the driver's safety filter, rig restitution
+0.6, feature seed 2): 200 random serves: 74.0 % returned (187 touched), none in the target,
+racket speed at the hit 2.9 m/s, landing x median 3.9 m; 20 fixed serves: 100 % returned;
+≈ 1–5 episodes/s (the machine's load). The policy before this one (45°, the stroke's ramp
+at the full acceleration limit and 0.8 of the jerk limit, ridge 1e-9): 60.5 % and 100 %;
+through the bus (``birdie rally --lockstep``, estimator context) 11 of 20 random serves.
+
+Why these settings (measured on the first 100–200 random serves of rig seed 0):
+
+- The failures of the 45° policy (200 serves: 36 missed, 43 hit but not returned, 121
+  returned) were mostly not reach. In 47 serves the driver's safety filter fell behind
+  the stroke it was streamed, 0.15–0.35 m from the planned hit (all 47 failed); in 36 the
+  planner's own setpoint was > 3 cm off the plan at the hit (26 failed); of the 117 strokes
+  on plan 102 returned. The filter's lag: each cycle it plans with Ruckig from its state to
+  the streamed target, time-synchronised across joints; with target accelerations near the
+  limits (≥ 0.85 of them) a plan whose per-joint minimum durations are all one cycle
+  came out 0.5 s long (a blocked interval of the synchronisation), so the filter's output
+  slowed while the reference sped on. A stroke ramp at ``accel_fraction`` 0.7 and
+  ``jerk_fraction`` 0.6 of the limits keeps the targets away from that: 3 such serves of
+  200 instead of 47.
+- Slower ramps alone (45°) left 30 of 100 serves hit into the net. The bed's elevation
+  was scanned: 52° 68 %, 55° 75 %, 58° 76 % (but its fixed serve missed: the conditioned
+  stroke's peak velocity there is 1.23× the limit), 64° 71 %. Feature seeds 0 and 1, 800
+  contexts, and ``speed_fraction`` 0.85 were each no better (67–70 % or a missed fixed
+  serve): the fit's residual (≈ 0.1 rad) decides single contexts.
+- Policy search in process (REPS of ``birdie.learning``, risk-neutral, on a correction
+  δ(s) over 40 smooth random Fourier features added to this mapping's mean, with returns
+  relative to a kernel baseline over the nearest contexts, a replay buffer of 800
+  episodes, reward the referee's plus 1 for a return) stalled from the 45° policy: after
+  200 + 30 × 40 episodes (231 s) it returned 58.5 % of the 200 serves and 0 of the fixed
+  ones. Exploration itself costs returns — 0.15 rad/s of noise on q̇_hit takes the
+  return rate of a batch from 45 % to 25 % — and a change of 1e-6 in the mean weights
+  moves the 200-serve figure by a few per cent, so the returns the search sees are nearly
+  chaotic in θ at the budget a run here can afford.
+
+- ``ridge`` 1e-5 (was 1e-9): the contexts fill a 2-D surface of the 6-D context space
+  (the crossing's velocity follows from its y, z), and a nearly unregularised fit on
+  narrow features took weights that cancel on that surface only: 1 cm or 0.01 m/s off it
+  moved θ by up to 12 rad at the fixed serve (1.0 rad with 1e-5). The estimator's
+  context is never exactly on it, and through the bus one of the two fixed serves of
+  ``tests/integration/test_rally.py`` was missed with 1e-9 (both returned with 1e-5).
+  In process 1e-5 gives 74.0 % against 75.5 % with 1e-9; 1e-3 gave 69 % of 100.
+
+What still fails (the 55° fit with ridge 1e-9, 200 serves; 1e-5 is alike): crossings above 1.75 m (44 % of them
+returned, 27 of 55 into the net: they are hit at 1.25 m at x ≈ 0.56 m, nearer the
+shoulder, where the keep-out zones cap the bed speed at ≈ 2.6 m/s instead of 3.3 m/s) and
+y < −0.3 m (49 %, mostly misses with the planner behind its own plan).
 
 Limits of this stroke (numbers from this module and the rig): against a shuttle falling at
 ≈ 6 m/s the impact law gives an outgoing speed ≈ V (1 + e) μ + e μ |v_in·n| (μ ≈ 0.93 from
@@ -120,7 +163,7 @@ class MakerConfig:
     keepout_margin_m: float = 0.03
     n_seeds: int = 1
     bandwidth_factor: float = 0.1
-    ridge: float = 1e-9
+    ridge: float = 1e-5
     seed: int = 0
 
 
