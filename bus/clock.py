@@ -193,7 +193,9 @@ class LockstepBarrier:
         self._acked = {name: -1 for name in self.participants}
         self._cond = threading.Condition()
         self.unknown_acks = 0
-        self._subscriber = Subscriber(session, keys.LOCKSTEP_ACKS, LockstepAck, self._receive)
+        self._subscriber = Subscriber(
+            session, keys.LOCKSTEP_ACKS, LockstepAck, self._receive, direct=True
+        )
 
     def _receive(self, received: Received[LockstepAck]) -> None:
         ack = received.message

@@ -183,14 +183,14 @@ class ControllerNode(Node):
         session = runtime.session
         fast = {"express": True, "priority": zenoh.Priority.REAL_TIME}
         if self.config.clock == "sim":
-            self.clock = runtime.close_later(SimClock(session))
+            self.clock = runtime.close_later(SimClock(session, direct=True))
         else:
             self.clock = WallClock()
         self.command_pub = runtime.publisher(keys.WAM_COMMAND, JointCommand, **fast)
         self.episode_pub = runtime.publisher(keys.EPISODE, Episode)
         self.status_pub = runtime.publisher(keys.CONTROLLER_STATUS, DriverStatus)
-        runtime.subscriber(keys.ESTIMATOR_INTERCEPT, Intercept, self._on_intercept)
-        runtime.subscriber(keys.WAM_STATE, JointStates, self._on_state)
+        runtime.subscriber(keys.ESTIMATOR_INTERCEPT, Intercept, self._on_intercept, direct=True)
+        runtime.subscriber(keys.WAM_STATE, JointStates, self._on_state, direct=True)
         runtime.subscriber(keys.POLICY, Policy, self._on_policy)
         referee_config = RefereeConfig(target_bonus=self.config.target_bonus)
         referee_type = RigReferee if self.config.referee == "rig" else LabReferee
@@ -202,7 +202,10 @@ class ControllerNode(Node):
             )
             if self.config.upstream:
                 runtime.subscriber(
-                    keys.lockstep_ack(self.config.upstream), LockstepAck, self._on_upstream
+                    keys.lockstep_ack(self.config.upstream),
+                    LockstepAck,
+                    self._on_upstream,
+                    direct=True,
                 )
 
     def _on_intercept(self, received: Received[Intercept]) -> None:

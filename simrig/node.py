@@ -76,7 +76,7 @@ class SimRigNode(Node):
         self.name = runtime.name
         self.bus = BusRig(self.config, runtime.publisher, epoch_ns=0)
         self.status_pub = runtime.publisher(keys.SIMRIG_STATUS, DriverStatus)
-        runtime.subscriber(keys.SIMRIG_WAM_COMMAND, JointCommand, self._on_command)
+        runtime.subscriber(keys.SIMRIG_WAM_COMMAND, JointCommand, self._on_command, direct=True)
         runtime.add_counters(self.counters)
         if self.config.lockstep:
             self.gate = runtime.close_later(

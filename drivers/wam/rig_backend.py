@@ -89,7 +89,9 @@ class RigBackend(ArmBackend):
     def open(self) -> None:
         """Subscribe and declare; wait up to ``open_timeout_s`` for the rig's first state."""
         session = self.session
-        self._state_sub = Subscriber(session, keys.SIMRIG_WAM_STATE, JointStates, self._on_state)
+        self._state_sub = Subscriber(
+            session, keys.SIMRIG_WAM_STATE, JointStates, self._on_state, direct=True
+        )
         self._command_pub = Publisher(
             session,
             keys.SIMRIG_WAM_COMMAND,
@@ -99,7 +101,7 @@ class RigBackend(ArmBackend):
             drop=not self.lockstep,
         )
         if self.lockstep:
-            self._clock = SimClock(session)
+            self._clock = SimClock(session, direct=True)
             self._participant = LockstepParticipant(session, self.participant_name)
         with self._cond:
             if not self._cond.wait_for(lambda: self._latest is not None, self.open_timeout_s):
