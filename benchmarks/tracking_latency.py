@@ -10,6 +10,10 @@ each intercept two latencies are taken on the wall clock, which every process sh
   to the wall clock in real time) to the intercept's arrival here — it includes the rest of
   the exposure, rendering and the image's transport, and grows when the rig falls behind
   real time (the rig's own report is included).
+
+It runs twice: with birdie's thread switch interval (0.5 ms, ``NodeOptions.gil_switch_s``)
+and, as the peer, with Python's default 5 ms, which is how long a message callback can wait
+for the GIL while a node's loop runs Python.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import time
 import numpy as np
 
 from birdie.bus import keys
+from birdie.bus.node import DEFAULT_GIL_SWITCH_S, GIL_SWITCH_ENV
 from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import Intercept
 from birdie.bus.session import RouterHost
@@ -39,9 +44,12 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def _spawn(endpoint: str, name: str, argv: list[str], params: dict) -> subprocess.Popen:
+def _spawn(
+    endpoint: str, name: str, argv: list[str], params: dict, gil_switch_s: float
+) -> subprocess.Popen:
     env = {
         **os.environ,
+        GIL_SWITCH_ENV: str(gil_switch_s),
         "BIRDIE_ZENOH_ROUTER": endpoint,
         "BIRDIE_NODE_NAME": name,
         "BIRDIE_NODE_PARAMS": json.dumps(params),
@@ -82,9 +90,8 @@ def _percentiles(values: list[float]) -> dict[str, float]:
     }
 
 
-def run(*, quick: bool = False) -> dict:
-    """Latency percentiles over ``serves`` real-time serves, and the rig's real-time report."""
-    serves = 2 if quick else 5
+def _measure(serves: int, gil_switch_s: float) -> dict:
+    """One real-time run of rig, tracker and estimator with the given switch interval."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     arrival: list[float] = []
     exposure: list[float] = []
@@ -99,15 +106,16 @@ def run(*, quick: bool = False) -> dict:
             exposure.append((received.recv_ns - message.stamp_ns) / 1e6)
 
     with RouterHost(endpoint) as host:
-        Subscriber(host.session, keys.ESTIMATOR_INTERCEPT, Intercept, on_intercept)
-        tracker = _spawn(endpoint, "tracker", ["tracker"], {"cameras": ["0", "1"]})
-        estimator = _spawn(endpoint, "estimator", ["estimator"], {})
+        Subscriber(host.session, keys.ESTIMATOR_INTERCEPT, Intercept, on_intercept, direct=True)
+        tracker = _spawn(endpoint, "tracker", ["tracker"], {"cameras": ["0", "1"]}, gil_switch_s)
+        estimator = _spawn(endpoint, "estimator", ["estimator"], {}, gil_switch_s)
         time.sleep(3.0)
         rig = _spawn(
             endpoint,
             "simrig",
             ["simrig", "--serves", str(serves), "--seed", "0"],
             {"first_serve_s": 1.0, "serve_interval_s": 3.0},
+            gil_switch_s,
         )
         try:
             rig.wait(timeout=60 + 10 * serves)
@@ -117,10 +125,21 @@ def run(*, quick: bool = False) -> dict:
             _stop(tracker)
     with lock:
         result = {
-            "serves": serves,
+            "gil_switch_ms": gil_switch_s * 1e3,
             "arrival_to_intercept": _percentiles(arrival),
             "exposure_to_intercept": _percentiles(exposure),
         }
     result["rig_report"] = next((line for line in rig_report if "real time" in line), "")
-    result["goal"] = "camera frame -> intercept update p99 <= 3 ms (rig, tracker, estimator only)"
     return result
+
+
+def run(*, quick: bool = False) -> dict:
+    """Latency percentiles over ``serves`` real-time serves with birdie's thread switch
+    interval and, as the peer, with Python's default 5 ms; the rig's real-time reports."""
+    serves = 2 if quick else 5
+    return {
+        "serves": serves,
+        "birdie": _measure(serves, DEFAULT_GIL_SWITCH_S),
+        "python_default_switch": _measure(serves, 0.005),
+        "goal": "camera frame -> intercept update p99 <= 3 ms (rig, tracker, estimator only)",
+    }

@@ -41,6 +41,9 @@ log = logging.getLogger("birdie.node")
 NAME_ENV = "BIRDIE_NODE_NAME"
 PARAMS_ENV = "BIRDIE_NODE_PARAMS"
 EXIT_FORCED = 124
+GIL_SWITCH_ENV = "BIRDIE_GIL_SWITCH_S"
+#: birdie's thread switch interval [s]; Python's own default is 0.005.
+DEFAULT_GIL_SWITCH_S = 0.0005
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -53,6 +56,10 @@ class NodeOptions:
     heartbeat_hz: heartbeat rate [Hz], > 0.
     shutdown_timeout_s: after SIGINT/SIGTERM the process exits within this time [s],
         forcibly if shutdown hangs.
+    gil_switch_s: the interpreter's thread switch interval [s], > 0 (Python's default is
+        5 ms): a message callback on Zenoh's thread waits about this long for the GIL while
+        the node's loop runs Python, so it bounds that part of a message's latency
+        (``$BIRDIE_GIL_SWITCH_S`` overrides the default).
     """
 
     name: str
@@ -60,6 +67,7 @@ class NodeOptions:
     params: Mapping[str, Any] = field(default_factory=dict)
     heartbeat_hz: float = 2.0
     shutdown_timeout_s: float = 3.0
+    gil_switch_s: float = DEFAULT_GIL_SWITCH_S
 
     def __post_init__(self) -> None:
         try:
@@ -70,6 +78,8 @@ class NodeOptions:
             raise BusConfigError(f"`heartbeat_hz` must be > 0, got {self.heartbeat_hz}")
         if not self.shutdown_timeout_s > 0:
             raise BusConfigError(f"`shutdown_timeout_s` must be > 0, got {self.shutdown_timeout_s}")
+        if not self.gil_switch_s > 0:
+            raise BusConfigError(f"`gil_switch_s` must be > 0 [s], got {self.gil_switch_s}")
 
 
 def add_node_arguments(parser: argparse.ArgumentParser, default_name: str) -> None:
@@ -106,7 +116,16 @@ def node_options_from_args(args: argparse.Namespace) -> NodeOptions:
     params = _parse_params(os.environ.get(PARAMS_ENV), f"${PARAMS_ENV}")
     params.update(_parse_params(args.params_json, "--params-json"))
     name = args.name or os.environ.get(NAME_ENV) or args._default_name
-    return NodeOptions(name=name, session=SessionOptions.from_args(args), params=params)
+    switch = os.environ.get(GIL_SWITCH_ENV)
+    try:
+        gil_switch_s = float(switch) if switch else DEFAULT_GIL_SWITCH_S
+    except ValueError as exc:
+        raise BusConfigError(
+            f"${GIL_SWITCH_ENV} must be a number of seconds, got {switch!r}"
+        ) from exc
+    return NodeOptions(
+        name=name, session=SessionOptions.from_args(args), params=params, gil_switch_s=gil_switch_s
+    )
 
 
 def _force_exit(name: str, timeout_s: float) -> None:
@@ -286,6 +305,7 @@ class Node(ABC):
 def run_node(node: Node, options: NodeOptions) -> int:
     """Drive ``node`` through configure → run → shutdown; return the exit code."""
     logging.basicConfig(level=logging.INFO, format=f"%(levelname)s {options.name}: %(message)s")
+    sys.setswitchinterval(options.gil_switch_s)
     with NodeRuntime(options) as runtime:
         runtime.state = "configure"
         node.configure(runtime)
