@@ -27,16 +27,27 @@ reinforcement learning):
 4. Policy: ridge regression of θ − θ₀ on φ(s) (``ContextualGaussianPolicy.fit``), θ₀ the
    mean θ, exploration covariance the residual covariance plus ``exploration_std``².
 
-Figures (``python -m birdie.control.make_default_policy`` ≈ 15–35 s, then
+Figures (``python -m birdie.control.make_default_policy`` ≈ 1–2 min, then
 ``python -m birdie.control.rollout --serves 200`` and ``--mode fixed --serves 20``:
 in-process, truth context, rig seed 0, through the driver's safety filter, rig restitution
-0.6, feature seed 2): 200 random serves: 74.0 % returned (187 touched), none in the target,
-racket speed at the hit 2.9 m/s, landing x median 3.9 m; 20 fixed serves: 100 % returned;
-≈ 1–5 episodes/s (the machine's load). The policy before this one (45°, the stroke's ramp
-at the full acceleration limit and 0.8 of the jerk limit, ridge 1e-9): 60.5 % and 100 %;
-through the bus (``birdie rally --lockstep``, estimator context) 11 of 20 random serves.
+0.6, feature seed 2, fit contexts from rig seed 100): 200 random serves: 68.5 %
+returned (165 touched), none in the target, racket speed at the hit 3.0 m/s, landing x
+median 3.85 m; 20 fixed serves: 100 % returned. The fit: θ residual 0.21 rad rms, the
+fitted posture's bed centre within 0.14 m of the hit for 95 % of its contexts.
 
-Why these settings (measured on the first 100–200 random serves of rig seed 0):
+Held-out serves: until this version the fit's contexts were the first 400 serves of rig
+seed 0, and ``rollout --serves 200`` (seed 0) plays the first 200 of those same serves, so
+its figures were in-sample: the 45° policy's 60.5 % there is 52 % of 150 serves of seed 1;
+a 55°, ridge 1e-5 fit on seed 0 returned 74.0 % of seed 0's 200 but 56.7 % (seed 1) and
+52.7 % (seed 2) of 150 others. A fit on 400 contexts of seed 100 returned 59 % of the first
+100 serves of seed 0; with 1000 contexts and the features' bandwidth at 0.2 (was 0.1) of
+the contexts' average distance, 64 % (2000 contexts and 500 features: also 64 %, in a
+5-minute fit). Through the bus (``birdie rally --lockstep --serves
+20``, estimator context, seed 0): the 45° policy 11 of 20, the 55° seed-0 fit 15 of 20 (in
+sample too).
+
+Why these settings (measured on the first 100–200 random serves of rig seed 0, in sample
+for the first three points):
 
 - The failures of the 45° policy (200 serves: 36 missed, 43 hit but not returned, 121
   returned) were mostly not reach. In 47 serves the driver's safety filter fell behind
@@ -48,7 +59,8 @@ Why these settings (measured on the first 100–200 random serves of rig seed 0)
   came out 0.5 s long (a blocked interval of the synchronisation), so the filter's output
   slowed while the reference sped on. A stroke ramp at ``accel_fraction`` 0.7 and
   ``jerk_fraction`` 0.6 of the limits keeps the targets away from that: 3 such serves of
-  200 instead of 47.
+  200 instead of 47. Scanned with the 55° fit (first 100 serves): 0.6 / 0.5 61 %,
+  0.7 / 0.6 72 %, 0.8 / 0.6 78 %, 0.8 / 0.65 and 0.8 / 0.7 77 %, 0.85 / 0.7 70 %.
 - Slower ramps alone (45°) left 30 of 100 serves hit into the net. The bed's elevation
   was scanned: 52° 68 %, 55° 75 %, 58° 76 % (but its fixed serve missed: the conditioned
   stroke's peak velocity there is 1.23× the limit), 64° 71 %. Feature seeds 0 and 1, 800
@@ -72,10 +84,12 @@ Why these settings (measured on the first 100–200 random serves of rig seed 0)
   ``tests/integration/test_rally.py`` was missed with 1e-9 (both returned with 1e-5).
   In process 1e-5 gives 74.0 % against 75.5 % with 1e-9; 1e-3 gave 69 % of 100.
 
-What still fails (the 55° fit with ridge 1e-9, 200 serves; 1e-5 is alike): crossings above 1.75 m (44 % of them
-returned, 27 of 55 into the net: they are hit at 1.25 m at x ≈ 0.56 m, nearer the
-shoulder, where the keep-out zones cap the bed speed at ≈ 2.6 m/s instead of 3.3 m/s) and
-y < −0.3 m (49 %, mostly misses with the planner behind its own plan).
+What still fails (the 55° seed-0 fit, its 200 serves): crossings above 1.75 m (44 % of
+them returned, 27 of 55 into the net: they are hit at 1.25 m at x ≈ 0.56 m, nearer the
+shoulder, where the maker's strokes are slower, median bed speed ≈ 2.6 m/s for y < 0.1 m
+against ≈ 3.3 m/s at low crossings) and y < −0.3 m (49 %, mostly misses with the planner
+behind its own plan). On held-out serves the fit's error between its contexts adds
+misses (≈ 19 of 100): the IK map is not smooth enough in the context for this feature map.
 
 Limits of this stroke (numbers from this module and the rig): against a shuttle falling at
 ≈ 6 m/s the impact law gives an outgoing speed ≈ V (1 + e) μ + e μ |v_in·n| (μ ≈ 0.93 from
@@ -97,7 +111,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -145,25 +159,28 @@ class MakerConfig:
     bandwidth_factor: RFF bandwidth as a share of the contexts' average pairwise distance
         (the contexts fill a 2-D surface of the 6-D space: the full distance underfits).
     ridge: ridge term of the fit.
-    seed: generator seed (serves, features).
+    context_seed: seed of the rig whose serves are the fit's contexts (not 0: the rollout's
+        figures are measured on the serves of seed 0, which must not be the fit's own).
+    seed: generator seed (features, IK perturbations).
     """
 
     elevation_deg: float = 55.0
     elevation_slope_deg_per_m: float = 0.0
     speed_fraction: float = 0.9
-    n_contexts: int = 400
+    n_contexts: int = 1000
     n_features: int = 250
     exploration_std: float = 0.02
     duration_s: float = StrokeConfig.duration_s
     hit_phase: float = StrokeConfig.hit_phase
     normal_weight: float = 0.15
-    accel_fraction: float = 0.7
+    accel_fraction: float = 0.8
     jerk_fraction: float = 0.6
     min_ramp_s: float = 0.15
     keepout_margin_m: float = 0.03
     n_seeds: int = 1
-    bandwidth_factor: float = 0.1
+    bandwidth_factor: float = 0.2
     ridge: float = 1e-5
+    context_seed: int = 100
     seed: int = 0
 
 
@@ -356,7 +373,7 @@ def make(
 ) -> tuple[ContextualGaussianPolicy, ProMP, dict]:
     """The policy, its stroke ProMP, and fit figures."""
     rng = np.random.default_rng(config.seed)
-    contexts = sample_contexts(rig_config, config.n_contexts)
+    contexts = sample_contexts(replace(rig_config, seed=config.context_seed), config.n_contexts)
     solver = HitSolver(limits, config)
     stroke_config = StrokeConfig(duration_s=config.duration_s, hit_phase=config.hit_phase)
     thetas = solve_thetas(contexts, solver, np.array(rig_config.target_centre), stroke_config)

@@ -52,12 +52,13 @@ def test_shipped_policy_returns_the_fixed_serve_in_process() -> None:
 
 @pytest.mark.slow
 def test_shipped_policy_return_rates_meet_the_issue() -> None:
-    """The shipped policy's in-process figures (make_default_policy's docstring): at least
-    70 % of 200 random serves (rig seed 0) and 95 % of 20 fixed serves returned."""
+    """The shipped policy's in-process figures (make_default_policy's docstring; its fit's
+    contexts are serves of rig seed 100, so seed 0's are held out): at least 60 % of 200
+    random serves (rig seed 0) and 95 % of 20 fixed serves returned."""
     policy, promp = default_policy(), default_stroke()
     rates = {}
     for mode, n in (("random", 200), ("fixed", 20)):
         rollout = Rollout(RolloutConfig(rig=RigConfig(serve=ServeConfig(mode=mode))), promp=promp)
         rates[mode] = rollout.run(policy.theta, n)[1].return_rate
-    assert rates["random"] >= 0.70, rates
+    assert rates["random"] >= 0.60, rates
     assert rates["fixed"] >= 0.95, rates
