@@ -24,6 +24,7 @@ import sys
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -32,7 +33,13 @@ import numpy as np
 
 from birdie.bus import keys
 from birdie.bus.pubsub import Received, Subscriber
-from birdie.bus.schemas.birdie_pb2 import JointCommand, Outcome, ServeOutcome
+from birdie.bus.schemas.birdie_pb2 import (
+    DriverState,
+    DriverStatus,
+    JointCommand,
+    Outcome,
+    ServeOutcome,
+)
 from birdie.bus.session import RouterHost
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.errors import LaunchError
@@ -65,13 +72,23 @@ class RallyError(LaunchError):
 
 
 class RallyMonitor:
-    """Collects serve outcomes and command latencies while the graph runs."""
+    """Collects serve outcomes and command latencies while the graph runs.
 
-    def __init__(self, serves: int) -> None:
+    A driver fault (tracking error, e-stop) latches the arm until someone resets it; in the
+    lab an operator does. Here, when a serve ends with the driver in FAULT, the monitor
+    puts on ``birdie/wam/reset`` (``reset``, when given) so the driver re-homes before the
+    next serve, and reports each fault in rally.json (``driver_faults``); with
+    ``reset`` None a fault stays latched.
+    """
+
+    def __init__(self, serves: int, reset: Callable[[], None] | None = None) -> None:
         self.serves = serves
         self.outcomes: dict[int, ServeOutcome] = {}
         self.latencies_ms: list[float] = []
         self.done = threading.Event()
+        self.driver_faults: list[str] = []
+        self._reset = reset
+        self._driver: DriverStatus | None = None
         self._last_source = 0
         self._lock = threading.Lock()
 
@@ -80,6 +97,17 @@ class RallyMonitor:
             self.outcomes[received.message.serve_id] = received.message
             if self.serves and len(self.outcomes) >= self.serves:
                 self.done.set()
+            driver = self._driver
+        if driver is not None and driver.state == DriverState.DRIVER_FAULT:
+            self.driver_faults.append(
+                f"serve {received.message.serve_id}: {'; '.join(driver.faults) or driver.message}"
+            )
+            if self._reset is not None:
+                self._reset()
+
+    def on_driver_status(self, received: Received[DriverStatus]) -> None:
+        with self._lock:
+            self._driver = received.message
 
     def on_command(self, received: Received[JointCommand]) -> None:
         source = received.message.source_stamp_ns
@@ -117,6 +145,7 @@ class RallyMonitor:
                     "n": int(lat.size),
                 }
             },
+            "driver_faults": list(self.driver_faults),
         }
 
 
@@ -191,11 +220,17 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     spec = rally_spec(load_launch_file(args.launch), args, out)
     timeout = args.timeout or 60.0 + 20.0 * args.serves * (3.0 if args.lockstep else 1.0)
-    monitor = RallyMonitor(args.serves)
     output = OutputMux()
     with RouterHost(args.router) as host:
         session = host.session
+
+        def reset_driver() -> None:
+            output.launcher("rally: the driver is in FAULT after a serve; resetting it")
+            session.put(keys.WAM_RESET, b"")
+
+        monitor = RallyMonitor(args.serves, reset=reset_driver)
         Subscriber(session, keys.SIMRIG_TRUTH_OUTCOME, ServeOutcome, monitor.on_outcome)
+        Subscriber(session, keys.WAM_STATUS, DriverStatus, monitor.on_driver_status)
         Subscriber(session, keys.WAM_COMMAND, JointCommand, monitor.on_command)
         supervisor = Supervisor(spec, session=session, router=args.router, output=output)
         watcher = threading.Thread(
