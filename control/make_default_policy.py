@@ -43,8 +43,8 @@ a 55°, ridge 1e-5 fit on seed 0 returned 74.0 % of seed 0's 200 but 56.7 % (see
 100 serves of seed 0; with 1000 contexts and the features' bandwidth at 0.2 (was 0.1) of
 the contexts' average distance, 64 % (2000 contexts and 500 features: also 64 %, in a
 5-minute fit). Through the bus (``birdie rally --lockstep --serves
-20``, estimator context, seed 0): the 45° policy 11 of 20, the 55° seed-0 fit 15 of 20 (in
-sample too).
+20``, estimator context, seed 0): this policy 11 of 20 (6 missed, 3 into the net), the
+45° policy 11 of 20 and the 55° seed-0 fit 15 of 20 (both in sample).
 
 Why these settings (measured on the first 100–200 random serves of rig seed 0, in sample
 for the first three points):
