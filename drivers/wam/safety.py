@@ -44,6 +44,9 @@ from birdie.drivers.wam.errors import CommandRejected, SafetyConfigError
 from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig, PlanGuard
 from birdie.drivers.wam.limits import N_JOINTS, JointLimits
 
+#: An approach plan longer than this many cycles is re-planned without synchronisation.
+LONG_PLAN_CYCLES = 5
+
 #: A measured joint speed at or above this [rad/s] is an arm in motion (see ``reset``).
 MOVING_SPEED = 0.01
 
@@ -231,6 +234,8 @@ class SafetyFilter:
         self._approach, self._candidate = Trajectory(N_JOINTS), Trajectory(N_JOINTS)
         self._brake, self._candidate_brake = Trajectory(N_JOINTS), Trajectory(N_JOINTS)
         self._stop = Trajectory(N_JOINTS)
+        self._retry = Trajectory(N_JOINTS)
+        self._long_plan_s = LONG_PLAN_CYCLES * config.dt
         self._guard = (
             None
             if config.keepout is None
@@ -241,7 +246,16 @@ class SafetyFilter:
             )
         )
         self.counters: dict[str, int] = dict.fromkeys(
-            ("steps", "accepted", *REJECTION_REASONS, "watchdog_stops", "estops", "stop_errors"), 0
+            (
+                "steps",
+                "accepted",
+                *REJECTION_REASONS,
+                "watchdog_stops",
+                "estops",
+                "stop_errors",
+                "unsynchronized",
+            ),
+            0,
         )
         self.last_rejection: str | None = None
         self.last_rejection_message = ""
@@ -418,6 +432,8 @@ class SafetyFilter:
         brake.current_position, brake.current_velocity, brake.current_acceleration = p, v, a
         try:
             self._otg.calculate(inp, self._candidate)
+            if self._candidate.duration > self._long_plan_s:
+                self._unsynchronized_retry(inp)
             self._otg.calculate(brake, self._candidate_brake)
         except RuckigError as err:
             raise CommandRejected("infeasible", f"Ruckig: {str(err).strip()}") from err
@@ -454,6 +470,20 @@ class SafetyFilter:
         self._mode = FilterMode.TRACKING
         self._last_fresh_ns = now_ns
         self.counters["accepted"] += 1
+
+    def _unsynchronized_retry(self, inp: InputParameter) -> None:
+        """A streamed target a cycle ahead can make the time-synchronised plan far longer
+        than the slowest joint needs (near the acceleration limits, synchronising the
+        joints' profiles can take half a second), so the arm drifts from the stream: plan
+        each joint on its own instead and keep whichever plan ends sooner."""
+        self.counters["unsynchronized"] += 1
+        inp.synchronization = Synchronization.No
+        try:
+            self._otg.calculate(inp, self._retry)
+        finally:
+            inp.synchronization = Synchronization.Time
+        if self._retry.duration < self._candidate.duration:
+            self._candidate, self._retry = self._retry, self._candidate
 
     def _begin_stop(self, mode: FilterMode) -> None:
         self._mode = mode

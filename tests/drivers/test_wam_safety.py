@@ -474,6 +474,75 @@ def test_reset_catches_a_moving_arm_and_brakes_it_within_the_limits() -> None:
         filt.reset(READY, now_ns=0, velocity=np.full(7, np.nan))
 
 
+def test_a_plan_that_synchronisation_makes_long_is_replanned_per_joint() -> None:
+    """From a state near the acceleration limits, the time-synchronised plan to a target one
+    cycle ahead takes 0.62 s while no joint needs more than 0.07 s on its own; the filter
+    re-plans without synchronisation and keeps the short plan, within the limits."""
+    filt = SafetyFilter(READY, SafetyConfig(keepout=None))
+    # A state the stream could have reached (set directly: it needs many cycles otherwise).
+    filt._p = READY.tolist()
+    filt._v = [
+        -0.007690691325247689,
+        0.4473149360944553,
+        0.10344393035945754,
+        0.7103068989315037,
+        1.3979939863316233,
+        -0.04908783731425903,
+        0.45227263098194825,
+    ]
+    filt._a = [
+        -3.062949893594513,
+        -8.110846827564172,
+        3.9823601938157203,
+        6.860763336135367,
+        12.147956246857404,
+        10.362268136896189,
+        0.35592348909881943,
+    ]
+    target = READY + np.array(
+        [
+            -2.1212445699486872e-05,
+            0.0008781848308333095,
+            0.00021496052916966137,
+            0.0014341653670110052,
+            0.0028204790805196798,
+            -7.730283991454961e-05,
+            0.0009050802217180865,
+        ]
+    )
+    velocity = np.array(
+        [
+            -0.013374336005140416,
+            0.43075822088861787,
+            0.11157057284176124,
+            0.723773489317365,
+            1.4225826918694155,
+            -0.028140853380202547,
+            0.45271914712413447,
+        ]
+    )
+    acceleration = np.array(
+        [
+            -2.6206947862982126,
+            -8.445868378273241,
+            4.144282288487974,
+            6.6058270497259635,
+            12.440749290934924,
+            10.584715797160294,
+            0.09059265308741715,
+        ]
+    )
+    step = filt.step(_now(0), _target(target, velocity, k=0, seq=1, acceleration=acceleration))
+    assert step.accepted and filt.counters["unsynchronized"] == 1
+    assert filt._approach_duration < 0.08
+    steps = [filt.step(_now(k)) for k in range(1, 60)]
+    _assert_within_limits(
+        np.array([s.setpoint.position for s in steps]),
+        np.array([s.setpoint.velocity for s in steps]),
+        np.array([s.setpoint.acceleration for s in steps]),
+    )
+
+
 def test_config_is_validated() -> None:
     """Non-positive periods and a watchdog shorter than a cycle are refused."""
     with pytest.raises(SafetyConfigError, match="dt"):
