@@ -11,9 +11,9 @@ each intercept two latencies are taken on the wall clock, which every process sh
   the exposure, rendering and the image's transport, and grows when the rig falls behind
   real time (the rig's own report is included).
 
-It runs twice: with birdie's thread switch interval (0.5 ms, ``NodeOptions.gil_switch_s``)
-and, as the peer, with Python's default 5 ms, which is how long a message callback can wait
-for the GIL while a node's loop runs Python.
+It runs twice: with the nodes' default thread switch interval (Python's 5 ms,
+``NodeOptions.gil_switch_s``: how long a message callback can wait for the GIL while a
+node's loop runs Python) and with 0.5 ms.
 """
 
 from __future__ import annotations
@@ -134,12 +134,12 @@ def _measure(serves: int, gil_switch_s: float) -> dict:
 
 
 def run(*, quick: bool = False) -> dict:
-    """Latency percentiles over ``serves`` real-time serves with birdie's thread switch
-    interval and, as the peer, with Python's default 5 ms; the rig's real-time reports."""
+    """Latency percentiles over ``serves`` real-time serves with the nodes' default thread
+    switch interval (Python's 5 ms) and with 0.5 ms; the rig's real-time reports."""
     serves = 2 if quick else 5
     return {
         "serves": serves,
         "birdie": _measure(serves, DEFAULT_GIL_SWITCH_S),
-        "python_default_switch": _measure(serves, 0.005),
+        "switch_0_5ms": _measure(serves, 0.0005),
         "goal": "camera frame -> intercept update p99 <= 3 ms (rig, tracker, estimator only)",
     }

@@ -42,8 +42,8 @@ NAME_ENV = "BIRDIE_NODE_NAME"
 PARAMS_ENV = "BIRDIE_NODE_PARAMS"
 EXIT_FORCED = 124
 GIL_SWITCH_ENV = "BIRDIE_GIL_SWITCH_S"
-#: birdie's thread switch interval [s]; Python's own default is 0.005.
-DEFAULT_GIL_SWITCH_S = 0.0005
+#: The thread switch interval nodes run with [s] (Python's own default; see tracking_latency).
+DEFAULT_GIL_SWITCH_S = 0.005
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -56,10 +56,10 @@ class NodeOptions:
     heartbeat_hz: heartbeat rate [Hz], > 0.
     shutdown_timeout_s: after SIGINT/SIGTERM the process exits within this time [s],
         forcibly if shutdown hangs.
-    gil_switch_s: the interpreter's thread switch interval [s], > 0 (Python's default is
-        5 ms): a message callback on Zenoh's thread waits about this long for the GIL while
-        the node's loop runs Python, so it bounds that part of a message's latency
-        (``$BIRDIE_GIL_SWITCH_S`` overrides the default).
+    gil_switch_s: the interpreter's thread switch interval [s], > 0: a message callback on
+        Zenoh's thread waits about this long for the GIL while the node's loop runs Python.
+        Python's 5 ms is kept by default: 0.5 ms measured no better in ``tracking_latency``
+        (``$BIRDIE_GIL_SWITCH_S`` overrides it).
     """
 
     name: str

@@ -250,7 +250,7 @@ class Recorder(Node):
                 counters.note_seq(stamp.seq)
             payload = sample.payload.to_bytes()
             size += len(payload)
-            batch.append(Sample(key, str(sample.encoding), payload, time.time_ns(), stamp))
+            batch.append((key, str(sample.encoding), payload, time.time_ns(), stamp))
         if batch:
             self.writer.put(batch)
         self.received += len(batch)

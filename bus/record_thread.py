@@ -13,20 +13,14 @@ from __future__ import annotations
 
 import queue
 import threading
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 from birdie.bus import codec
 from birdie.bus.errors import RecordError
 
-
-class Sample(NamedTuple):
-    """One sample to write: key, Zenoh encoding, payload, receive time [ns], stamp."""
-
-    key: str
-    encoding: str
-    payload: bytes
-    log_ns: int
-    stamp: codec.Stamp | None
+#: One sample to write: key, Zenoh encoding, payload, receive time [ns], stamp (a plain
+#: tuple: the receive loop builds one per sample, and a NamedTuple costs more).
+Sample = tuple[str, str, bytes, int, "codec.Stamp | None"]
 
 
 class Sink(Protocol):

@@ -108,8 +108,8 @@ def test_gil_bound_node_keeps_token_but_heartbeat_stops() -> None:
 
 
 def test_thread_switch_interval_is_validated_and_taken_from_the_environment(monkeypatch) -> None:
-    """Nodes run with a 0.5 ms thread switch interval unless $BIRDIE_GIL_SWITCH_S says
-    otherwise; a non-number or a non-positive value is refused with the name of the knob."""
+    """Nodes run with Python's 5 ms thread switch interval unless $BIRDIE_GIL_SWITCH_S
+    says otherwise; a non-number or a non-positive value is refused with the name of the knob."""
     import argparse
 
     from birdie.bus.errors import BusConfigError
@@ -124,9 +124,9 @@ def test_thread_switch_interval_is_validated_and_taken_from_the_environment(monk
     add_node_arguments(parser, "n")
     args = parser.parse_args([])
     monkeypatch.delenv("BIRDIE_GIL_SWITCH_S", raising=False)
-    assert node_options_from_args(args).gil_switch_s == DEFAULT_GIL_SWITCH_S == 0.0005
-    monkeypatch.setenv("BIRDIE_GIL_SWITCH_S", "0.005")
-    assert node_options_from_args(args).gil_switch_s == 0.005
+    assert node_options_from_args(args).gil_switch_s == DEFAULT_GIL_SWITCH_S == 0.005
+    monkeypatch.setenv("BIRDIE_GIL_SWITCH_S", "0.0005")
+    assert node_options_from_args(args).gil_switch_s == 0.0005
     monkeypatch.setenv("BIRDIE_GIL_SWITCH_S", "fast")
     with pytest.raises(BusConfigError, match="BIRDIE_GIL_SWITCH_S"):
         node_options_from_args(args)

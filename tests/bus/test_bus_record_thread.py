@@ -33,7 +33,7 @@ class ListSink:
 
 def batch(start: int, n: int) -> list[Sample]:
     return [
-        Sample("birdie/x", "application/octet-stream", bytes([i % 256]), i, codec.Stamp(i, i))
+        ("birdie/x", "application/octet-stream", bytes([i % 256]), i, codec.Stamp(i, i))
         for i in range(start, start + n)
     ]
 
