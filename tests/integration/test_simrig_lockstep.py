@@ -123,6 +123,15 @@ class ScriptedWam:
         self._state.close()
 
 
+def collect_statuses(session: zenoh.Session) -> tuple[list[DriverStatus], Subscriber]:
+    """The rig's DriverStatus messages as they arrive, and the subscriber to close."""
+    statuses: list[DriverStatus] = []
+    status = Subscriber(
+        session, keys.SIMRIG_STATUS, DriverStatus, lambda r: statuses.append(r.message)
+    )
+    return statuses, status
+
+
 def start_rig(endpoint: str, *args: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "birdie.launch.cli", "simrig", *args],
@@ -203,10 +212,7 @@ def test_a_missed_acknowledgement_is_a_reported_fault() -> None:
     stderr, and no later tick is published."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
-        statuses: list[DriverStatus] = []
-        status = Subscriber(
-            session, keys.SIMRIG_STATUS, DriverStatus, lambda r: statuses.append(r.message)
-        )
+        statuses, status = collect_statuses(session)
         wam = ScriptedWam(session, stop_after=40)
         proc = start_rig(
             endpoint,
@@ -263,10 +269,7 @@ def test_a_restarted_participant_rejoins_the_waiting_tick() -> None:
     to the serve's outcome with no missed acknowledgement."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
-        statuses: list[DriverStatus] = []
-        status = Subscriber(
-            session, keys.SIMRIG_STATUS, DriverStatus, lambda r: statuses.append(r.message)
-        )
+        statuses, status = collect_statuses(session)
         first = ScriptedWam(session, stop_after=40)
         proc = start_rig(
             endpoint,
