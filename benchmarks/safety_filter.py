@@ -6,11 +6,17 @@ per-cycle time of ``SafetyFilter.step`` as configured by default (keep-out on th
 each target) and with ``check_brake`` (keep-out through each plan's brake too), and the bare
 Ruckig streaming idiom (``update`` + ``pass_to_input``) on the same targets. The three run
 interleaved in blocks of 250 cycles so that load from other processes hits them alike.
+The collector runs as in the driver's loop (:mod:`birdie.drivers.wam.realtime`): frozen and
+disabled, the young generations collected between blocks (every 0.5 s of cycles, outside the
+timed part; the driver collects every ``gc_collect_period_s`` = 1 s). Without that, a
+collector pass lands inside some cycles and sets the p99 (``gc_enabled`` in the output:
+the default filter with the collector on, for comparison).
 Goal: default filter step ≤ 60 µs p99.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 
@@ -18,6 +24,7 @@ import numpy as np
 from ruckig import InputParameter, OutputParameter, Ruckig
 
 from birdie.drivers.wam.limits import JointLimits
+from birdie.drivers.wam.realtime import apply_realtime_hygiene, release_gc
 from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget, SafetyConfig, SafetyFilter
 
 NAME = "safety_filter"
@@ -57,13 +64,16 @@ def _summary(wall_ns: list[int], cpu_ns: list[int]) -> dict[str, float]:
 class _FilterRun:
     """The safety filter on the stream, one block of cycles at a time."""
 
-    def __init__(self, *, check_brake: bool) -> None:
+    def __init__(self, *, check_brake: bool, collector: bool = False) -> None:
         self.filter = SafetyFilter(READY, SafetyConfig(check_brake=check_brake))
+        self.collector = collector
         self.times: list[int] = []
         self.cpu: list[int] = []
 
     def block(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, start: int, stop: int) -> None:
         filt = self.filter
+        if self.collector:
+            gc.enable()
         for k in range(start, stop):
             now = (k + 1) * 2_000_000
             command = JointTarget(q[k], qd[k], now, k, qdd[k])
@@ -71,6 +81,7 @@ class _FilterRun:
             filt.step(now, command)
             self.cpu.append(time.thread_time_ns() - begin_cpu)
             self.times.append(time.perf_counter_ns() - begin)
+        gc.disable()
 
     def result(self) -> dict:
         filt = self.filter
@@ -127,11 +138,17 @@ def run(*, quick: bool) -> dict:
         "filter_step": _FilterRun(check_brake=False),
         "filter_step_check_brake": _FilterRun(check_brake=True),
         "ruckig_update": _RuckigRun(),
+        "gc_enabled": _FilterRun(check_brake=False, collector=True),
     }
     block = 250
-    for start in range(0, n, block):
-        for bench in runs.values():
-            bench.block(q, qd, qdd, start, min(n, start + block))
+    apply_realtime_hygiene(priority=0, lock_memory=False)
+    try:
+        for start in range(0, n, block):
+            for bench in runs.values():
+                bench.block(q, qd, qdd, start, min(n, start + block))
+            gc.collect(1)
+    finally:
+        release_gc()
     return {
         "cycles": n,
         "load_average_1min": round(os.getloadavg()[0], 2),

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import enum
 import math
+import operator
 import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -192,7 +193,10 @@ def _extrema(trajectory: Trajectory, end: list[float]) -> tuple[list[float], lis
     if trajectory.duration <= 0.0:
         return end, end
     bounds = trajectory.position_extrema
-    return [b.min for b in bounds], [b.max for b in bounds]
+    return list(map(_BOUND_MIN, bounds)), list(map(_BOUND_MAX, bounds))
+
+
+_BOUND_MIN, _BOUND_MAX = operator.attrgetter("min"), operator.attrgetter("max")
 
 
 class SafetyFilter:
@@ -215,6 +219,8 @@ class SafetyFilter:
         self.config = config
         self._limits = config.limits.arrays()
         self._half_inverse_jerk = [0.5 / j for j in config.limits.jerk]
+        self._position_min = list(config.limits.position_min)
+        self._position_max = list(config.limits.position_max)
         self._dt = config.dt
         self._max_age_ns = round(config.max_age * 1e9)
         self._future_ns = round(config.future_tolerance * 1e9)
@@ -398,7 +404,21 @@ class SafetyFilter:
         self._last_seq = command.seq
         if self._estop_latched:
             raise CommandRejected("estop", "the e-stop is latched; reset it first")
+        # The common case in C-level loops: positions in range and, as a bound of the exact
+        # test below, |v| + a²/(2j) within the velocity limit for every joint.
         lim = self.config.limits
+        le = operator.le
+        if (
+            all(map(le, self._position_min, p))
+            and all(map(le, p, self._position_max))
+            and all(
+                abs(v_j) + a_j * a_j * h_j <= v_max and abs(a_j) <= a_max
+                for v_j, a_j, h_j, v_max, a_max in zip(
+                    v, a, self._half_inverse_jerk, lim.velocity, lim.acceleration, strict=True
+                )
+            )
+        ):
+            return p, v, a
         for j in range(N_JOINTS):
             if not lim.position_min[j] <= p[j] <= lim.position_max[j]:
                 raise CommandRejected(
@@ -439,16 +459,23 @@ class SafetyFilter:
             raise CommandRejected("infeasible", f"Ruckig: {str(err).strip()}") from err
         low, high = _extrema(self._candidate, p)
         brake_low, brake_high = _extrema(self._candidate_brake, p)
-        lim = self.config.limits
-        for j in range(N_JOINTS):
-            if (
-                min(low[j], brake_low[j]) < lim.position_min[j]
-                or max(high[j], brake_high[j]) > lim.position_max[j]
-            ):
-                raise CommandRejected(
-                    "overshoot",
-                    f"joint {j} would leave its range on the way to the target or braking after it",
-                )
+        le, range_min, range_max = operator.le, self._position_min, self._position_max
+        if not (
+            all(map(le, range_min, low))
+            and all(map(le, range_min, brake_low))
+            and all(map(le, high, range_max))
+            and all(map(le, brake_high, range_max))
+        ):
+            j = next(
+                j
+                for j in range(N_JOINTS)
+                if min(low[j], brake_low[j]) < range_min[j]
+                or max(high[j], brake_high[j]) > range_max[j]
+            )
+            raise CommandRejected(
+                "overshoot",
+                f"joint {j} would leave its range on the way to the target or braking after it",
+            )
         if self._guard is not None:
             violation = self._guard.check(
                 self._candidate,
