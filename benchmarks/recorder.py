@@ -1,7 +1,8 @@
 """Recorder throughput with zero loss: small messages and 640x480 noisy mono8 images.
 
 A source process publishes COUNT messages as fast as the reliable, blocking bus lets it;
-the real ``birdie record`` process writes them (lz4 chunks); in the same run a raw
+the real ``birdie record`` process writes them (lz4 chunks; chunks of image messages are
+stored uncompressed, :mod:`birdie.bus.mcap_chunks`); in the same run a raw
 zenoh-python subscriber process that only counts is the peer. The recorder's rate is
 measured from its own receive times (MCAP log times), loss as sent − written.
 """
@@ -110,6 +111,6 @@ def run(*, quick: bool = False) -> dict:
             "image_recorder": _one("image", images, "record", Path(tmp) / "images.mcap"),
             "image_raw_zenoh": _one("image", images, "raw", Path(tmp) / "unused"),
         }
-    result["compression"] = "lz4"
+    result["compression"] = "lz4; chunks mostly of images stored uncompressed"
     result["goal"] = ">= 100000 small msg/s and >= 800 images/s with nothing lost"
     return result

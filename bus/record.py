@@ -24,10 +24,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from birdie.bus import codec, keys
 from birdie.bus.errors import RecordError
+from birdie.bus.mcap_chunks import STORED_TYPES, ChunkedWriter
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.provenance import provenance
 from birdie.bus.pubsub import KeyCounters
@@ -49,8 +50,10 @@ class RecordConfig:
 
     output: the MCAP path (with splitting: ``stem_000.mcap``, ``stem_001.mcap``, ...).
     keyexprs: key expressions to subscribe.
-    compression: chunk compression, "lz4" (default: fast enough for camera frames),
-        "zstd" (smaller, ≈ 250 noisy frames/s on one core) or "none".
+    compression: chunk compression, "lz4" (default), "zstd" (smaller, slower) or "none".
+        Chunks mostly of image messages (:data:`~birdie.bus.mcap_chunks.STORED_TYPES`) are
+        stored uncompressed whatever this says: camera noise does not compress, and trying
+        was the recorder's bottleneck (:mod:`birdie.bus.mcap_chunks`).
     chunk_size: chunk size [bytes] before a chunk is closed (1 MiB, the mcap library's
         default: its chunk buffer grows by copying, so each camera frame added to a large
         chunk copies the whole chunk again).
@@ -106,8 +109,10 @@ class McapSink:
         self.config = config
         self.files: list[Path] = []
         self.written = 0
+        #: Chunks written compressed and stored uncompressed, over every file finished.
+        self.chunks = {"compressed": 0, "stored": 0}
         self.unknown_types: dict[str, str] = {}
-        self._writer: Writer | None = None
+        self._writer: ChunkedWriter | None = None
         self._opened_at = 0.0
         self._last_flush = 0.0
         self._channels: dict[tuple[str, str], int] = {}
@@ -135,8 +140,8 @@ class McapSink:
     def _open(self) -> None:
         path = self._path(len(self.files))
         self._check_writable(path)
-        self._writer = Writer(
-            str(path),
+        self._writer = ChunkedWriter(
+            path,
             chunk_size=self.config.chunk_size,
             compression=COMPRESSION[self.config.compression],
         )
@@ -170,6 +175,8 @@ class McapSink:
                     name, "protobuf", codec.file_descriptor_set(message_type)
                 )
             channel = self._writer.register_channel(key, "protobuf", schema)
+            if name in STORED_TYPES:
+                self._writer.store_channel(channel)
         self._channels[(key, encoding)] = channel
         return channel
 
@@ -189,7 +196,7 @@ class McapSink:
             self._writer.flush()
             self._last_flush = now
             if self._should_split(now):
-                self._writer.finish()
+                self._finish()
                 self._open()
 
     def _should_split(self, now: float) -> bool:
@@ -204,8 +211,13 @@ class McapSink:
         if self._writer is not None:
             if summary:
                 self._writer.add_metadata("birdie.record_summary", summary)
-            self._writer.finish()
+            self._finish()
             self._writer = None
+
+    def _finish(self) -> None:
+        self._writer.finish()
+        self.chunks["compressed"] += self._writer.compressed_chunks
+        self.chunks["stored"] += self._writer.stored_chunks
 
 
 class Recorder(Node):
@@ -281,9 +293,11 @@ class Recorder(Node):
         summary = self.summary()
         self.sink.close(summary)
         files = ", ".join(str(p) for p in self.sink.files)
+        chunks = self.sink.chunks
         print(
             f"record: received {summary['received']}, written {summary['written']} on "
-            f"{summary['keys']} keys to {files}",
+            f"{summary['keys']} keys to {files} ({chunks['compressed']} chunks "
+            f"{self.config.compression}, {chunks['stored']} image chunks stored)",
             file=sys.stderr,
             flush=True,
         )
