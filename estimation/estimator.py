@@ -117,7 +117,9 @@ class Estimator:
             self.last_error = f"observation at {msg.stamp_ns} ns: {error}"
             return None
         association = self.tracker.observe(observation)
-        return self._output(association, observation.stamp_ns)
+        return _caused_by(
+            self._output(association, observation.stamp_ns), observation.source_stamp_ns
+        )
 
     def advance(self, stamp_ns: int) -> EstimatorOutput | None:
         """Apply the time rules (lost, dropped) at stamp_ns [ns]; the new state if they
@@ -126,7 +128,7 @@ class Estimator:
         self.tracker.advance(stamp_ns)
         if self._track_key() == before:
             return None
-        return self._output(None, stamp_ns)
+        return _caused_by(self._output(None, stamp_ns), 0)
 
     def _track_key(self) -> tuple[int, TrackState]:
         current = self.tracker.current()
@@ -171,3 +173,16 @@ class Estimator:
         values = self.tracker.counters.as_dict()
         values["malformed_observations"] = self.malformed
         return values
+
+
+def _caused_by(output: EstimatorOutput, source_stamp_ns: int) -> EstimatorOutput:
+    """The output with its intercept's ``source_stamp_ns`` set to the frame arrival that
+    caused it (0 for a time step: no frame did). A rejected observation republishes the
+    last prediction, and a lost track the one before it; carrying the older frame's stamp
+    would count the time since then as latency."""
+    if output.intercept.source_stamp_ns == source_stamp_ns:
+        return output
+    intercept = birdie_pb2.Intercept()
+    intercept.CopyFrom(output.intercept)
+    intercept.source_stamp_ns = source_stamp_ns
+    return output._replace(intercept=intercept)

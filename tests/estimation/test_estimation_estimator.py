@@ -100,6 +100,20 @@ def test_time_rules_report_a_change_once():
     assert dropped is not None and dropped.estimate.state == birdie_pb2.TRACK_NONE
 
 
+def test_a_time_step_output_carries_no_frame():
+    """An intercept published by a time rule (the track turned LOST) was caused by no frame:
+    its source stamp (for latency) is 0, not the last observation's arrival."""
+    rng = np.random.default_rng(2)
+    serve = random_serve(rng)
+    estimator = Estimator(EstimatorConfig())
+    for t in np.arange(0.0, 0.2, 0.005):
+        fused = estimator.observe(_msg(t, serve.position(t)))
+    assert fused.intercept.source_stamp_ns == round(0.195 * 1e9) + 1000
+    lost = estimator.advance(round(0.195 * 1e9) + 60_000_000)
+    assert lost is not None and lost.intercept.valid and lost.intercept.source_stamp_ns == 0
+    assert lost.intercept.position == fused.intercept.position
+
+
 def test_malformed_observations_are_counted_and_dropped():
     """A wrong-size covariance, a NaN position and a missing covariance (without a default)
     are counted as malformed and leave the tracker untouched; with observation_std_m the
@@ -119,14 +133,20 @@ def test_malformed_observations_are_counted_and_dropped():
 
 
 def test_rejected_observations_reuse_the_last_prediction():
-    """A distractor rejected by the track's gate returns the same Intercept as the last
-    fused observation (no new prediction), while the estimate counts the rejection."""
+    """A distractor rejected by the track's gate returns the last fused observation's
+    Intercept (no new prediction) stamped with the distractor's frame arrival, the frame
+    that caused it, while the estimate counts the rejection."""
     rng = np.random.default_rng(2)
     serve = random_serve(rng)
     estimator = Estimator(EstimatorConfig())
     for t in np.arange(0.0, 0.2, 0.005):
         last = estimator.observe(_msg(t, serve.position(t)))
-    distractor = estimator.observe(_msg(0.2, serve.position(0.2) + np.array([0.0, 0.3, 0.0])))
+    outlier = _msg(0.2, serve.position(0.2) + np.array([0.0, 0.3, 0.0]))
+    distractor = estimator.observe(outlier)
     assert distractor.association is Association.TRACK_REJECTED
-    assert distractor.intercept is last.intercept
+    assert distractor.intercept.source_stamp_ns == outlier.source_stamp_ns
+    reused = type(last.intercept)()
+    reused.CopyFrom(distractor.intercept)
+    reused.source_stamp_ns = last.intercept.source_stamp_ns
+    assert reused == last.intercept
     assert distractor.estimate.n_rejected == last.estimate.n_rejected + 1
