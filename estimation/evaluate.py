@@ -1,9 +1,11 @@
 """``birdie eval tracking``: rig + tracker + estimator in lockstep, scored against the rig's truth.
 
-Hosts a loopback router, starts ``birdie simrig --lockstep`` (participants: tracker and
-estimator, ``--serves K --seed S``), ``birdie tracker`` and ``birdie estimator`` in lockstep
-(the estimator's drag length is the rig's times ``--drag-error F``) and ``birdie record``,
-collects truth, observations, estimates and intercepts, and writes ``DIR/tracking.json``:
+Hosts a loopback router and runs ``launch/files/tracking.toml`` through the launcher
+(:class:`~birdie.launch.supervisor.Supervisor`): ``birdie simrig --lockstep`` (participants:
+tracker and estimator, ``--serves K --seed S``), ``birdie tracker`` and ``birdie estimator``
+in lockstep (the estimator's drag length is the rig's times ``--drag-error F``) and
+``birdie record``; collects truth, observations, estimates and intercepts, stops the graph
+once the rig has played its serves, and writes ``DIR/tracking.json``:
 
 - ``observation_error_mm`` {p50, p95, n}: observations vs the truth interpolated to them;
 - ``intercept_position_error_mm``, ``intercept_time_error_ms``: "400", "300", "200", "100"
@@ -13,21 +15,20 @@ collects truth, observations, estimates and intercepts, and writes ``DIR/trackin
 
 The run's MCAP (``DIR/tracking.mcap``) holds every key but the camera images unless
 ``--record-images`` (two 640×480 cameras at 200 Hz are ≈ 120 MB per simulated second).
-Every process runs in its own process group and is stopped (SIGINT, then SIGKILL) on exit.
+The launcher stops the graph in reverse start order (SIGINT, SIGTERM, SIGKILL); its output
+goes to stderr with node-name prefixes, the report to stdout.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import signal
 import socket
-import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -36,9 +37,17 @@ import numpy as np
 from birdie.bus import keys
 from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas import birdie_pb2
-from birdie.bus.session import RouterHost, SessionOptions, open_session
+from birdie.bus.session import RouterHost
 from birdie.estimation import scoring
 from birdie.estimation.errors import EstimationError
+from birdie.launch.commands import stop_on_signals
+from birdie.launch.output import OutputMux
+from birdie.launch.spec import RECORDER_NODE, LaunchSpec, load_launch_file
+from birdie.launch.states import FINAL_STATES, NodeState
+from birdie.launch.supervisor import Supervisor
+
+#: The graph: rig, tracker and estimator in lockstep.
+DEFAULT_LAUNCH = Path(__file__).parents[1] / "launch" / "files" / "tracking.toml"
 
 _CAMERA_PERIOD_NS = 5_000_000
 _RECORDED_KEYS = (
@@ -92,77 +101,89 @@ def run(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def evaluate_tracking(
-    *, serves: int, seed: int, drag_error: float, out: Path, record_images: bool, timeout_s: float
-) -> tuple[dict[str, Any], bool]:
-    """Run the graph and score it; returns the report and whether the rig finished cleanly."""
+def tracking_spec(
+    base: LaunchSpec, *, serves: int, seed: int, drag_error: float, out: Path, record_images: bool
+) -> LaunchSpec:
+    """The tracking launch (``launch/files/tracking.toml``) with this run's serves, seed,
+    the estimator's drag length (the rig's times ``drag_error``) and its recorder."""
     from birdie.simrig.config import RigConfig
 
     rig = RigConfig()
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    env = {**os.environ, "BIRDIE_ZENOH_ROUTER": endpoint}
-    estimator_params = {
-        "lockstep": True,
-        "upstream": "tracker",
-        "flight": {"gravity": rig.gravity, "drag_length": rig.shuttle.aero_length * drag_error},
-        "intercept": {"x_hit": rig.x_hit},
-    }
-    record_keys = (keys.ALL,) if record_images else _RECORDED_KEYS
-    with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
-        streams = _Streams(session)
-        processes: list[subprocess.Popen] = []
+    nodes = []
+    for node in base.nodes:
+        if node.name == "simrig":
+            node = replace(
+                node,
+                argv=(*node.argv, "--serves", str(serves), "--seed", str(seed)),
+                params={**node.params, "seed": seed},
+            )
+        elif node.name == "estimator":
+            flight = {"gravity": rig.gravity, "drag_length": rig.shuttle.aero_length * drag_error}
+            node = replace(
+                node, params={**node.params, "flight": flight, "intercept": {"x_hit": rig.x_hit}}
+            )
+        nodes.append(node)
+    missing = {"simrig", "estimator", "tracker"} - {node.name for node in nodes}
+    if missing:
+        raise EvaluationError(f"{base.source} has no node named {', '.join(sorted(missing))}")
+    spec = replace(base, nodes=tuple(nodes)).with_recorder(out / "tracking.mcap")
+    recorded = (keys.ALL,) if record_images else _RECORDED_KEYS
+    return replace(
+        spec,
+        nodes=tuple(
+            replace(n, argv=(*n.argv, *recorded)) if n.name == RECORDER_NODE else n
+            for n in spec.nodes
+        ),
+    )
+
+
+def evaluate_tracking(
+    *, serves: int, seed: int, drag_error: float, out: Path, record_images: bool, timeout_s: float
+) -> tuple[dict[str, Any], bool]:
+    """Run the graph through the launcher and score it; returns the report and whether the
+    rig finished cleanly. The graph's output goes to stderr with node-name prefixes."""
+    spec = tracking_spec(
+        load_launch_file(DEFAULT_LAUNCH),
+        serves=serves,
+        seed=seed,
+        drag_error=drag_error,
+        out=out,
+        record_images=record_images,
+    )
+    router = f"tcp/127.0.0.1:{_free_port()}"
+    output = OutputMux(sys.stderr)
+    with RouterHost(router) as host:
+        streams = _Streams(host.session)
+        supervisor = Supervisor(spec, session=host.session, router=router, output=output)
+        watcher = threading.Thread(
+            target=_stop_after_rig, args=(supervisor, timeout_s), daemon=True
+        )
+        watcher.start()
         try:
-            processes.append(
-                _start(
-                    env, ["record", "-o", str(out / "tracking.mcap"), *record_keys], out, "record"
-                )
-            )
-            processes.append(
-                _start(
-                    env,
-                    ["estimator", "--params-json", json.dumps(estimator_params)],
-                    out,
-                    "estimator",
-                )
-            )
-            processes.append(
-                _start(
-                    env,
-                    ["tracker", "--params-json", json.dumps({"lockstep": True})],
-                    out,
-                    "tracker",
-                )
-            )
-            rig_proc = _start(
-                env,
-                [
-                    "simrig",
-                    "--lockstep",
-                    "--participants",
-                    "tracker,estimator",
-                    "--serves",
-                    str(serves),
-                    "--seed",
-                    str(seed),
-                ],
-                out,
-                "simrig",
-            )
-            processes.append(rig_proc)
-            try:
-                rig_code = rig_proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                rig_code = None
-            time.sleep(0.5)
+            with stop_on_signals(supervisor):
+                supervisor.run()
         finally:
-            for proc in reversed(processes):
-                _stop(proc)
             streams.close()
+    rig_report = next(r for r in supervisor.reports() if r.name == "simrig")
+    rig_code = rig_report.exit_code if rig_report.state == NodeState.EXITED else None
     report = score(streams, serves_requested=serves)
     report["rig_exit_code"] = rig_code if rig_code is not None else -1
     report["drag_error"] = drag_error
     report["seed"] = seed
     return report, rig_code == 0 and report["serves"] == serves
+
+
+def _stop_after_rig(supervisor: Supervisor, timeout_s: float) -> None:
+    """Stop the graph once the rig has finished (its last serve scored) or at the timeout."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        rig = next(r for r in supervisor.reports() if r.name == "simrig")
+        if rig.state in FINAL_STATES:
+            time.sleep(0.5)  # the last estimates and intercepts are still on their way
+            supervisor.request_stop(f"the rig {rig.state} ({rig.reason or 'done'})")
+            return
+        time.sleep(0.2)
+    supervisor.request_stop(f"evaluation timeout after {timeout_s:.0f} s")
 
 
 def score(streams: _Streams, *, serves_requested: int) -> dict[str, Any]:
@@ -242,31 +263,6 @@ class _Streams:
         """Stop collecting."""
         for subscriber in self._subscribers:
             subscriber.close()
-
-
-def _start(env: dict[str, str], argv: list[str], out: Path, name: str) -> subprocess.Popen:
-    """Start ``birdie ARGV...`` in its own process group, output to DIR/NAME.log."""
-    with (out / f"{name}.log").open("w", encoding="utf-8") as log:
-        return subprocess.Popen(
-            [sys.executable, "-m", "birdie.launch.cli", *argv],
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-
-
-def _stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
-    """SIGINT the process group, then SIGKILL it if it has not exited within timeout_s."""
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGINT)
-            proc.wait(timeout=timeout_s)
-        except ProcessLookupError:
-            return
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=timeout_s)
 
 
 def _free_port() -> int:
