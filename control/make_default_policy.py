@@ -115,7 +115,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares, linprog
+from scipy.optimize import least_squares
 
 from birdie.control.basis import RbfBasis
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
@@ -159,6 +159,11 @@ class MakerConfig:
     bandwidth_factor: RFF bandwidth as a share of the contexts' average pairwise distance
         (the contexts fill a 2-D surface of the 6-D space: the full distance underfits).
     ridge: ridge term of the fit.
+    speed_norm_power: p of the smooth hitting velocity (:meth:`HitSolver.fastest`), ≥ 2.
+    posture_weight: pull of the IK towards ``SEED_POSTURE`` per radian, ≥ 0 (a smooth
+        choice among the arm's redundant postures instead of the warm start's).
+    feature_dims: context dimensions the features depend on (None: all six; (1, 2): the
+        crossing's y, z, which parametrize the serve machine's crossings).
     context_seed: seed of the rig whose serves are the fit's contexts (not 0: the rollout's
         figures are measured on the serves of seed 0, which must not be the fit's own).
     seed: generator seed (features, IK perturbations).
@@ -168,7 +173,7 @@ class MakerConfig:
     elevation_slope_deg_per_m: float = 0.0
     speed_fraction: float = 0.9
     n_contexts: int = 1000
-    n_features: int = 250
+    n_features: int = 500
     exploration_std: float = 0.02
     duration_s: float = StrokeConfig.duration_s
     hit_phase: float = StrokeConfig.hit_phase
@@ -178,10 +183,19 @@ class MakerConfig:
     min_ramp_s: float = 0.15
     keepout_margin_m: float = 0.03
     n_seeds: int = 1
-    bandwidth_factor: float = 0.2
+    bandwidth_factor: float = 0.17
     ridge: float = 1e-5
+    speed_norm_power: float = 8.0
+    posture_weight: float = 0.03
+    feature_dims: tuple[int, ...] | None = (1, 2)
     context_seed: int = 100
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.speed_norm_power) and self.speed_norm_power >= 2.0):
+            raise ControlError(f"`speed_norm_power` must be ≥ 2, got {self.speed_norm_power!r}")
+        if not (math.isfinite(self.posture_weight) and self.posture_weight >= 0.0):
+            raise ControlError(f"`posture_weight` must be ≥ 0, got {self.posture_weight!r}")
 
 
 class HitSolver:
@@ -214,6 +228,7 @@ class HitSolver:
                 pose.centre - point,
                 self.config.normal_weight * (pose.normal - normal),
                 0.05 * scaled**4,
+                self.config.posture_weight * (q - SEED_POSTURE),
             ]
         )
 
@@ -234,28 +249,33 @@ class HitSolver:
         return ((plus - minus) / (2.0 * step)).T
 
     def fastest(self, q: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, float]:
-        """q̇ (7,) [rad/s] giving the largest racket speed [m/s] along direction (3,), unit."""
+        """q̇ (7,) [rad/s] moving the racket along direction (3,), unit, and its speed [m/s].
+
+        With u the per-joint bounds (``speed_fraction`` of the velocity limit, and backswing
+        q − q̇·t_a/2 and follow-through q + q̇·t_a/2 inside the range for the longest ramp
+        time t_a any such q̇ can need), q̇ = u ∘ y for the y of least p-norm
+        (p = ``speed_norm_power``) with J (u ∘ y) = direction, scaled until max |y_i| = 1.
+        As p → ∞ this is the fastest stroke within the bounds (a linear programme, whose
+        optimum jumps between vertices as q changes); a finite p gives a smooth y(q).
+        """
         jacobian = self.position_jacobian(q)
         bound = self.config.speed_fraction * self.limits.velocity
-        # Backswing q − q̇·t_a/2 and follow-through q + q̇·t_a/2 inside the range, with the
-        # longest ramp time t_a any q̇ within the bound can need.
         t_a = ramp_time(bound, self.limits, self.config)
         room_low = q - (self.limits.position_min + RANGE_MARGIN)
         room_high = (self.limits.position_max - RANGE_MARGIN) - q
-        upper = np.minimum(bound, 2.0 * np.minimum(room_low, room_high) / t_a)
-        lower = -upper
-        lower, upper = np.minimum(lower, 0.0), np.maximum(upper, 0.0)
-        cost = np.zeros(8)
-        cost[-1] = -1.0
-        solution = linprog(
-            cost,
-            A_eq=np.hstack([jacobian, -direction[:, None]]),
-            b_eq=np.zeros(3),
-            bounds=[(lo, hi) for lo, hi in zip(lower, upper, strict=True)] + [(0.0, None)],
-        )
-        if not solution.success:
-            raise ControlError(f"no hitting velocity along {direction} at q = {q.round(3)}")
-        return solution.x[:7], float(solution.x[-1])
+        upper = np.maximum(np.minimum(bound, 2.0 * np.minimum(room_low, room_high) / t_a), 1e-3)
+        scaled = jacobian * upper
+        least_norm = np.linalg.lstsq(scaled, direction, rcond=None)[0]
+        null_space = np.linalg.svd(scaled)[2][3:].T
+        half_power = 0.5 * self.config.speed_norm_power
+
+        def residual(z: np.ndarray) -> np.ndarray:
+            return np.abs(least_norm + null_space @ z) ** half_power
+
+        fit = least_squares(residual, np.zeros(null_space.shape[1]), xtol=1e-12, ftol=1e-12)
+        y = least_norm + null_space @ fit.x
+        speed = 1.0 / float(np.max(np.abs(y)))
+        return upper * y * speed, speed
 
 
 def sample_contexts(rig_config: RigConfig, n: int) -> np.ndarray:
@@ -381,9 +401,10 @@ def make(
     times = np.linspace(0.0, config.duration_s, round(config.duration_s * 100) + 1)
     strokes = [stroke_of(theta, config, times, solver.limits) for theta in thetas]
     promp = learn_promp([times] * len(strokes), strokes, basis=STROKE_BASIS)
-    spread = RandomFourierFeatures.from_contexts(contexts, 1, rng).bandwidth
+    dims = config.feature_dims
+    spread = RandomFourierFeatures.from_contexts(contexts, 1, rng, dims=dims).bandwidth
     features = RandomFourierFeatures.from_contexts(
-        contexts, config.n_features, rng, bandwidth=config.bandwidth_factor * spread
+        contexts, config.n_features, rng, bandwidth=config.bandwidth_factor * spread, dims=dims
     )
     offset = thetas.mean(axis=0)
     start = ContextualGaussianPolicy.initial(features, offset, 1.0)
@@ -425,6 +446,11 @@ def main() -> None:
     parser.add_argument("--elevation", type=float, default=MakerConfig.elevation_deg)
     parser.add_argument("--speed-fraction", type=float, default=MakerConfig.speed_fraction)
     parser.add_argument("--contexts", type=int, default=MakerConfig.n_contexts)
+    parser.add_argument("--features", type=int, default=MakerConfig.n_features)
+    parser.add_argument("--bandwidth", type=float, default=MakerConfig.bandwidth_factor)
+    parser.add_argument("--ridge", type=float, default=MakerConfig.ridge)
+    parser.add_argument("--power", type=float, default=MakerConfig.speed_norm_power)
+    parser.add_argument("--posture-weight", type=float, default=MakerConfig.posture_weight)
     parser.add_argument("--policy", type=Path, default=DEFAULT_POLICY_PATH)
     parser.add_argument("--stroke", type=Path, default=DEFAULT_STROKE_PATH)
     args = parser.parse_args()
@@ -433,6 +459,11 @@ def main() -> None:
         elevation_deg=args.elevation,
         speed_fraction=args.speed_fraction,
         n_contexts=args.contexts,
+        n_features=args.features,
+        bandwidth_factor=args.bandwidth,
+        ridge=args.ridge,
+        speed_norm_power=args.power,
+        posture_weight=args.posture_weight,
     )
     policy, promp, figures = make(config, RigConfig(), JointLimits.wam(scale=0.95))
     policy.save(args.policy)

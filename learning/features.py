@@ -79,11 +79,16 @@ class RandomFourierFeatures:
         *,
         append_bias: bool = True,
         bandwidth: float | None = None,
+        dims: tuple[int, ...] | None = None,
     ) -> RandomFourierFeatures:
         """Draw a feature map for contexts like these, (n, input_dim), n ≥ 2.
 
         The normalization is the contexts' mean and standard deviation (1 where constant);
         the bandwidth, unless given, is their average pairwise distance after normalization.
+        dims: the context dimensions the features depend on (distinct indices; None: all).
+        The others get zero columns in W, so the map keeps its input_dim but ignores them
+        (e.g. contexts that fill a low-dimensional surface, parametrized by a few of them);
+        the bandwidth is then measured over these dimensions only.
         """
         values = np.asarray(contexts, dtype=float)
         if values.ndim != 2 or values.shape[0] < 2 or not np.isfinite(values).all():
@@ -96,6 +101,16 @@ class RandomFourierFeatures:
             or n_features < 1
         ):
             raise InvalidParameterError(f"`n_features` must be an integer ≥ 1, got {n_features!r}")
+        input_dim = values.shape[1]
+        used = list(range(input_dim)) if dims is None else list(dims)
+        if (
+            not used
+            or len(set(used)) != len(used)
+            or not all(isinstance(d, int | np.integer) and 0 <= d < input_dim for d in used)
+        ):
+            raise InvalidParameterError(
+                f"`dims` must be distinct indices in [0, {input_dim}), got {dims!r}"
+            )
         offset = values.mean(axis=0)
         spread = values.std(axis=0)
         # A dimension that does not vary (e.g. x = x_hit of every plane crossing) has a
@@ -104,14 +119,15 @@ class RandomFourierFeatures:
         constant = spread <= _CONSTANT_SPREAD * np.maximum(1.0, np.abs(offset))
         scale = np.where(constant, 1.0, spread)
         if bandwidth is None:
-            bandwidth = average_pairwise_distance((values - offset) / scale)
+            bandwidth = average_pairwise_distance(((values - offset) / scale)[:, used])
             if bandwidth <= 0.0:
                 raise InvalidParameterError(
                     "contexts are all identical; give `bandwidth` explicitly"
                 )
-        gaussian = rng.standard_normal((n_features, values.shape[1]))
+        weights = np.zeros((n_features, input_dim))
+        weights[:, used] = rng.standard_normal((n_features, len(used))) / bandwidth
         return cls(
-            weights=gaussian / bandwidth,
+            weights=weights,
             phases=rng.uniform(0.0, 2.0 * math.pi, n_features),
             offset=offset,
             scale=scale,
