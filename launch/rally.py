@@ -62,9 +62,6 @@ RECORDED = (
     keys.TF,
 )
 RETURNED = (Outcome.OUTCOME_RETURNED, Outcome.OUTCOME_IN_TARGET)
-#: The WAM driver's wait for a tick's joint state in lockstep [s] (its real-time default
-#: is 0.25 s of rig silence).
-LOCKSTEP_WAM_STATE_TIMEOUT_S = 2.0
 
 
 class RallyError(LaunchError):
@@ -171,10 +168,6 @@ def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchS
         node_params = dict(node.params)
         if "lockstep" in node_params:
             node_params["lockstep"] = bool(args.lockstep)
-        if args.lockstep and node.name == "wam":
-            # A tick's joint state may reach a starved driver thread late on a loaded
-            # machine; in lockstep the rig waits, so a late state is not a rig failure.
-            node_params.setdefault("state_timeout_s", LOCKSTEP_WAM_STATE_TIMEOUT_S)
         if node.name == "controller" and args.policy:
             node_params["policy"] = str(Path(args.policy).resolve())
         if node is rig:

@@ -139,7 +139,9 @@ class WamNode(Node):
                 lockstep=config.lockstep,
                 participant=config.participant,
                 open_timeout_s=config.open_timeout_s,
-                state_timeout_s=config.state_timeout_s,
+                state_timeout_s=(
+                    config.lockstep_state_timeout_s if config.lockstep else config.state_timeout_s
+                ),
             )
         else:
             backend = BarrettBackend(config.barrett_config or None)

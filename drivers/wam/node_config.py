@@ -55,8 +55,10 @@ class WamNodeConfig:
     keepout: check the Cartesian keep-out zones; check_brake: also through each brake.
     status_hz: DriverStatus rate [Hz], > 0.
     open_timeout_s: the backend's first reading must come within this [s], > 0.
-    state_timeout_s: rig silence (real time) or a tick's missing state (lockstep) that is
-        a backend error [s], > 0.
+    state_timeout_s: real time: rig silence that is a backend error [s], > 0.
+    lockstep_state_timeout_s: lockstep: the longest wait for a tick's joint state before it
+        is a backend error [s], > 0 (the rig waits for the driver in lockstep, so a state
+        that reaches a starved driver thread late on a loaded machine is no rig failure).
     realtime_priority: SCHED_FIFO priority of the loop thread, 0 (do not ask) to 99.
     lock_memory: ask for mlockall. gc_collect_period_s: see the module docstring, >= 0
         (0: never collect while running).
@@ -86,6 +88,7 @@ class WamNodeConfig:
     status_hz: float = 20.0
     open_timeout_s: float = 30.0
     state_timeout_s: float = 0.25
+    lockstep_state_timeout_s: float = 2.0
     realtime_priority: int = 40
     lock_memory: bool = True
     gc_collect_period_s: float = 1.0
@@ -111,7 +114,7 @@ class WamNodeConfig:
         positive = (
             "command_timeout_s", "rate_hz", "home_tolerance", "homing_timeout_s",
             "max_command_age_s", "tracking_error_bound", "status_hz", "open_timeout_s",
-            "state_timeout_s",
+            "state_timeout_s", "lockstep_state_timeout_s",
         )  # fmt: skip
         for name in positive:
             _check(name, getattr(self, name), "> 0", lambda v: v > 0)

@@ -33,6 +33,7 @@ def parse(*argv: str) -> argparse.Namespace:
         ({"max_command_age_s": float("nan")}, "max_command_age_s"),
         ({"rate": 500}, "unknown wam parameter"),
         ({"clock": "gps"}, "clock"),
+        ({"lockstep_state_timeout_s": 0}, "lockstep_state_timeout_s"),
         ({"backend": "barrett", "clock": "sim"}, "clock"),
     ],
 )
