@@ -1,0 +1,57 @@
+"""``birdie bench``: discovery and a quick run of the in-process benchmarks through the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import birdie.benchmarks as package
+from birdie.benchmarks.cli import discover
+from tests.conftest import kill_group
+
+
+def test_every_benchmark_module_is_discovered() -> None:
+    """Each public module of birdie.benchmarks (not ``_helpers``, not the CLI) is a
+    benchmark with a NAME and a run(), so none is silently left out of ``birdie bench``."""
+    modules = {
+        p.stem for p in Path(package.__path__[0]).glob("*.py") if not p.stem.startswith("_")
+    } - {"cli"}
+    found = discover()
+    assert {m.__name__.rsplit(".", 1)[1] for m in found.values()} == modules
+    for module in found.values():
+        assert module.__doc__, f"{module.__name__} needs a docstring (birdie bench --list)"
+
+
+def test_quick_run_prints_and_writes_measured_figures(tmp_path: Path) -> None:
+    """``birdie bench --quick promp safety_filter simrig_physics -o F`` prints one JSON
+    object equal to F, with figures each benchmark measured next to its peer: a ProMP
+    speed-up over movement_primitives with matching results, every filter cycle accepted,
+    a real-time factor above 1."""
+    out = tmp_path / "bench.json"
+    argv = ["-m", "birdie.launch.cli", "bench", "--quick", "promp", "safety_filter"]
+    proc = subprocess.Popen(
+        [sys.executable, *argv, "simrig_physics", "-o", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        kill_group(proc)
+    assert proc.returncode == 0, stderr[-2000:]
+    printed = json.loads(stdout)
+    assert printed == json.loads(out.read_text())
+    assert printed["quick"] is True
+    results = printed["results"]
+    assert set(results) == {"promp", "safety_filter", "simrig_physics"}
+    promp = results["promp"]
+    assert promp["speedup_p50"] > 0 and promp["max_abs_diff_rad"] < 1e-9
+    assert promp["ours"]["p50_us"] > 0 and promp["theirs"]["p50_us"] > 0
+    step = results["safety_filter"]["filter_step"]
+    assert step["accepted"] == results["safety_filter"]["cycles"] and step["rejected"] == 0
+    assert 0 < step["p50_us"] <= step["p99_us"]
+    assert results["simrig_physics"]["rig_step_rtf"] > 1.0
