@@ -81,15 +81,23 @@ def decode(key: str, encoding: str, payload: bytes, expected: type[M]) -> M:
     """
     want = encoding_for(expected)
     if encoding != want:
-        raise DecodeError(key, "wrong type", f"encoding {encoding!r}, expected {want!r}")
+        raise wrong_type(key, encoding, want)
     message = expected()
     try:
         message.ParseFromString(payload)
     except ProtobufDecodeError as exc:
-        raise DecodeError(
-            key, "malformed", f"{len(payload)} bytes do not parse as {want}: {exc}"
-        ) from exc
+        raise malformed(key, payload, want, exc) from exc
     return message
+
+
+def wrong_type(key: str, encoding: str, want: str) -> DecodeError:
+    """The error for a payload on ``key`` whose encoding is not the expected ``want``."""
+    return DecodeError(key, "wrong type", f"encoding {encoding!r}, expected {want!r}")
+
+
+def malformed(key: str, payload: bytes, want: str, cause: Exception) -> DecodeError:
+    """The error for a payload on ``key`` that does not parse as ``want``."""
+    return DecodeError(key, "malformed", f"{len(payload)} bytes do not parse as {want}: {cause}")
 
 
 class Stamp(NamedTuple):

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Generic, NamedTuple, TypeVar
 
 import zenoh
+from google.protobuf.message import DecodeError as ProtobufDecodeError
 from google.protobuf.message import Message
 
 from birdie.bus import codec
@@ -30,6 +31,8 @@ from birdie.bus.errors import BusError, DecodeError
 
 M = TypeVar("M", bound=Message)
 log = logging.getLogger("birdie.bus")
+_new_tuple = tuple.__new__
+_ATTACHMENT_PACK = codec.ATTACHMENT.pack
 
 
 @dataclass
@@ -123,14 +126,22 @@ class Publisher(Generic[M]):
                 f"{self.key} publishes {codec.type_name(self.message_type)}, "
                 f"not {type(message).__name__}"
             )
-        return self.put_bytes(message.SerializeToString(), stamp_ns=stamp_ns)
+        # put_bytes inlined: one Python call less per message on the control paths.
+        seq = self._seq
+        self._seq += 1
+        self._publisher.put(
+            message.SerializeToString(),
+            attachment=_ATTACHMENT_PACK(self._clock() if stamp_ns is None else stamp_ns, seq),
+        )
+        self.sent += 1
+        return seq
 
     def put_bytes(self, payload: bytes, *, stamp_ns: int | None = None) -> int:
         """Publish an already-serialized message of this publisher's type."""
         seq = self._seq
         self._seq += 1
         stamp = self._clock() if stamp_ns is None else stamp_ns
-        self._publisher.put(payload, attachment=codec.pack_attachment(stamp, seq))
+        self._publisher.put(payload, attachment=_ATTACHMENT_PACK(stamp, seq))
         self.sent += 1
         return seq
 
@@ -169,6 +180,9 @@ class Subscriber(Generic[M]):
         self.keyexpr = keyexpr
         self.message_type = message_type
         self.encoding = codec.encoding_for(message_type)
+        self._zenoh_encoding = zenoh.Encoding(self.encoding)
+        # Without wildcards every sample's key is the subscribed one (no conversion needed).
+        self._key = keyexpr if not any(c in keyexpr for c in "*$") else ""
         self._callback = callback
         self._counters: dict[str, KeyCounters] = {}
         self._logged: set[tuple[str, str]] = set()
@@ -204,42 +218,57 @@ class Subscriber(Generic[M]):
 
     def _decode(self, sample: zenoh.Sample, *, counted: bool = True) -> Received[M] | None:
         """Decode a sample and count it; ``counted``: its ``received`` was counted already
-        (when it was queued), else it is counted here, under the same lock."""
-        key = str(sample.key_expr)
+        (when it was queued), else it is counted here, under the same lock.
+
+        This runs once per message, often on a cold cache between a loop's cycles, where
+        each Python-level call costs microseconds: the common path stays flat."""
         recv_ns = time.time_ns()
-        stamp = codec.unpack_attachment(
-            sample.attachment.to_bytes() if sample.attachment is not None else None
+        key = self._key or str(sample.key_expr)
+        attachment = sample.attachment
+        raw = attachment.to_bytes() if attachment is not None else None
+        stamp = (
+            codec.ATTACHMENT.unpack(raw)
+            if raw is not None and len(raw) == codec.ATTACHMENT.size
+            else None
         )
+        payload = sample.payload.to_bytes()
         try:
-            message = codec.decode(
-                key, str(sample.encoding), sample.payload.to_bytes(), self.message_type
-            )
+            if sample.encoding != self._zenoh_encoding:
+                raise codec.wrong_type(key, str(sample.encoding), self.encoding)
+            message = self.message_type()
+            try:
+                message.ParseFromString(payload)
+            except ProtobufDecodeError as err:
+                raise codec.malformed(key, payload, self.encoding, err) from err
         except DecodeError as exc:
-            with self._lock:
-                counters = self._count(key)
-                if not counted:
-                    counters.received += 1
-                if exc.reason == "wrong type":
-                    counters.wrong_type += 1
-                else:
-                    counters.malformed += 1
-                first = (key, exc.reason) not in self._logged
-                self._logged.add((key, exc.reason))
-            if first:
-                log.warning("dropping message (logged once per key and reason): %s", exc)
+            self._reject(key, exc, counted=counted)
             return None
         with self._lock:
-            counters = self._count(key)
+            counters = self._counters.get(key) or self._count(key)
             if not counted:
                 counters.received += 1
             counters.delivered += 1
             if stamp is None:
                 counters.no_attachment += 1
             else:
-                counters.note_seq(stamp.seq)
+                counters.note_seq(stamp[1])
         if stamp is None:
-            return Received(key, message, recv_ns, -1, recv_ns)
-        return Received(key, message, stamp.stamp_ns, stamp.seq, recv_ns)
+            return _new_tuple(Received, (key, message, recv_ns, -1, recv_ns))
+        return _new_tuple(Received, (key, message, stamp[0], stamp[1], recv_ns))
+
+    def _reject(self, key: str, exc: DecodeError, *, counted: bool) -> None:
+        with self._lock:
+            counters = self._count(key)
+            if not counted:
+                counters.received += 1
+            if exc.reason == "wrong type":
+                counters.wrong_type += 1
+            else:
+                counters.malformed += 1
+            first = (key, exc.reason) not in self._logged
+            self._logged.add((key, exc.reason))
+        if first:
+            log.warning("dropping message (logged once per key and reason): %s", exc)
 
     def _on_sample_callback(self, sample: zenoh.Sample) -> None:
         received = self._decode(sample, counted=False)

@@ -62,6 +62,28 @@ def test_typed_round_trip_with_stamp_and_seq(sessions) -> None:
     pub.close()
 
 
+def test_wildcard_subscription_reports_each_key(sessions) -> None:
+    """A subscription with a wildcard delivers each sample under its own key, with counters
+    and sequence numbers per key (one subscribed without wildcard uses its key as is)."""
+    a, b = sessions
+    sub = Subscriber(b, "birdie/test/cam/*/joints", JointStates, queue_size=100)
+    pubs = [Publisher(a, f"birdie/test/cam/{i}/joints", JointStates) for i in range(2)]
+    time.sleep(0.3)
+    for k in range(3):
+        for pub in pubs:
+            pub.put(to_joint_states(k, [0.0] * 7, [0.0] * 7))
+    assert _wait(lambda: sub.total("received") == 6)
+    got = sub.drain()
+    assert sorted((r.key, r.seq) for r in got) == [
+        (f"birdie/test/cam/{i}/joints", k) for i in range(2) for k in range(3)
+    ]
+    assert set(sub.counters()) == {"birdie/test/cam/0/joints", "birdie/test/cam/1/joints"}
+    assert all(c.delivered == 3 and c.seq_gaps == 0 for c in sub.counters().values())
+    sub.close()
+    for pub in pubs:
+        pub.close()
+
+
 def test_wrong_type_and_malformed_are_counted_and_dropped(sessions, caplog) -> None:
     """A wrong type or unparsable bytes are counted per reason, logged once, and dropped."""
     a, b = sessions
