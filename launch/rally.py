@@ -86,6 +86,7 @@ class RallyMonitor:
         self.driver_faults: list[str] = []
         self._reset = reset
         self._driver: DriverStatus | None = None
+        self._driver_loop: dict[str, int] = {}
         self._last_source = 0
         self._lock = threading.Lock()
 
@@ -103,8 +104,16 @@ class RallyMonitor:
                 self._reset()
 
     def on_driver_status(self, received: Received[DriverStatus]) -> None:
+        values = {c.name: c.value for c in received.message.counters}
         with self._lock:
             self._driver = received.message
+            loop = self._driver_loop
+            for name in ("lateness_p99_us", "lateness_max_us"):
+                if name in values:
+                    loop[name] = max(loop.get(name, 0), values[name])
+            for name in ("missed_deadlines", "cycles"):
+                if name in values:
+                    loop[name] = values[name]
 
     def on_command(self, received: Received[JointCommand]) -> None:
         source = received.message.source_stamp_ns
@@ -143,6 +152,23 @@ class RallyMonitor:
                 }
             },
             "driver_faults": list(self.driver_faults),
+            "driver_loop": self.driver_loop(),
+        }
+
+    def driver_loop(self) -> dict[str, int]:
+        """The driver's 500 Hz loop over the run, from its statuses: the worst lateness p99
+        of any status's window (an upper bound of the whole run's p99: every cycle lies in
+        some window) and the worst lateness [µs], missed deadlines and cycles. Empty in
+        lockstep, where the loop follows the rig's ticks and has no deadlines."""
+        with self._lock:
+            loop = dict(self._driver_loop)
+        if "lateness_p99_us" not in loop:
+            return {}
+        return {
+            "lateness_p99_us_worst_window": loop["lateness_p99_us"],
+            "lateness_max_us": loop.get("lateness_max_us", 0),
+            "missed_deadlines": loop.get("missed_deadlines", 0),
+            "cycles": loop.get("cycles", 0),
         }
 
 

@@ -4,7 +4,13 @@ and reported."""
 from __future__ import annotations
 
 from birdie.bus.pubsub import Received
-from birdie.bus.schemas.birdie_pb2 import DriverState, DriverStatus, Outcome, ServeOutcome
+from birdie.bus.schemas.birdie_pb2 import (
+    Counter,
+    DriverState,
+    DriverStatus,
+    Outcome,
+    ServeOutcome,
+)
 from birdie.launch.rally import RallyMonitor
 
 
@@ -31,3 +37,39 @@ def test_a_faulted_driver_is_reset_after_the_serve_and_reported() -> None:
     assert summary["driver_faults"] == ["serve 1: tracking_error: 0.25 rad"]
     assert summary["serves"] == 3 and summary["returned"] == 2
     assert monitor.done.is_set()
+
+
+def _status(**counters: int) -> DriverStatus:
+    return DriverStatus(
+        state=DriverState.DRIVER_STREAMING,
+        counters=[Counter(name=k, value=v) for k, v in counters.items()],
+    )
+
+
+def test_driver_loop_figures_cover_the_whole_run() -> None:
+    """rally.json's driver_loop holds the worst window p99 and the worst lateness over
+    every status, and the latest cumulative missed deadlines and cycles; a lockstep
+    driver (no lateness counters) gives an empty entry."""
+    monitor = RallyMonitor(1)
+    assert monitor.summary()["driver_loop"] == {}
+    for p99, worst, missed, cycles in (
+        (120, 400, 0, 5000),
+        (850, 2600, 3, 10000),
+        (90, 300, 3, 15000),
+    ):
+        monitor.on_driver_status(
+            _received(
+                _status(
+                    lateness_p99_us=p99,
+                    lateness_max_us=worst,
+                    missed_deadlines=missed,
+                    cycles=cycles,
+                )
+            )
+        )
+    assert monitor.summary()["driver_loop"] == {
+        "lateness_p99_us_worst_window": 850,
+        "lateness_max_us": 2600,
+        "missed_deadlines": 3,
+        "cycles": 15000,
+    }
