@@ -5,6 +5,11 @@ inside a :class:`NodeRuntime`, which owns the Zenoh session, the node's liveline
 (declared once configured: that is what the launcher's readiness check waits for), a
 heartbeat thread, and SIGINT/SIGTERM handling with a bounded exit.
 
+Once configured, the objects the node has built (modules, config, declared keys) are
+collected once and frozen (``gc.freeze()``): a full collection then walks only what the
+node allocated since, instead of ≈ 75,000 long-lived objects (≈ 15–30 ms here, a stall
+of every callback in the process).
+
 The liveliness token lives in Zenoh's own threads, so a process stuck holding the GIL keeps
 its token; its heartbeat then stops, which is how ``birdie nodes`` tells "alive but stuck"
 from "alive and progressing".
@@ -13,6 +18,7 @@ from "alive and progressing".
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import os
@@ -309,6 +315,8 @@ def run_node(node: Node, options: NodeOptions) -> int:
     with NodeRuntime(options) as runtime:
         runtime.state = "configure"
         node.configure(runtime)
+        gc.collect()
+        gc.freeze()
         runtime.declare_alive()
         runtime.state = "run"
         try:

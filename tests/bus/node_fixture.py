@@ -7,6 +7,7 @@ gil: on a line on stdin it holds the GIL in a C call for 3 s (token stays, heart
 from __future__ import annotations
 
 import ctypes
+import gc
 import sys
 import time
 
@@ -22,6 +23,7 @@ class FixtureNode(Node):
         print("configured", flush=True)
 
     def run(self, runtime: NodeRuntime) -> None:
+        print(f"frozen {gc.get_freeze_count()}", flush=True)
         if self.mode == "gil":
             sys.stdin.readline()
             # libc sleep() through PyDLL keeps the GIL for the whole call.

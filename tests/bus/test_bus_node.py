@@ -38,7 +38,8 @@ def _alive(session, name: str) -> bool:
 
 @pytest.mark.integration
 def test_token_heartbeat_and_clean_sigint() -> None:
-    """A node declares its token and heartbeats; SIGINT ends it with code 0 and the token goes."""
+    """A node declares its token and heartbeats, and runs with the objects of its start-up
+    frozen out of the collector; SIGINT ends it with code 0 and the token goes."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
         beats = Subscriber(session, keys.node_heartbeat("fixture"), Heartbeat, queue_size=100)
@@ -56,6 +57,8 @@ def test_token_heartbeat_and_clean_sigint() -> None:
             assert proc.wait(timeout=5) == 0
             time.sleep(0.5)
             assert not _alive(session, "fixture")
+            frozen = [line for line in proc.stdout.read().splitlines() if line.startswith("frozen")]
+            assert len(frozen) == 1 and int(frozen[0].split()[1]) > 10_000, frozen
         finally:
             kill_group(proc)
 
