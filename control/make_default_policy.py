@@ -9,11 +9,12 @@ reinforcement learning):
    crossing, or lower down the path for crossings above ``max_hit_height_m``).
 2. θ per context by inverse kinematics on the DH model: the string-bed centre at the hit,
    its normal turned ``elevation_deg`` up from the horizontal direction towards the target
-   centre (least squares with a soft joint-range cost, warm-started from the nearest
-   solved context); q̇_hit by a linear programme: the largest racket speed along the
-   normal with every |q̇_i| ≤ ``speed_fraction`` of the smoother's velocity limit and the
-   backswing and follow-through inside the joint ranges, then scaled down (bisection) until
-   the whole stroke stays ``keepout_margin_m`` clear of the driver's keep-out zones.
+   centre (least squares with a soft joint-range cost and a weak pull, ``posture_weight``,
+   towards ``SEED_POSTURE``, warm-started from the nearest solved context); q̇_hit by a
+   linear programme: the largest racket speed along the normal with every |q̇_i| ≤
+   ``speed_fraction`` of the smoother's velocity limit and the backswing and
+   follow-through inside the joint ranges, then scaled down (bisection) until the whole
+   stroke stays ``keepout_margin_m`` clear of the driver's keep-out zones.
 3. The stroke: the demonstrations of ``control/demos`` hit at 1–2.5 m/s along a nearly
    horizontal normal, too slowly to clear the net, conditioning their ProMP on θ this far
    from them asks ≈ 3× the velocity limits, and their 0.36 s follow-through exceeds the
@@ -25,29 +26,51 @@ reinforcement learning):
    centres (≈ 0.06 rad/s of velocity at a 0.1 s period, 280 rad/s³ of jerk, above the
    190 rad/s³ the smoother allows, so the arm fell behind the stroke).
 4. Policy: ridge regression of θ − θ₀ on φ(s) (``ContextualGaussianPolicy.fit``), θ₀ the
-   mean θ, exploration covariance the residual covariance plus ``exploration_std``².
+   mean θ, exploration covariance the residual covariance plus ``exploration_std``². The
+   features depend on the crossing's (y, z) only (``feature_dims``; W has zero columns for
+   x and v): the serve machine draws the crossing uniformly from a rectangle, so the
+   contexts lie on a 2-D surface of the 6-D space parametrized by (y, z) (x = x_hit, v a
+   function of them), and the estimator's velocity noise does not reach θ.
 
-Figures (``python -m birdie.control.make_default_policy`` ≈ 1–2 min, then
+Figures (``python -m birdie.control.make_default_policy`` ≈ 1 min, then
 ``python -m birdie.control.rollout --serves 200`` and ``--mode fixed --serves 20``:
 in-process, truth context, rig seed 0, through the driver's safety filter, rig restitution
-0.6, feature seed 2, fit contexts from rig seed 100): 200 random serves: 68.5 %
-returned (165 touched), none in the target, racket speed at the hit 3.0 m/s, landing x
-median 3.85 m; 20 fixed serves: 100 % returned. The fit: θ residual 0.21 rad rms, the
-fitted posture's bed centre within 0.14 m of the hit for 95 % of its contexts.
+0.6, fit contexts from rig seed 100, so seed 0's serves are held out): 200 random serves:
+82.5 % returned (all 200 touched), none in the target; 20 fixed serves: 100 % returned.
+The fit: θ residual 0.035 rad rms in sample; on 200 held-out contexts (seed 0's crossings,
+solved by the same IK) 0.040 rms (q 0.002 rad, q̇ 0.056 rad/s), against 0.23 (q 0.13,
+q̇ 0.30) for the previous recipe; racket speed at the hit 2.2–4.4 m/s (median 3.0).
 
-Held-out serves: until this version the fit's contexts were the first 400 serves of rig
-seed 0, and ``rollout --serves 200`` (seed 0) plays the first 200 of those same serves, so
-its figures were in-sample: the 45° policy's 60.5 % there is 52 % of 150 serves of seed 1;
-a 55°, ridge 1e-5 fit on seed 0 returned 74.0 % of seed 0's 200 but 56.7 % (seed 1) and
-52.7 % (seed 2) of 150 others. A fit on 400 contexts of seed 100 returned 59 % of the first
-100 serves of seed 0; with 1000 contexts and the features' bandwidth at 0.2 (was 0.1) of
-the contexts' average distance, 64 % (2000 contexts and 500 features: also 64 %, in a
-5-minute fit). Through the bus (``birdie rally --lockstep --serves
-20``, estimator context, seed 0): this policy 11 of 20 (6 missed, 3 into the net), the
-45° policy 11 of 20 and the 55° seed-0 fit 15 of 20 (both in sample).
+What made the IK map smooth enough to fit (random 200 / fixed 20 / held-out θ rms as
+above; the previous recipe had no posture pull and 250 features over all six dimensions
+at bandwidth 0.2: 68.5 % / 20 / 0.23):
 
-Why these settings (measured on the first 100–200 random serves of rig seed 0, in sample
-for the first three points):
+- The posture pull (0.03) alone: 85.5 % / 20 / 0.028 (q 0.002 rad, q̇ 0.039 rad/s). The
+  IK's two redundant degrees of freedom had followed the warm start's path through the
+  contexts, and the linear programme's vertex jumped with the posture; pinned to one
+  smooth family of postures, both θ parts became smooth.
+- Features over (y, z) (500, bandwidth 0.17 of their average distance) with the pull: the
+  same 85.5 % / 20, held-out 0.025; kept for the bus, whose estimated velocity is noisier
+  than its position. Alone, on the old IK map, they did not help (held-out 0.22).
+- A stronger pull costs accuracy (with the smooth q̇ below): 0.05 76.5 %, 0.1 57 % and
+  0/20 fixed (bed centre 2 cm off at the 95th percentile); 0.02 82.5 %.
+- A smooth q̇ instead of the linear programme (least p-norm, p = 8, of q̇ in units of the
+  joints' bounds, scaled to the bound): alone 76.5 % (held-out q̇ error 0.30 → 0.14
+  rad/s), with the pull 82.5 %: as smooth as the programme's there, but ≈ 3 % slower.
+
+History (earlier recipes): until the version before this one the fit's contexts were the
+first 400 serves of rig seed 0, and ``rollout --serves 200`` (seed 0) plays the first 200 of
+those same serves, so its figures were in-sample: a 55°, ridge 1e-5 fit on seed 0 returned
+74.0 % of seed 0's 200 but 56.7 % (seed 1) and 52.7 % (seed 2) of 150 others. Fit on
+seed 100 (held out): 400 contexts 59 % of 100 serves, 1000 contexts and bandwidth 0.2 of
+the contexts' average distance 64 % (2000 contexts, 500 features: also 64 %), then the
+ramp and elevation below 68.5 % of 200. The residual of those fits (0.21 rad) came from
+the map itself: the linear programme's optimum is a vertex of the velocity box that jumps
+as the posture changes (q̇ residual 0.30 rad/s), and the IK's redundant posture followed
+the warm start's path (q 0.13 rad); denser or more features did not help.
+
+Why the stroke's settings (measured with the earlier recipes on the first 100–200 random
+serves of rig seed 0, in sample for the first three points):
 
 - The failures of the 45° policy (200 serves: 36 missed, 43 hit but not returned, 121
   returned) were mostly not reach. In 47 serves the driver's safety filter fell behind
@@ -115,7 +138,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, linprog
 
 from birdie.control.basis import RbfBasis
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
@@ -159,7 +182,6 @@ class MakerConfig:
     bandwidth_factor: RFF bandwidth as a share of the contexts' average pairwise distance
         (the contexts fill a 2-D surface of the 6-D space: the full distance underfits).
     ridge: ridge term of the fit.
-    speed_norm_power: p of the smooth hitting velocity (:meth:`HitSolver.fastest`), ≥ 2.
     posture_weight: pull of the IK towards ``SEED_POSTURE`` per radian, ≥ 0 (a smooth
         choice among the arm's redundant postures instead of the warm start's).
     feature_dims: context dimensions the features depend on (None: all six; (1, 2): the
@@ -185,15 +207,12 @@ class MakerConfig:
     n_seeds: int = 1
     bandwidth_factor: float = 0.17
     ridge: float = 1e-5
-    speed_norm_power: float = 8.0
     posture_weight: float = 0.03
     feature_dims: tuple[int, ...] | None = (1, 2)
     context_seed: int = 100
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.speed_norm_power) and self.speed_norm_power >= 2.0):
-            raise ControlError(f"`speed_norm_power` must be ≥ 2, got {self.speed_norm_power!r}")
         if not (math.isfinite(self.posture_weight) and self.posture_weight >= 0.0):
             raise ControlError(f"`posture_weight` must be ≥ 0, got {self.posture_weight!r}")
 
@@ -249,33 +268,28 @@ class HitSolver:
         return ((plus - minus) / (2.0 * step)).T
 
     def fastest(self, q: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, float]:
-        """q̇ (7,) [rad/s] moving the racket along direction (3,), unit, and its speed [m/s].
-
-        With u the per-joint bounds (``speed_fraction`` of the velocity limit, and backswing
-        q − q̇·t_a/2 and follow-through q + q̇·t_a/2 inside the range for the longest ramp
-        time t_a any such q̇ can need), q̇ = u ∘ y for the y of least p-norm
-        (p = ``speed_norm_power``) with J (u ∘ y) = direction, scaled until max |y_i| = 1.
-        As p → ∞ this is the fastest stroke within the bounds (a linear programme, whose
-        optimum jumps between vertices as q changes); a finite p gives a smooth y(q).
-        """
+        """q̇ (7,) [rad/s] giving the largest racket speed [m/s] along direction (3,), unit."""
         jacobian = self.position_jacobian(q)
         bound = self.config.speed_fraction * self.limits.velocity
+        # Backswing q − q̇·t_a/2 and follow-through q + q̇·t_a/2 inside the range, with the
+        # longest ramp time t_a any q̇ within the bound can need.
         t_a = ramp_time(bound, self.limits, self.config)
         room_low = q - (self.limits.position_min + RANGE_MARGIN)
         room_high = (self.limits.position_max - RANGE_MARGIN) - q
-        upper = np.maximum(np.minimum(bound, 2.0 * np.minimum(room_low, room_high) / t_a), 1e-3)
-        scaled = jacobian * upper
-        least_norm = np.linalg.lstsq(scaled, direction, rcond=None)[0]
-        null_space = np.linalg.svd(scaled)[2][3:].T
-        half_power = 0.5 * self.config.speed_norm_power
-
-        def residual(z: np.ndarray) -> np.ndarray:
-            return np.abs(least_norm + null_space @ z) ** half_power
-
-        fit = least_squares(residual, np.zeros(null_space.shape[1]), xtol=1e-12, ftol=1e-12)
-        y = least_norm + null_space @ fit.x
-        speed = 1.0 / float(np.max(np.abs(y)))
-        return upper * y * speed, speed
+        upper = np.minimum(bound, 2.0 * np.minimum(room_low, room_high) / t_a)
+        lower = -upper
+        lower, upper = np.minimum(lower, 0.0), np.maximum(upper, 0.0)
+        cost = np.zeros(8)
+        cost[-1] = -1.0
+        solution = linprog(
+            cost,
+            A_eq=np.hstack([jacobian, -direction[:, None]]),
+            b_eq=np.zeros(3),
+            bounds=[(lo, hi) for lo, hi in zip(lower, upper, strict=True)] + [(0.0, None)],
+        )
+        if not solution.success:
+            raise ControlError(f"no hitting velocity along {direction} at q = {q.round(3)}")
+        return solution.x[:7], float(solution.x[-1])
 
 
 def sample_contexts(rig_config: RigConfig, n: int) -> np.ndarray:
@@ -449,7 +463,6 @@ def main() -> None:
     parser.add_argument("--features", type=int, default=MakerConfig.n_features)
     parser.add_argument("--bandwidth", type=float, default=MakerConfig.bandwidth_factor)
     parser.add_argument("--ridge", type=float, default=MakerConfig.ridge)
-    parser.add_argument("--power", type=float, default=MakerConfig.speed_norm_power)
     parser.add_argument("--posture-weight", type=float, default=MakerConfig.posture_weight)
     parser.add_argument("--policy", type=Path, default=DEFAULT_POLICY_PATH)
     parser.add_argument("--stroke", type=Path, default=DEFAULT_STROKE_PATH)
@@ -462,7 +475,6 @@ def main() -> None:
         n_features=args.features,
         bandwidth_factor=args.bandwidth,
         ridge=args.ridge,
-        speed_norm_power=args.power,
         posture_weight=args.posture_weight,
     )
     policy, promp, figures = make(config, RigConfig(), JointLimits.wam(scale=0.95))

@@ -4,17 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import linprog
 
 from birdie.control.default_policy import default_policy, default_stroke
-from birdie.control.demos.make_demos import SEED_POSTURE
-from birdie.control.make_default_policy import (
-    RANGE_MARGIN,
-    HitSolver,
-    MakerConfig,
-    ramp_time,
-    stroke_of,
-)
+from birdie.control.make_default_policy import MakerConfig, ramp_time, stroke_of
 from birdie.control.rollout import Rollout, RolloutConfig
 from birdie.drivers.wam.limits import JointLimits
 from birdie.simrig.config import RigConfig, ServeConfig
@@ -45,45 +37,6 @@ def test_stroke_ramp_stays_inside_its_share_of_the_acceleration_and_jerk_limits(
         acceleration_share.max() / config.accel_fraction, jerk_share.max() / config.jerk_fraction
     )
     assert binding >= 0.9, (t_a, acceleration_share, jerk_share)
-
-
-def _fastest_by_linear_programme(solver: HitSolver, q: np.ndarray, direction: np.ndarray) -> float:
-    """The largest racket speed along direction with every |q̇_i| within the solver's bounds."""
-    limits, config = solver.limits, solver.config
-    bound = config.speed_fraction * limits.velocity
-    t_a = ramp_time(bound, limits, config)
-    room = np.minimum(
-        q - (limits.position_min + RANGE_MARGIN), (limits.position_max - RANGE_MARGIN) - q
-    )
-    upper = np.maximum(np.minimum(bound, 2.0 * room / t_a), 1e-3)
-    cost = np.r_[np.zeros(7), -1.0]
-    solution = linprog(
-        cost,
-        A_eq=np.hstack([solver.position_jacobian(q), -direction[:, None]]),
-        b_eq=np.zeros(3),
-        bounds=[(-u, u) for u in upper] + [(0.0, None)],
-    )
-    assert solution.success
-    return float(solution.x[-1])
-
-
-def test_hitting_velocity_is_smooth_within_the_bounds_and_near_the_fastest() -> None:
-    """HitSolver.fastest at the demonstrations' seed posture: J q̇ equals speed · direction,
-    no joint beyond its bound, the speed within 15 % below the linear
-    programme's optimum (scipy linprog, the p → ∞ limit), and a 1e-4 rad change of q moves
-    q̇ by less than 0.01 rad/s (the linear programme's vertex may jump)."""
-    solver = HitSolver(JointLimits.wam(scale=0.95), MakerConfig())
-    q = np.array(SEED_POSTURE, dtype=float)
-    direction = np.array([-0.5, 0.1, 0.8])
-    direction /= np.linalg.norm(direction)
-    qd, speed = solver.fastest(q, direction)
-    assert np.allclose(solver.position_jacobian(q) @ qd, speed * direction, atol=1e-6)
-    share = np.abs(qd) / (solver.config.speed_fraction * solver.limits.velocity)
-    assert share.max() <= 1.0 + 1e-9
-    optimum = _fastest_by_linear_programme(solver, q, direction)
-    assert 0.85 * optimum <= speed <= optimum + 1e-6, (speed, optimum)
-    nearby, _ = solver.fastest(q + 1e-4 * np.linspace(-1.0, 1.0, 7), direction)
-    assert np.abs(nearby - qd).max() < 0.01
 
 
 def test_shipped_policy_returns_the_fixed_serve_in_process() -> None:
