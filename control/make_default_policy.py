@@ -36,10 +36,11 @@ Figures (``python -m birdie.control.make_default_policy`` ≈ 1 min, then
 ``python -m birdie.control.rollout --serves 200`` and ``--mode fixed --serves 20``:
 in-process, truth context, rig seed 0, through the driver's safety filter, rig restitution
 0.6, fit contexts from rig seed 100, so seed 0's serves are held out): 200 random serves:
-82.5 % returned (all 200 touched), none in the target; 20 fixed serves: 100 % returned.
-The fit: θ residual 0.035 rad rms in sample; on 200 held-out contexts (seed 0's crossings,
-solved by the same IK) 0.040 rms (q 0.002 rad, q̇ 0.056 rad/s), against 0.23 (q 0.13,
-q̇ 0.30) for the previous recipe; racket speed at the hit 2.2–4.4 m/s (median 3.0).
+85.5 % returned (all 200 touched), none in the target; 20 fixed serves: 100 % returned.
+The fit: θ residual 0.015 rad rms in sample; on 200 held-out contexts (seed 0's crossings,
+solved by the same IK) 0.025 rms (q 0.002 rad, q̇ 0.036 rad/s), against 0.23 (q 0.13,
+q̇ 0.30) for the previous recipe; bed centre of the fitted posture within 8 mm of the hit
+for 95 % of the contexts; racket speed at the hit 2.3–4.6 m/s (median 3.1).
 
 What made the IK map smooth enough to fit (random 200 / fixed 20 / held-out θ rms as
 above; the previous recipe had no posture pull and 250 features over all six dimensions
@@ -52,8 +53,9 @@ at bandwidth 0.2: 68.5 % / 20 / 0.23):
 - Features over (y, z) (500, bandwidth 0.17 of their average distance) with the pull: the
   same 85.5 % / 20, held-out 0.025; kept for the bus, whose estimated velocity is noisier
   than its position. Alone, on the old IK map, they did not help (held-out 0.22).
-- A stronger pull costs accuracy (with the smooth q̇ below): 0.05 76.5 %, 0.1 57 % and
-  0/20 fixed (bed centre 2 cm off at the 95th percentile); 0.02 82.5 %.
+- The pull's weight: 0.02 86.0 %, 0.05 83.0 % (held-out θ 0.038, 0.025); with the smooth
+  q̇ below, 0.1 gave 57 % and 0/20 fixed (bed centre 2 cm off at the 95th percentile).
+  Feature seed 0 instead of 2: 85.5 % / 20.
 - A smooth q̇ instead of the linear programme (least p-norm, p = 8, of q̇ in units of the
   joints' bounds, scaled to the bound): alone 76.5 % (held-out q̇ error 0.30 → 0.14
   rad/s), with the pull 82.5 %: as smooth as the programme's there, but ≈ 3 % slower.
@@ -107,12 +109,12 @@ serves of rig seed 0, in sample for the first three points):
   ``tests/integration/test_rally.py`` was missed with 1e-9 (both returned with 1e-5).
   In process 1e-5 gives 74.0 % against 75.5 % with 1e-9; 1e-3 gave 69 % of 100.
 
-What still fails (the 55° seed-0 fit, its 200 serves): crossings above 1.75 m (44 % of
-them returned, 27 of 55 into the net: they are hit at 1.25 m at x ≈ 0.56 m, nearer the
-shoulder, where the maker's strokes are slower, median bed speed ≈ 2.6 m/s for y < 0.1 m
-against ≈ 3.3 m/s at low crossings) and y < −0.3 m (49 %, mostly misses with the planner
-behind its own plan). On held-out serves the fit's error between its contexts adds
-misses (≈ 19 of 100): the IK map is not smooth enough in the context for this feature map.
+What still fails (this policy, seed 0's 200 serves): all 29 losses are hit into the net
+(landing at x ≈ 2.97 m), from crossings above 1.7 m with y < 0.15 m (29 of the 45 there):
+they are hit after descending to ``max_hit_height_m`` (1.25 m), nearer the shoulder, where
+the fastest clear stroke along a 55° normal is slow (bed speed 2.35–2.7 m/s against a
+median 3.1). Every lower or wider crossing is returned. Lifting these needs a steeper
+normal or a faster stroke there (a per-region choice), not a better fit.
 
 Limits of this stroke (numbers from this module and the rig): against a shuttle falling at
 ≈ 6 m/s the impact law gives an outgoing speed ≈ V (1 + e) μ + e μ |v_in·n| (μ ≈ 0.93 from
@@ -454,8 +456,8 @@ def make(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    # Seed 2 of 0–5, chosen by in-process return rate (60 random + 3 fixed serves each):
-    # the fit's residual (~0.11 rad) makes single contexts hit or miss by the draw.
+    # Seed 2 of 0–5 was chosen by return rate for an earlier, rougher fit; with this one
+    # seed 0 returns the same 85.5 % of 200 held-out serves (20/20 fixed).
     parser.add_argument("--seed", type=int, default=2)
     parser.add_argument("--elevation", type=float, default=MakerConfig.elevation_deg)
     parser.add_argument("--speed-fraction", type=float, default=MakerConfig.speed_fraction)
