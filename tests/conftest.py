@@ -1,4 +1,4 @@
-"""Shared test helpers: free loopback ports and process-group cleanup."""
+"""Shared test helpers: free loopback ports, process-group cleanup, running the CLI."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import time
 
 import pytest
@@ -32,6 +33,23 @@ def kill_group(proc: subprocess.Popen, timeout: float = 5.0) -> None:
     with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=timeout)
+
+
+def run_birdie(*argv: str, timeout: float) -> subprocess.CompletedProcess:
+    """``birdie ARGV...`` in its own process group, stdout and stderr captured as text;
+    the group is cleaned up whatever happens (a timeout raises TimeoutExpired)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "birdie.launch.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    finally:
+        kill_group(proc)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
 
 @pytest.fixture

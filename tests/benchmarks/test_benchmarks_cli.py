@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import birdie.benchmarks as package
 from birdie.benchmarks.cli import discover
-from tests.conftest import kill_group
+from tests.conftest import run_birdie
 
 
 def test_every_benchmark_module_is_discovered() -> None:
@@ -30,19 +28,10 @@ def test_quick_run_prints_and_writes_measured_figures(tmp_path: Path) -> None:
     speed-up over movement_primitives with matching results, every filter cycle accepted,
     a real-time factor above 1."""
     out = tmp_path / "bench.json"
-    argv = ["-m", "birdie.launch.cli", "bench", "--quick", "promp", "safety_filter"]
-    proc = subprocess.Popen(
-        [sys.executable, *argv, "simrig_physics", "-o", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        kill_group(proc)
-    assert proc.returncode == 0, stderr[-2000:]
+    names = ("promp", "safety_filter", "simrig_physics")
+    done = run_birdie("bench", "--quick", *names, "-o", str(out), timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    stdout = done.stdout
     printed = json.loads(stdout)
     assert printed == json.loads(out.read_text())
     assert printed["quick"] is True

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
-from tests.conftest import kill_group
+from tests.conftest import run_birdie
 
 
 @pytest.mark.slow
@@ -18,28 +16,9 @@ def test_eval_tracking_writes_the_report_and_the_recording(tmp_path) -> None:
     of the issue (observation error, intercept errors at 400..100 ms, detection and false
     track rates, serves) that meet the goals at 300 ms, and the MCAP was written."""
     out = tmp_path / "eval"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "birdie.launch.cli",
-            "eval",
-            "tracking",
-            "--serves",
-            "1",
-            "--out",
-            str(out),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        stdout, stderr = proc.communicate(timeout=240)
-    finally:
-        kill_group(proc)
-    assert proc.returncode == 0, stderr[-2000:]
+    done = run_birdie("eval", "tracking", "--serves", "1", "--out", str(out), timeout=240)
+    assert done.returncode == 0, done.stderr[-2000:]
+    stdout = done.stdout
     report = json.loads((out / "tracking.json").read_text())
     assert json.loads(stdout) == report
     assert report["serves"] == 1 and report["false_track_rate"] == 0.0
