@@ -316,6 +316,11 @@ class SafetyFilter:
             self._mode = FilterMode.STOPPING
 
     @property
+    def position(self) -> np.ndarray:
+        """The position last sent (where the filter's plans start) [rad], (7,)."""
+        return np.array(self._p)
+
+    @property
     def mode(self) -> FilterMode:
         """The filter's current mode."""
         return self._mode

@@ -12,12 +12,15 @@ States and transitions (one :meth:`DriverStateMachine.cycle` per control cycle):
   filter holding the *measured* position (no jump to a stale setpoint) and records the
   driver's start: a command stamped before it is ignored (counted ``before_start``), so a
   restarted driver never resumes a trajectory streamed to its previous life.
-- **HOMING**: the home pose is fed to the filter every cycle, so the arm moves there within
-  the joint limits and keep-out zones (and the watchdog, which needs a fresh command every
-  ``watchdog_timeout``, stays quiet). External commands are ignored (``ignored_homing``).
-  Reached when the setpoint is at home and at rest (to 1e-6) and the measured position is
-  within ``home_tolerance``; the filter is then reset at home so its sequence numbers are the
-  commander's from then on. A refused home pose or ``homing_timeout_s`` is a fault.
+- **HOMING**: an arm still moving is braked to rest first. Then the home pose — or, when
+  the straight way there would cross a keep-out margin, a waypoint and then home
+  (:mod:`birdie.drivers.wam.homing`, counted ``homing_waypoints``) — is fed to the filter
+  every cycle, so the arm moves there within the joint limits and keep-out zones (and the
+  watchdog, which needs a fresh command every ``watchdog_timeout``, stays quiet). External
+  commands are ignored (``ignored_homing``). Reached when the setpoint is at home and at
+  rest (to 1e-6) and the measured position is within ``home_tolerance``; the filter is then
+  reset at home so its sequence numbers are the commander's from then on. No clear route,
+  a refused target or ``homing_timeout_s`` is a fault.
 - **READY**: holding home, waiting for the first command.
 - **STREAMING**: the filter is tracking accepted commands.
 - **HOLD**: the filter braked (watchdog: no fresh command for ``watchdog_timeout``) or its
@@ -41,6 +44,7 @@ import numpy as np
 
 from birdie.drivers.wam.backend import ArmReading, ArmSetpoint
 from birdie.drivers.wam.errors import WamError
+from birdie.drivers.wam.homing import homing_route
 from birdie.drivers.wam.limits import N_JOINTS, JointLimits
 from birdie.drivers.wam.safety import (
     FilterMode,
@@ -158,12 +162,21 @@ class DriverStateMachine:
         self.state = DriverState.DISABLED
         self.faults: dict[str, str] = {}
         self.counters = dict.fromkeys(
-            ("before_start", "ignored_homing", "faults", "tracking_error_max_mrad", "homings"), 0
+            (
+                "before_start",
+                "ignored_homing",
+                "faults",
+                "tracking_error_max_mrad",
+                "homings",
+                "homing_waypoints",
+            ),
+            0,
         )
         self.start_ns = 0
         self._zero = np.zeros(N_JOINTS)
         self._homing_seq = 0
         self._homing_start_ns = 0
+        self._route: list[np.ndarray] | None = None
         self._over_bound = 0
         self._last_sent: np.ndarray | None = None
         self._moving = False
@@ -213,8 +226,7 @@ class DriverStateMachine:
         if self.state is DriverState.HOMING:
             if command is not None:
                 self.counters["ignored_homing"] += 1
-            forwarded = JointTarget(self._home, self._zero, now_ns, self._homing_seq)
-            self._homing_seq += 1
+            forwarded = self._homing_target(now_ns)
         elif command is not None:
             if command.stamp_ns < self.start_ns:
                 self.counters["before_start"] += 1
@@ -231,6 +243,10 @@ class DriverStateMachine:
         if state is DriverState.HOMING:
             if step.rejection is not None:
                 self._fault("homing", f"home pose refused: {self.filter.last_rejection_message}")
+            elif (
+                self._route and len(self._route) > 1 and _at_rest_at(step.setpoint, self._route[0])
+            ):
+                self._route.pop(0)
             elif self._home_reached(step.setpoint, reading):
                 self.filter.reset(self._home, now_ns=now_ns)
                 self.state = DriverState.READY
@@ -245,15 +261,29 @@ class DriverStateMachine:
         elif state is DriverState.STREAMING and step.mode in (FilterMode.HOLD, FilterMode.STOPPING):
             self.state = DriverState.HOLD
 
+    def _homing_target(self, now_ns: int) -> JointTarget | None:
+        """This cycle's homing target: none while a coasting arm is braked (the route
+        starts where it comes to rest), then the route's next target."""
+        if self._route is None:
+            if self.filter.mode is FilterMode.STOPPING:
+                return None
+            self._route, refused = homing_route(
+                self.filter.position, self._home, self.filter.config
+            )
+            if not self._route:
+                self._fault(
+                    "homing", f"home pose refused, straight and via every waypoint: {refused}"
+                )
+                return None
+            if len(self._route) > 1:
+                self.counters["homing_waypoints"] += 1
+        target = JointTarget(self._route[0], self._zero, now_ns, self._homing_seq)
+        self._homing_seq += 1
+        return target
+
     def _home_reached(self, setpoint: ArmSetpoint, reading: ArmReading | None) -> bool:
-        # Ruckig's replanning from a state at the target leaves residues of ~1e-17.
-        arrived = (
-            float(np.max(np.abs(setpoint.velocity))) < _AT_REST
-            and float(np.max(np.abs(setpoint.acceleration))) < _AT_REST
-            and float(np.max(np.abs(setpoint.position - self._home))) < _AT_REST
-        )
         return (
-            arrived
+            _at_rest_at(setpoint, self._home)
             and reading is not None
             and float(np.max(np.abs(reading.q - self._home))) <= self.config.home_tolerance
         )
@@ -284,6 +314,7 @@ class DriverStateMachine:
         self.start_ns = now_ns
         self._homing_start_ns = now_ns
         self._homing_seq = 0
+        self._route = None
         self._over_bound = 0
         self._last_sent = None
         self._moving = False
@@ -296,3 +327,13 @@ class DriverStateMachine:
         self.faults[kind] = message
         self.filter.estop()
         self.state = DriverState.FAULT
+
+
+def _at_rest_at(setpoint: ArmSetpoint, target: np.ndarray) -> bool:
+    """The setpoint is at ``target`` and at rest (Ruckig's replanning from a state at the
+    target leaves residues of ~1e-17)."""
+    return (
+        float(np.max(np.abs(setpoint.velocity))) < _AT_REST
+        and float(np.max(np.abs(setpoint.acceleration))) < _AT_REST
+        and float(np.max(np.abs(setpoint.position - target))) < _AT_REST
+    )
