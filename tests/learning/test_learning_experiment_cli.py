@@ -1,38 +1,17 @@
 """`birdie experiment ...` writes the JSON contracts of the issue and the figures."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from birdie.launch.cli import main
-from tests.conftest import kill_group
+from tests.conftest import run_birdie
 
 
 def _run(tmp_path, *args, timeout=240):
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "birdie.launch.cli",
-            "experiment",
-            *args,
-            "--out",
-            str(tmp_path),
-            "--no-progress",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    finally:
-        kill_group(proc)
-    assert proc.returncode == 0, err
-    return out
+    done = run_birdie("experiment", *args, "--out", str(tmp_path), "--no-progress", timeout=timeout)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
 
 
 def _run_in_process(tmp_path, capsys, *args):
