@@ -163,6 +163,8 @@ class _Segment(enum.Enum):
 
 def _seven_floats(name: str, values: object) -> list[float]:
     """A command field as 7 Python floats, or CommandRejected("wrong_size")."""
+    if type(values) is np.ndarray and values.shape == _SEVEN and values.dtype == _FLOAT:
+        return values.tolist()  # the common case, without the checks' calls
     try:
         if isinstance(values, np.ndarray):
             if values.shape != (N_JOINTS,):
@@ -176,6 +178,9 @@ def _seven_floats(name: str, values: object) -> list[float]:
     if len(out) != N_JOINTS:
         raise CommandRejected("wrong_size", f"{name} has {len(out)} values; it must have 7")
     return out
+
+
+_SEVEN, _FLOAT = (N_JOINTS,), np.dtype(np.float64)
 
 
 def _set_limits(inp: InputParameter, limits: JointLimits) -> None:
@@ -412,14 +417,18 @@ class SafetyFilter:
         # The common case in C-level loops: positions in range and, as a bound of the exact
         # test below, |v| + a²/(2j) within the velocity limit for every joint.
         lim = self.config.limits
-        le = operator.le
+        le, mul = operator.le, operator.mul
         if (
             all(map(le, self._position_min, p))
             and all(map(le, p, self._position_max))
+            and all(map(le, map(abs, a), lim.acceleration))
             and all(
-                abs(v_j) + a_j * a_j * h_j <= v_max and abs(a_j) <= a_max
-                for v_j, a_j, h_j, v_max, a_max in zip(
-                    v, a, self._half_inverse_jerk, lim.velocity, lim.acceleration, strict=True
+                map(
+                    le,
+                    map(
+                        operator.add, map(abs, v), map(mul, map(mul, a, a), self._half_inverse_jerk)
+                    ),
+                    lim.velocity,
                 )
             )
         ):
