@@ -32,7 +32,6 @@ from birdie.bus.errors import BusError, DecodeError
 M = TypeVar("M", bound=Message)
 log = logging.getLogger("birdie.bus")
 _new_tuple = tuple.__new__
-_ATTACHMENT_PACK = codec.ATTACHMENT.pack
 
 
 @dataclass
@@ -126,22 +125,14 @@ class Publisher(Generic[M]):
                 f"{self.key} publishes {codec.type_name(self.message_type)}, "
                 f"not {type(message).__name__}"
             )
-        # put_bytes inlined: one Python call less per message on the control paths.
-        seq = self._seq
-        self._seq += 1
-        self._publisher.put(
-            message.SerializeToString(),
-            attachment=_ATTACHMENT_PACK(self._clock() if stamp_ns is None else stamp_ns, seq),
-        )
-        self.sent += 1
-        return seq
+        return self.put_bytes(message.SerializeToString(), stamp_ns=stamp_ns)
 
     def put_bytes(self, payload: bytes, *, stamp_ns: int | None = None) -> int:
         """Publish an already-serialized message of this publisher's type."""
         seq = self._seq
         self._seq += 1
         stamp = self._clock() if stamp_ns is None else stamp_ns
-        self._publisher.put(payload, attachment=_ATTACHMENT_PACK(stamp, seq))
+        self._publisher.put(payload, attachment=codec.pack_attachment(stamp, seq))
         self.sent += 1
         return seq
 
@@ -225,12 +216,7 @@ class Subscriber(Generic[M]):
         recv_ns = time.time_ns()
         key = self._key or str(sample.key_expr)
         attachment = sample.attachment
-        raw = attachment.to_bytes() if attachment is not None else None
-        stamp = (
-            codec.ATTACHMENT.unpack(raw)
-            if raw is not None and len(raw) == codec.ATTACHMENT.size
-            else None
-        )
+        stamp = codec.unpack_attachment(attachment.to_bytes() if attachment is not None else None)
         payload = sample.payload.to_bytes()
         try:
             if sample.encoding != self._zenoh_encoding:
@@ -251,10 +237,10 @@ class Subscriber(Generic[M]):
             if stamp is None:
                 counters.no_attachment += 1
             else:
-                counters.note_seq(stamp[1])
+                counters.note_seq(stamp.seq)
         if stamp is None:
             return _new_tuple(Received, (key, message, recv_ns, -1, recv_ns))
-        return _new_tuple(Received, (key, message, stamp[0], stamp[1], recv_ns))
+        return _new_tuple(Received, (key, message, stamp.stamp_ns, stamp.seq, recv_ns))
 
     def _reject(self, key: str, exc: DecodeError, *, counted: bool) -> None:
         with self._lock:

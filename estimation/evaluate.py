@@ -42,7 +42,7 @@ from birdie.estimation import scoring
 from birdie.estimation.errors import EstimationError
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.output import OutputMux
-from birdie.launch.spec import RECORDER_NODE, LaunchSpec, load_launch_file
+from birdie.launch.spec import LaunchSpec, load_launch_file
 from birdie.launch.states import FINAL_STATES, NodeState
 from birdie.launch.supervisor import Supervisor
 
@@ -126,15 +126,8 @@ def tracking_spec(
     missing = {"simrig", "estimator", "tracker"} - {node.name for node in nodes}
     if missing:
         raise EvaluationError(f"{base.source} has no node named {', '.join(sorted(missing))}")
-    spec = replace(base, nodes=tuple(nodes)).with_recorder(out / "tracking.mcap")
     recorded = (keys.ALL,) if record_images else _RECORDED_KEYS
-    return replace(
-        spec,
-        nodes=tuple(
-            replace(n, argv=(*n.argv, *recorded)) if n.name == RECORDER_NODE else n
-            for n in spec.nodes
-        ),
-    )
+    return replace(base, nodes=tuple(nodes)).with_recorder(out / "tracking.mcap", recorded)
 
 
 def evaluate_tracking(

@@ -44,7 +44,7 @@ from birdie.bus.session import RouterHost
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.errors import LaunchError
 from birdie.launch.output import OutputMux
-from birdie.launch.spec import RECORDER_NODE, LaunchSpec, load_launch_file
+from birdie.launch.spec import LaunchSpec, load_launch_file
 from birdie.launch.supervisor import Supervisor
 
 DEFAULT_LAUNCH = Path(__file__).with_name("files") / "rally.toml"
@@ -201,16 +201,8 @@ def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchS
         else:
             node = replace(node, params=node_params)
         nodes.append(node)
-    spec = replace(base, nodes=tuple(nodes))
     recorded = (*RECORDED, keys.CAMERA_IMAGES) if args.record_images else RECORDED
-    spec = spec.with_recorder(out / "rally.mcap")
-    recorder = spec.node(RECORDER_NODE)
-    recorder = replace(
-        recorder, argv=(*recorder.argv, *recorded), program=recorder.program + " (rally keys)"
-    )
-    return replace(
-        spec, nodes=tuple(recorder if n.name == RECORDER_NODE else n for n in spec.nodes)
-    )
+    return replace(base, nodes=tuple(nodes)).with_recorder(out / "rally.mcap", recorded)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

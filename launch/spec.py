@@ -197,9 +197,12 @@ class LaunchSpec:
         """Node names in the order they are started (shutdown is the reverse)."""
         return tuple(node.name for node in self.nodes)
 
-    def with_recorder(self, path: str | os.PathLike[str]) -> LaunchSpec:
-        """This launch plus a recorder node (``birdie record -o PATH``) started first, which
-        every other node waits for, so it is also stopped last."""
+    def with_recorder(
+        self, path: str | os.PathLike[str], keyexprs: tuple[str, ...] = ()
+    ) -> LaunchSpec:
+        """This launch plus a recorder node (``birdie record -o PATH [KEYEXPR ...]``; no key
+        expressions: the recorder's default) started first, which every other node waits
+        for, so it is also stopped last."""
         if any(node.name == RECORDER_NODE for node in self.nodes):
             raise LaunchFileError(
                 f"{self.source}: --record adds a node named {RECORDER_NODE!r}, but the "
@@ -208,8 +211,8 @@ class LaunchSpec:
         output = str(Path(path).expanduser().resolve())
         recorder = NodeSpec(
             name=RECORDER_NODE,
-            argv=(sys.executable, "-m", "birdie.launch.cli", "record", "-o", output),
-            program=f"birdie record -o {output}",
+            argv=(sys.executable, "-m", "birdie.launch.cli", "record", "-o", output, *keyexprs),
+            program=" ".join(("birdie record -o", output, *keyexprs)),
             readiness_timeout_s=max((n.readiness_timeout_s for n in self.nodes), default=10.0),
             stop_signal_timeout_s=5.0,
         )

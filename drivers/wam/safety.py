@@ -224,8 +224,6 @@ class SafetyFilter:
         self.config = config
         self._limits = config.limits.arrays()
         self._half_inverse_jerk = [0.5 / j for j in config.limits.jerk]
-        self._position_min = list(config.limits.position_min)
-        self._position_max = list(config.limits.position_max)
         self._dt = config.dt
         self._max_age_ns = round(config.max_age * 1e9)
         self._future_ns = round(config.future_tolerance * 1e9)
@@ -419,8 +417,8 @@ class SafetyFilter:
         lim = self.config.limits
         le, mul = operator.le, operator.mul
         if (
-            all(map(le, self._position_min, p))
-            and all(map(le, p, self._position_max))
+            all(map(le, lim.position_min, p))
+            and all(map(le, p, lim.position_max))
             and all(map(le, map(abs, a), lim.acceleration))
             and all(
                 map(
@@ -473,7 +471,8 @@ class SafetyFilter:
             raise CommandRejected("infeasible", f"Ruckig: {str(err).strip()}") from err
         low, high = _extrema(self._candidate, p)
         brake_low, brake_high = _extrema(self._candidate_brake, p)
-        le, range_min, range_max = operator.le, self._position_min, self._position_max
+        lim = self.config.limits
+        le, range_min, range_max = operator.le, lim.position_min, lim.position_max
         if not (
             all(map(le, range_min, low))
             and all(map(le, range_min, brake_low))
