@@ -159,8 +159,25 @@ def test_controller_in_lockstep_commands_each_tick_before_acknowledging_it() -> 
     rest = np.array(default_stroke().trajectory(np.array([0.7])).q[0])
     params = {"lockstep": True, "participant": "controller", "upstream": "estimator"}
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
-        commands = Subscriber(session, keys.WAM_COMMAND, JointCommand, queue_size=1000)
-        acks = Subscriber(session, keys.lockstep_ack("controller"), LockstepAck, queue_size=1000)
+        # Both handlers run on Zenoh's network thread (direct), so the list holds the
+        # commands and the acknowledgements in their order of arrival.
+        arrived: list[tuple[str, int]] = []
+        listeners = [
+            Subscriber(
+                session,
+                keys.WAM_COMMAND,
+                JointCommand,
+                lambda c: arrived.append(("command", c.message.stamp_ns // 2_000_000)),
+                direct=True,
+            ),
+            Subscriber(
+                session,
+                keys.lockstep_ack("controller"),
+                LockstepAck,
+                lambda a: arrived.append(("ack", a.message.tick)),
+                direct=True,
+            ),
+        ]
         clock_pub = Publisher(session, keys.SIMRIG_CLOCK, Clock)
         upstream = Publisher(session, keys.lockstep_ack("estimator"), LockstepAck)
         state_pub = Publisher(session, keys.WAM_STATE, type(to_joint_states(0, rest, rest * 0)))
@@ -179,7 +196,7 @@ def test_controller_in_lockstep_commands_each_tick_before_acknowledging_it() -> 
             text=True,
             start_new_session=True,
         )
-        order = []
+        held_back = None
         try:
             _wait_alive(session, "controller")
             state_pub.put(to_joint_states(0, rest, np.zeros(7)))
@@ -190,24 +207,19 @@ def test_controller_in_lockstep_commands_each_tick_before_acknowledging_it() -> 
                 clock_pub.put(Clock(tick=tick, stamp_ns=stamp, period_ns=2_000_000, lockstep=True))
                 if tick == 20:
                     time.sleep(0.3)
-                    held = acks.drain()
-                    order.append(("held", [a.message.tick for a in held]))
+                    held_back = ("ack", 20) not in arrived
                 upstream.put(LockstepAck(participant="estimator", tick=tick))
                 deadline = time.monotonic() + 5.0
-                acked = False
-                while not acked and time.monotonic() < deadline:
-                    for c in commands.drain():
-                        order.append(("command", c.message.stamp_ns // 2_000_000))
-                    for a in acks.drain():
-                        order.append(("ack", a.message.tick))
-                        acked = a.message.tick == tick
+                while ("ack", tick) not in arrived and time.monotonic() < deadline:
                     time.sleep(0.001)
-                assert acked, f"tick {tick} never acknowledged"
+                assert ("ack", tick) in arrived, f"tick {tick} never acknowledged"
         finally:
             kill_group(proc)
+            for listener in listeners:
+                listener.close()
     assert proc.returncode == 0, proc.stderr.read()
-    assert ("held", []) in order, order
-    events = [e for e in order if e[0] != "held"]
+    assert held_back, "tick 20 acknowledged before its upstream acknowledged it"
+    events = list(arrived)
     for tick in range(2, 21):
         ack_at = events.index(("ack", tick))
         assert ("command", tick) in events[:ack_at], (tick, events)
