@@ -11,13 +11,20 @@ each intercept two latencies are taken on the wall clock, which every process sh
   the exposure, rendering and the image's transport, and grows when the rig falls behind
   real time (the rig's own report is included).
 
-It runs twice: with the nodes' default thread switch interval (Python's 5 ms,
-``NodeOptions.gil_switch_s``: how long a message callback can wait for the GIL while a
-node's loop runs Python) and with 0.5 ms.
+- ``arrival_to_observation``: the tracker's part: from the same arrival to the
+  ``BallObservation``'s arrival here.
+
+It runs twice, side by side: ``birdie`` with the scheduling of the full graph's launch
+file (``launch/files/rally.toml``: tracker and estimator under SCHED_FIFO, this receiving
+process at the controller's priority; the rig normally scheduled), and
+``normal_scheduling`` with every process normally scheduled. Each run reports what the OS
+granted. (Session 2 also ran the nodes with a 0.5 ms thread switch interval instead of
+Python's 5 ms: no better, so the nodes keep 5 ms.)
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -26,14 +33,18 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 
 from birdie.bus import keys
-from birdie.bus.node import DEFAULT_GIL_SWITCH_S, GIL_SWITCH_ENV
 from birdie.bus.pubsub import Received, Subscriber
-from birdie.bus.schemas.birdie_pb2 import Intercept
+from birdie.bus.schemas.birdie_pb2 import BallObservation, Intercept
 from birdie.bus.session import RouterHost
+from birdie.launch import files as launch_files
+from birdie.launch.process import NORMAL, Scheduling, set_scheduling
+from birdie.launch.spec import load_launch_file
 
 NAME = "tracking_latency"
 
@@ -45,18 +56,17 @@ def _free_port() -> int:
 
 
 def _spawn(
-    endpoint: str, name: str, argv: list[str], params: dict, gil_switch_s: float
-) -> subprocess.Popen:
+    endpoint: str, name: str, argv: list[str], params: dict, scheduling: Scheduling
+) -> tuple[subprocess.Popen, str]:
     env = {
         **os.environ,
-        GIL_SWITCH_ENV: str(gil_switch_s),
         "BIRDIE_ZENOH_ROUTER": endpoint,
         "BIRDIE_NODE_NAME": name,
         "BIRDIE_NODE_PARAMS": json.dumps(params),
         "OMP_NUM_THREADS": "1",
         "OPENBLAS_NUM_THREADS": "1",
     }
-    return subprocess.Popen(
+    proc = subprocess.Popen(
         [sys.executable, "-m", "birdie.launch.cli", *argv],
         env=env,
         stdout=subprocess.DEVNULL,
@@ -64,6 +74,14 @@ def _spawn(
         text=True,
         start_new_session=True,
     )
+    granted, refused = set_scheduling(proc.pid, scheduling) if scheduling != NORMAL else ("", "")
+    return proc, f"{granted or 'normal'}" + (f" (refused {refused})" if refused else "")
+
+
+def _launch_scheduling() -> dict[str, Scheduling]:
+    """The scheduling of tracker, estimator and controller in the full graph's launch file."""
+    spec = load_launch_file(Path(launch_files.__file__).parent / "rally.toml")
+    return {name: spec.node(name).scheduling for name in ("tracker", "estimator", "controller")}
 
 
 def _stop(proc: subprocess.Popen) -> str:
@@ -90,11 +108,30 @@ def _percentiles(values: list[float]) -> dict[str, float]:
     }
 
 
-def _measure(serves: int, gil_switch_s: float) -> dict:
-    """One real-time run of rig, tracker and estimator with the given switch interval."""
+@contextlib.contextmanager
+def _receiver_scheduling(scheduling: Scheduling) -> Iterator[str]:
+    """This process's threads (Zenoh's included) under ``scheduling`` for the block, as the
+    controller's would be; normal scheduling again afterwards, for the benchmarks that follow."""
+    if scheduling == NORMAL:
+        yield "normal"
+        return
+    tids = [int(t) for t in os.listdir("/proc/self/task")]
+    answers = [set_scheduling(tid, scheduling) for tid in tids]
+    refused = {r for _, r in answers if r}
+    try:
+        yield answers[0][0] + (f" (refused {', '.join(sorted(refused))})" if refused else "")
+    finally:
+        for tid in (int(t) for t in os.listdir("/proc/self/task")):
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+
+
+def _measure(serves: int, scheduling: dict[str, Scheduling]) -> dict:
+    """One real-time run of rig, tracker and estimator, scheduled as given."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     arrival: list[float] = []
     exposure: list[float] = []
+    observed: list[float] = []
     lock = threading.Lock()
 
     def on_intercept(received: Received[Intercept]) -> None:
@@ -105,17 +142,31 @@ def _measure(serves: int, gil_switch_s: float) -> dict:
             arrival.append((received.recv_ns - message.source_stamp_ns) / 1e6)
             exposure.append((received.recv_ns - message.stamp_ns) / 1e6)
 
-    with RouterHost(endpoint) as host:
+    def on_observation(received: Received[BallObservation]) -> None:
+        if received.message.source_stamp_ns > 0:
+            with lock:
+                observed.append((received.recv_ns - received.message.source_stamp_ns) / 1e6)
+
+    granted = {}
+    with (
+        _receiver_scheduling(scheduling["controller"]) as granted["receiver"],
+        RouterHost(endpoint) as host,
+    ):
         Subscriber(host.session, keys.ESTIMATOR_INTERCEPT, Intercept, on_intercept, direct=True)
-        tracker = _spawn(endpoint, "tracker", ["tracker"], {"cameras": ["0", "1"]}, gil_switch_s)
-        estimator = _spawn(endpoint, "estimator", ["estimator"], {}, gil_switch_s)
+        Subscriber(host.session, keys.TRACKER_BALL, BallObservation, on_observation, direct=True)
+        tracker, granted["tracker"] = _spawn(
+            endpoint, "tracker", ["tracker"], {"cameras": ["0", "1"]}, scheduling["tracker"]
+        )
+        estimator, granted["estimator"] = _spawn(
+            endpoint, "estimator", ["estimator"], {}, scheduling["estimator"]
+        )
         time.sleep(3.0)
-        rig = _spawn(
+        rig, _ = _spawn(
             endpoint,
             "simrig",
             ["simrig", "--serves", str(serves), "--seed", "0"],
             {"first_serve_s": 1.0, "serve_interval_s": 3.0},
-            gil_switch_s,
+            NORMAL,
         )
         try:
             rig.wait(timeout=60 + 10 * serves)
@@ -125,8 +176,9 @@ def _measure(serves: int, gil_switch_s: float) -> dict:
             _stop(tracker)
     with lock:
         result = {
-            "gil_switch_ms": gil_switch_s * 1e3,
+            "scheduling": granted,
             "arrival_to_intercept": _percentiles(arrival),
+            "arrival_to_observation": _percentiles(observed),
             "exposure_to_intercept": _percentiles(exposure),
         }
     result["rig_report"] = next((line for line in rig_report if "real time" in line), "")
@@ -134,12 +186,13 @@ def _measure(serves: int, gil_switch_s: float) -> dict:
 
 
 def run(*, quick: bool = False) -> dict:
-    """Latency percentiles over ``serves`` real-time serves with the nodes' default thread
-    switch interval (Python's 5 ms) and with 0.5 ms; the rig's real-time reports."""
+    """Latency percentiles over ``serves`` real-time serves, scheduled as the launch file
+    asks and normally scheduled; what the OS granted; the rig's real-time reports."""
     serves = 2 if quick else 5
+    normal = {name: NORMAL for name in ("tracker", "estimator", "controller")}
     return {
         "serves": serves,
-        "birdie": _measure(serves, DEFAULT_GIL_SWITCH_S),
-        "switch_0_5ms": _measure(serves, 0.0005),
+        "normal_scheduling": _measure(serves, normal),
+        "birdie": _measure(serves, _launch_scheduling()),
         "goal": "camera frame -> intercept update p99 <= 3 ms (rig, tracker, estimator only)",
     }

@@ -13,10 +13,18 @@ by SIGKILL, the kernel kills the child. Two Linux facts shape the code:
   that, so a grandchild survives it unless the child itself arranges otherwise.
 
 On other systems the death signal is skipped (process groups still apply).
+
+A child may also start with a scheduling class (:class:`Scheduling`: ``SCHED_FIFO`` at a
+priority, or a nice value), set in the same place between fork and exec as ``chrt`` and
+``nice`` would: every thread the program starts inherits it — Zenoh's network threads
+included, which matters for Python, where a real-time loop thread waits for the GIL held by
+whichever thread ran last. Whether the OS granted it is checked from the launcher
+(:func:`granted_scheduling`), since the child cannot report a refusal before exec.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import os
@@ -25,30 +33,100 @@ import subprocess
 import sys
 import time
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 PR_SET_PDEATHSIG = 1
 _LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    """Runs in the child between fork and exec (so: no locks, no allocation-heavy work)."""
+class Scheduling(NamedTuple):
+    """How a child is scheduled: realtime_priority 1–99 asks for ``SCHED_FIFO`` at that
+    priority (0: the normal class); nice −20–19 (0: unchanged; below 0 needs privileges)."""
+
+    realtime_priority: int = 0
+    nice: int = 0
+
+    def describe(self) -> str:
+        """``SCHED_FIFO:20``, ``nice:-5``, both joined by ``, `` or ``normal``."""
+        parts = [f"SCHED_FIFO:{self.realtime_priority}"] if self.realtime_priority else []
+        parts += [f"nice:{self.nice}"] if self.nice else []
+        return ", ".join(parts) or "normal"
+
+
+#: The normal scheduling class.
+NORMAL = Scheduling()
+
+
+def _prepare_child(parent_pid: int, scheduling: Scheduling, fifo: object) -> None:
+    """Runs in the child between fork and exec (so: no locks, no allocation-heavy work).
+
+    A refused scheduling request is ignored here (an exception would abort the start); the
+    launcher sees it in :func:`granted_scheduling`."""
     if _LIBC is not None:
         _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
         # The launcher may have died between fork and prctl: then nobody would kill us.
         if os.getppid() != parent_pid:
             os.kill(os.getpid(), signal.SIGKILL)
+    if scheduling.nice:
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, 0, scheduling.nice)
+    if fifo is not None:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, fifo)
+
+
+def set_scheduling(pid: int, scheduling: Scheduling) -> tuple[str, str]:
+    """Ask for ``scheduling`` for the running process ``pid`` (as ``chrt -p``: its main
+    thread; threads it starts afterwards inherit it); returns (granted, refused) as
+    :func:`granted_scheduling` does. For a child, prefer :class:`NodeProcess`, which sets it
+    before the program runs."""
+    if scheduling.nice:
+        with contextlib.suppress(OSError):
+            os.setpriority(os.PRIO_PROCESS, pid, scheduling.nice)
+    if scheduling.realtime_priority and hasattr(os, "sched_setscheduler"):
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(scheduling.realtime_priority))
+    return granted_scheduling(pid, scheduling)
+
+
+def granted_scheduling(pid: int, wanted: Scheduling) -> tuple[str, str]:
+    """What the OS gave process ``pid`` of ``wanted``: (granted, refused), each described
+    as by :meth:`Scheduling.describe` ("" for nothing)."""
+    granted, refused = [], []
+    try:
+        if wanted.realtime_priority:
+            fifo = (
+                os.sched_getscheduler(pid) == os.SCHED_FIFO
+                and os.sched_getparam(pid).sched_priority == wanted.realtime_priority
+            )
+            (granted if fifo else refused).append(f"SCHED_FIFO:{wanted.realtime_priority}")
+        if wanted.nice:
+            nice = os.getpriority(os.PRIO_PROCESS, pid) == wanted.nice
+            (granted if nice else refused).append(f"nice:{wanted.nice}")
+    except (OSError, AttributeError):
+        return "", wanted.describe() if wanted != NORMAL else ""
+    return ", ".join(granted), ", ".join(refused)
 
 
 class NodeProcess:
     """A running child: started in its own process group, signalled as a group.
 
-    argv: the command line; env: its complete environment.
+    argv: the command line; env: its complete environment; scheduling: its scheduling
+    class (see :class:`Scheduling`).
     Output (stdout and stderr together) is readable from :attr:`output`.
     """
 
-    def __init__(self, argv: Sequence[str], env: Mapping[str, str]) -> None:
+    def __init__(
+        self,
+        argv: Sequence[str],
+        env: Mapping[str, str],
+        scheduling: Scheduling = NORMAL,
+    ) -> None:
         self.started_at = time.time()
         self.started_monotonic = time.monotonic()
+        fifo = None
+        if scheduling.realtime_priority and hasattr(os, "sched_setscheduler"):
+            fifo = os.sched_param(scheduling.realtime_priority)
         self.popen = subprocess.Popen(
             list(argv),
             env=dict(env),
@@ -56,7 +134,7 @@ class NodeProcess:
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=functools.partial(_die_with_parent, os.getpid()),
+            preexec_fn=functools.partial(_prepare_child, os.getpid(), scheduling, fifo),
         )
         assert self.popen.stdout is not None
         self.output = self.popen.stdout

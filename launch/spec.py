@@ -24,6 +24,8 @@ A launch file is TOML with one ``[launch]`` table and one ``[[node]]`` table per
     backoff_max_s = 10.0
     required = true                    # default true: its final failure fails the launch
     stop_signal_timeout_s = 3.0        # SIGINT, then SIGTERM, then SIGKILL, this long each
+    realtime_priority = 0              # 1–99: SCHED_FIFO for the whole process (as chrt -f)
+    nice = 0                           # -20–19 (as nice -n); below 0 needs privileges
 
 The three ways to name the program, each followed by ``args``:
 
@@ -63,6 +65,7 @@ from birdie.bus.session import ROUTER_ENV, router_endpoint
 from birdie.launch import order
 from birdie.launch.errors import LaunchError, LaunchFileError
 from birdie.launch.fields import TomlTable
+from birdie.launch.process import Scheduling
 
 READY_MODES = ("liveliness", "started")
 RESTART_POLICIES = ("never", "on-failure", "always")
@@ -85,6 +88,8 @@ NODE_FIELDS = (
     "backoff_max_s",
     "required",
     "stop_signal_timeout_s",
+    "realtime_priority",
+    "nice",
 )
 _LAUNCH_NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _ENDPOINT = re.compile(r"^[a-z0-9]+/\S+$")
@@ -108,6 +113,9 @@ class NodeSpec:
     backoff_max_s: cap on the restart delay [s], >= backoff_initial_s.
     required: when this node fails for good, the launch stops and exits non-zero.
     stop_signal_timeout_s: wait after each of SIGINT, SIGTERM, SIGKILL [s], > 0.
+    realtime_priority: 1–99 starts the process under SCHED_FIFO at that priority, every
+        thread it starts included (0: the normal class). nice: −20–19, 0 leaves it.
+        Both are asked for where the OS permits; a refusal is reported, not fatal.
     """
 
     name: str
@@ -124,6 +132,8 @@ class NodeSpec:
     backoff_max_s: float = 10.0
     required: bool = True
     stop_signal_timeout_s: float = 3.0
+    realtime_priority: int = 0
+    nice: int = 0
 
     def __post_init__(self) -> None:
         try:
@@ -153,6 +163,13 @@ class NodeSpec:
                 f"`backoff_max_s` must be finite and >= `backoff_initial_s` "
                 f"({self.backoff_initial_s}), got {self.backoff_max_s}"
             )
+        if not 0 <= self.realtime_priority <= 99:
+            raise LaunchError(
+                "`realtime_priority` must be 0 (normal scheduling) or a SCHED_FIFO priority "
+                f"1–99, got {self.realtime_priority}"
+            )
+        if not -20 <= self.nice <= 19:
+            raise LaunchError(f"`nice` must be in -20–19, got {self.nice}")
         try:
             json.dumps(self.params, allow_nan=False)
         except (TypeError, ValueError) as exc:
@@ -161,6 +178,11 @@ class NodeSpec:
     def backoff_s(self, restart_number: int) -> float:
         """Delay before restart number ``restart_number`` (1 for the first) [s]."""
         return min(self.backoff_initial_s * 2.0 ** (restart_number - 1), self.backoff_max_s)
+
+    @property
+    def scheduling(self) -> Scheduling:
+        """The scheduling class the node starts with."""
+        return Scheduling(self.realtime_priority, self.nice)
 
     def params_json(self) -> str:
         """The parameters as the JSON text the child finds in ``$BIRDIE_NODE_PARAMS``."""
@@ -328,6 +350,8 @@ def _parse_node(node: TomlTable, defaults: Mapping[str, float], base: Path) -> N
             stop_signal_timeout_s=node.number(
                 "stop_signal_timeout_s", defaults["stop_signal_timeout_s"]
             ),
+            realtime_priority=node.integer("realtime_priority", 0),
+            nice=node.integer("nice", 0),
         )
     except LaunchError as exc:
         raise LaunchFileError(f"{node.source}: {node.label}: {exc}") from exc

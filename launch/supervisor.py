@@ -37,7 +37,7 @@ from birdie.bus.node import NAME_ENV, PARAMS_ENV
 from birdie.bus.session import ROUTER_ENV
 from birdie.launch.liveliness import LivelinessWatch
 from birdie.launch.output import OutputMux
-from birdie.launch.process import NodeProcess, describe_exit
+from birdie.launch.process import NORMAL, NodeProcess, describe_exit, granted_scheduling
 from birdie.launch.rundir import RunDir
 from birdie.launch.spec import LaunchSpec, NodeSpec
 from birdie.launch.states import FINAL_STATES, LaunchResult, NodeReport, NodeState
@@ -202,7 +202,7 @@ class Supervisor:
             "PYTHONUNBUFFERED": "1",
         }
         try:
-            process = NodeProcess(spec.argv, env)
+            process = NodeProcess(spec.argv, env, spec.scheduling)
         except OSError as exc:
             self.output.launcher(f"{spec.name}: cannot start {spec.argv[0]}: {exc}")
             self._after_exit(node, failed=True, reason=f"cannot start: {exc.strerror}", now=now)
@@ -212,6 +212,16 @@ class Supervisor:
         node.process, node.pid, node.started_at = process, process.pid, process.started_at
         node.exit_code, node.reason, node.token_seen = None, "", False
         self.output.launcher(f"{spec.name}: started pid {process.pid}: {spec.program}")
+        if spec.scheduling != NORMAL:
+            granted, refused = granted_scheduling(process.pid, spec.scheduling)
+            if refused:
+                self.output.launcher(
+                    f"{spec.name}: the OS refused {refused} (granted: {granted or 'nothing'}); "
+                    "it runs with normal scheduling there (SCHED_FIFO and negative nice values "
+                    "need root, CAP_SYS_NICE or an rtprio limit)"
+                )
+            else:
+                self.output.launcher(f"{spec.name}: scheduled {granted}")
         log = self.run_dir.node_log(spec.name) if self.run_dir is not None else None
         self._pumps.append(self.output.pump(spec.name, process.output, log))
         if spec.ready == "started":

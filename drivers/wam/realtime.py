@@ -5,8 +5,10 @@ counting still frees all acyclic garbage at once; only reference cycles would st
 driver collects the young generations itself between cycles (see
 :mod:`birdie.drivers.wam.node`). ``mlockall(MCL_CURRENT | MCL_FUTURE)``: no page of the
 process is swapped out or faulted in lazily from disk. ``SCHED_FIFO``: the loop's thread
-preempts ordinary threads (Linux applies it to the calling thread only, so Zenoh's threads
-keep their normal priority).
+preempts ordinary threads. Linux applies it to the calling thread only, so Zenoh's threads
+keep the process's class: start the driver with the launch file's ``realtime_priority``
+(below this one) so that they do not hold the GIL the loop waits for while other
+processes run (the full graph's ``rally.toml`` does).
 """
 
 from __future__ import annotations

@@ -142,6 +142,14 @@ def test_recorder_starts_first_and_everyone_waits_for_it(tmp_path: Path) -> None
         ([_node("a", after=["b"])], {}, r"'a': `after` names unknown node 'b'"),
         ([_node("a", max_restarts="3")], {}, r"'a': `max_restarts` must be an integer, got str"),
         ([_node("a", required=1)], {}, r"'a': `required` must be true or false, got int"),
+        (
+            [_node("a", realtime_priority=100)],
+            {},
+            r"'a': `realtime_priority` must be 0 \(normal scheduling\) or a SCHED_FIFO "
+            r"priority 1–99, got 100",
+        ),
+        ([_node("a", realtime_priority=1.5)], {}, r"'a': `realtime_priority` must be an integer"),
+        ([_node("a", nice=-21)], {}, r"'a': `nice` must be in -20–19, got -21"),
         ([_node("a", restart="sometimes")], {}, r"'a': `restart` must be one of"),
         ([_node("a", readiness_timeout_s=0)], {}, r"'a': `readiness_timeout_s` must be a finite"),
         (

@@ -267,3 +267,50 @@ def test_external_router_is_used_not_hosted(tmp_path: Path) -> None:
         assert "n: ready after" in output_of(path)
     finally:
         kill_group(router)
+
+
+def _fifo_allowed() -> bool:
+    """Whether this machine lets us put a child under SCHED_FIFO (root or an rtprio limit)."""
+    probe = subprocess.Popen(["sleep", "5"], start_new_session=True)
+    try:
+        os.sched_setscheduler(probe.pid, os.SCHED_FIFO, os.sched_param(1))
+        return True
+    except OSError:
+        return False
+    finally:
+        kill_group(probe)
+
+
+_SCHEDULING_PROBE = """
+import os, threading
+seen = {}
+def later():
+    seen["thread"] = os.sched_getscheduler(0)
+thread = threading.Thread(target=later)
+thread.start()
+thread.join()
+print("sched", os.sched_getscheduler(0), os.sched_getparam(0).sched_priority,
+      os.getpriority(os.PRIO_PROCESS, 0), seen["thread"], flush=True)
+"""
+
+
+def test_realtime_priority_and_nice_apply_to_the_whole_process(tmp_path: Path) -> None:
+    """`realtime_priority` and `nice` are set before the program runs, so a thread it starts
+    inherits them; the launcher says what was granted, or that the OS refused."""
+    node = {
+        "name": "rt",
+        "command": ["${PYTHON}", "-c", _SCHEDULING_PROBE],
+        "ready": "started",
+        "realtime_priority": 3,
+        "nice": 4,
+    }
+    path = _write(tmp_path, [node])
+    with running_launcher(path, "--duration", "20") as proc:
+        assert proc.wait(timeout=20) == 0, output_of(path)
+    text = output_of(path)
+    if _fifo_allowed():
+        assert "[launch] rt: scheduled SCHED_FIFO:3, nice:4" in text, text
+        assert f"[rt] sched {os.SCHED_FIFO} 3 4 {os.SCHED_FIFO}" in text, text
+    else:
+        assert "[launch] rt: the OS refused SCHED_FIFO:3 (granted: nice:4)" in text, text
+        assert f"[rt] sched {os.SCHED_OTHER} 0 4 {os.SCHED_OTHER}" in text, text
