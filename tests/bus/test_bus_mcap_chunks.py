@@ -82,3 +82,15 @@ def test_bad_chunk_size_is_refused(tmp_path: Path) -> None:
     """A chunk size of 0 bytes is refused with the field named."""
     with pytest.raises(RecordError, match="chunk_size"):
         ChunkedWriter(tmp_path / "x.mcap", chunk_size=0, compression=CompressionType.LZ4)
+
+
+def test_an_mcap_without_the_private_compression_attribute_fails_loudly(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """If a new mcap keeps its chunk compression under another name, the writer refuses to
+    start (rather than compressing every chunk, or none, without a word)."""
+    import birdie.bus.mcap_chunks as mcap_chunks
+
+    monkeypatch.setattr(mcap_chunks, "_COMPRESSION_ATTRIBUTE", "_Writer__gone")
+    with pytest.raises(RecordError, match="keeps its chunk compression elsewhere"):
+        ChunkedWriter(tmp_path / "x.mcap", chunk_size=1024, compression=CompressionType.LZ4)
