@@ -74,8 +74,12 @@ def _as_table(status: RunStatus) -> str:
         live = "yes" if node["name"] in status.live_nodes else "no" if status.running else "-"
         exit_code = "-" if node["exit_code"] is None else str(node["exit_code"])
         pid = str(node["pid"]) if node["pid"] else "-"
+        scheduling = node.get("scheduling", "normal")
+        note = "; ".join(
+            n for n in (node["reason"], "" if scheduling == "normal" else scheduling) if n
+        )
         lines.append(
             f"{node['name']:<16} {node['state']:<9} {pid:>7} {node['restarts']:>8} "
-            f"{exit_code:>5} {live:<4} {up:>8}  {node['reason']}"
+            f"{exit_code:>5} {live:<4} {up:>8}  {note}"
         )
     return "\n".join(lines)

@@ -30,6 +30,8 @@ class NodeReport:
     pid: the current process, or the last one once it has exited.
     started_at: wall time of the latest start [s since the epoch], None if never started.
     exit_code: the latest exit code (negative: killed by that signal), None while running.
+    scheduling: what the OS granted of the node's ``realtime_priority`` / ``nice``
+        (``normal``, ``SCHED_FIFO:20``, or what it refused).
     """
 
     name: str
@@ -42,6 +44,7 @@ class NodeReport:
     reason: str
     required: bool
     liveliness: bool
+    scheduling: str = "normal"
 
     def to_json(self) -> dict[str, Any]:
         """The report as a JSON-ready dict."""

@@ -65,6 +65,7 @@ class _Node:
         self.stop_deadline = 0.0
         self.stop_is_failure = False
         self.token_seen = False
+        self.scheduling = "normal"
 
 
 class Supervisor:
@@ -213,15 +214,7 @@ class Supervisor:
         node.exit_code, node.reason, node.token_seen = None, "", False
         self.output.launcher(f"{spec.name}: started pid {process.pid}: {spec.program}")
         if spec.scheduling != NORMAL:
-            granted, refused = granted_scheduling(process.pid, spec.scheduling)
-            if refused:
-                self.output.launcher(
-                    f"{spec.name}: the OS refused {refused} (granted: {granted or 'nothing'}); "
-                    "it runs with normal scheduling there (SCHED_FIFO and negative nice values "
-                    "need root, CAP_SYS_NICE or an rtprio limit)"
-                )
-            else:
-                self.output.launcher(f"{spec.name}: scheduled {granted}")
+            self._report_scheduling(node, process.pid)
         log = self.run_dir.node_log(spec.name) if self.run_dir is not None else None
         self._pumps.append(self.output.pump(spec.name, process.output, log))
         if spec.ready == "started":
@@ -307,6 +300,20 @@ class Supervisor:
         self.output.launcher(f"{node.spec.name}: {reason}")
         self._after_exit(node, failed=failed, reason=reason, now=now)
 
+    def _report_scheduling(self, node: _Node, pid: int) -> None:
+        """Say what the OS granted of the node's scheduling request, and keep it for status."""
+        name, granted, refused = node.spec.name, *granted_scheduling(pid, node.spec.scheduling)
+        if refused:
+            node.scheduling = f"{granted or 'normal'} (refused {refused})"
+            self.output.launcher(
+                f"{name}: the OS refused {refused} (granted: {granted or 'nothing'}); "
+                "it runs with normal scheduling there (SCHED_FIFO and negative nice values "
+                "need root, CAP_SYS_NICE or an rtprio limit)"
+            )
+        else:
+            node.scheduling = granted
+            self.output.launcher(f"{name}: scheduled {granted}")
+
     def _after_exit(self, node: _Node, *, failed: bool, reason: str, now: float) -> None:
         spec = node.spec
         wants = spec.restart == "always" or (spec.restart == "on-failure" and failed)
@@ -385,6 +392,7 @@ class Supervisor:
             reason=node.reason,
             required=node.spec.required,
             liveliness=alive,
+            scheduling=node.scheduling,
         )
 
     def _result(self, reason: str) -> LaunchResult:

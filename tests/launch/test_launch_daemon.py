@@ -44,14 +44,15 @@ def _birdie(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
 def test_detach_status_stop_round_trip(tmp_path: Path) -> None:
     """`--detach` returns once every node is ready, leaving a supervisor in the background
     with supervisor.pid, state.json and per-node logs; `birdie status NAME` lists each node
-    as ready, with its pid, restart count and live liveliness token; `birdie stop NAME`
+    as ready, with its pid, restart count, live liveliness token and the scheduling the OS
+    granted (a nice value here); `birdie stop NAME`
     stops the nodes in reverse start order and waits, after which no node runs and status
     reports the launch as not running."""
     events = tmp_path / "events"
     path = tmp_path / "bg.toml"
     path.write_text(
         launch_text(
-            [fake_node("first", events), fake_node("second", events, after=["first"])],
+            [fake_node("first", events), fake_node("second", events, after=["first"], nice=3)],
             name="bg",
             router=router_endpoint(),
         )
@@ -77,8 +78,12 @@ def test_detach_status_stop_round_trip(tmp_path: Path) -> None:
             assert nodes[name]["pid"] == starts[name]
             assert nodes[name]["restarts"] == 0
             assert nodes[name]["liveliness"] is True
+        assert nodes["first"]["scheduling"] == "normal"
+        assert nodes["second"]["scheduling"] == "nice:3"
+        assert os.getpriority(os.PRIO_PROCESS, starts["second"]) == 3
         table = _birdie("status", env=env)
         assert table.returncode == 0 and "first" in table.stdout and "yes" in table.stdout
+        assert "nice:3" in next(line for line in table.stdout.splitlines() if "second" in line)
 
         stopped = _birdie("stop", "bg", env=env)
         assert stopped.returncode == 0, stopped.stderr
