@@ -20,19 +20,18 @@ import mujoco
 import numpy as np
 
 from birdie.simrig.config import N_JOINTS, RigConfig
+from birdie.simrig.court import Landing, NetCrossing
 from birdie.simrig.errors import RigCommandError, RigStateError, SimRigConfigError
 from birdie.simrig.scene import Capsule, RacketState, Scene
 from birdie.simrig.serve import Serve, ServeMachine
 from birdie.simrig.shuttle import (
     ClosestApproach,
-    HitEvent,
-    Landing,
-    NetCrossing,
     Outcome,
     PlaneCrossing,
     ShuttleFlight,
     flight_step,
 )
+from birdie.simrig.string_bed import HitEvent
 
 
 class JointCommand(NamedTuple):

@@ -3,7 +3,7 @@
 :class:`Scene` compiles :func:`~birdie.simrig.assets.wam_court.build_mjcf` of a
 configuration and answers geometric questions about the current state: the string bed's
 pose and velocity, the arm's occluder capsules for the cameras, and the racket's response to
-an impulse (the :class:`~birdie.simrig.shuttle.RacketContact` the shuttle's flight uses).
+an impulse (the :class:`~birdie.simrig.string_bed.RacketContact` the shuttle's flight uses).
 Queries read MuJoCo's kinematics, so call :meth:`Scene.refresh` after changing the state.
 """
 

@@ -1,21 +1,15 @@
-"""The shuttle's flight and what it meets: string bed, net and floor.
+"""One serve's flight: the shuttle from launch to the floor, its events and outcome.
 
 The shuttle is a point mass under gravity and quadratic drag, a = −g e_z − |v| v / L,
 integrated here with one classical RK4 step per control tick (not by MuJoCo: its RK4 costs
 four model evaluations per step, and a per-step Python drag force would cost the real-time
-factor). Contacts are swept over each tick, so nothing tunnels at any speed:
+factor). Each tick the flight looks for what the shuttle meets, swept over the tick so
+nothing tunnels at any speed: the string bed (:mod:`birdie.simrig.string_bed`: swept contact
+and the impact law against the racket's effective mass), the net's plane x = net_x and the
+floor z = 0 (:mod:`birdie.simrig.court`: caught or over the net, in court or in target). The
+shuttle stops where it reaches the floor; the serve's outcome is decided there.
 
-- string bed: the segment of the shuttle's centre, expressed in the string bed's frame at
-  the tick's start and end, is tested against the slab |x| <= radius inside the head
-  ellipse; a hit applies an impulse with normal restitution and Coulomb friction, against
-  the racket's effective mass at the contact point (the arm feels the reaction);
-- net: a crossing of x = net_x below the tape and above the net's bottom stops the shuttle,
-  which then drops to the floor; any other crossing is recorded (over or under the net);
-- floor: the shuttle stops where it reaches z = 0; the serve's outcome is decided there.
-
-Not modelled: the shuttle's flip after a hit (a point mass from the first tick), contacts
-with the racket's rim or the arm's links (the shuttle passes through them), and bounces on
-the floor or off the net.
+Not modelled: the shuttle's flip after a hit (a point mass from the first tick).
 """
 
 from __future__ import annotations
@@ -23,15 +17,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from birdie.bus import frames
 from birdie.simrig.config import RigConfig
-
-#: Gap kept between the shuttle's surface and the strings after a hit [m].
-SEPARATION = 1e-4
+from birdie.simrig.court import Landing, NetCrossing, classify_landing, classify_net_crossing
+from birdie.simrig.string_bed import (
+    HitEvent,
+    RacketContact,
+    bed_contact,
+    clear_of_strings,
+    string_bed_impulse,
+    sweep_string_bed,
+)
 
 
 def flight_step(
@@ -66,106 +65,6 @@ def flight_step(
     )
 
 
-class BedCrossing(NamedTuple):
-    """Where, within a tick, the shuttle reached the string bed.
-
-    fraction: share of the tick elapsed at contact, in [0, 1]; side: +1 or −1, the side of
-    the bed (along its normal) the shuttle came from; local_y, local_z: contact point in the
-    bed's plane [m].
-    """
-
-    fraction: float
-    side: float
-    local_y: float
-    local_z: float
-
-
-def _to_local(p: tuple[float, ...], bed: tuple[float, ...]) -> tuple[float, float, float]:
-    """p in the bed frame; bed = (centre (3), row-major rotation (9)) with columns n, y, z."""
-    dx, dy, dz = p[0] - bed[0], p[1] - bed[1], p[2] - bed[2]
-    r = bed
-    return (
-        r[3] * dx + r[6] * dy + r[9] * dz,
-        r[4] * dx + r[7] * dy + r[10] * dz,
-        r[5] * dx + r[8] * dy + r[11] * dz,
-    )
-
-
-def sweep_string_bed(
-    p0: tuple[float, ...],
-    p1: tuple[float, ...],
-    bed0: tuple[float, ...],
-    bed1: tuple[float, ...],
-    radius: float,
-    semi_y: float,
-    semi_z: float,
-) -> BedCrossing | None:
-    """First contact of the shuttle's sphere with the string bed during one tick, if any.
-
-    p0, p1: shuttle centre at the tick's start and end, world [m]; bed0, bed1: bed pose at
-    the same instants as (centre (3), row-major rotation (9)), rotation columns = (normal,
-    head y axis, shaft z axis); radius: shuttle contact radius [m]; semi_y, semi_z: head
-    ellipse semi-axes [m]. The relative motion is taken linear in the bed's frame.
-    """
-    l0 = _to_local(p0, bed0)
-    l1 = _to_local(p1, bed1)
-    side = 1.0 if l0[0] >= 0.0 else -1.0
-    a0, a1 = side * l0[0], side * l1[0]
-    if a0 >= radius:
-        if a1 >= radius:
-            return None
-        fraction = (a0 - radius) / (a0 - a1)
-    elif a1 < a0:
-        fraction = 0.0
-    else:
-        return None
-    ly = l0[1] + fraction * (l1[1] - l0[1])
-    lz = l0[2] + fraction * (l1[2] - l0[2])
-    if (ly / semi_y) ** 2 + (lz / semi_z) ** 2 > 1.0:
-        return None
-    return BedCrossing(fraction, side, ly, lz)
-
-
-class Impulse(NamedTuple):
-    """Result of the impact law: impulse on the shuttle [N s], (3,), and its new velocity [m/s], (3,)."""
-
-    impulse: np.ndarray
-    velocity: np.ndarray
-
-
-def string_bed_impulse(
-    shuttle_velocity: np.ndarray,
-    bed_velocity: np.ndarray,
-    normal: np.ndarray,
-    racket_compliance: np.ndarray,
-    mass: float,
-    restitution: float,
-    friction: float,
-) -> Impulse | None:
-    """Impact of the shuttle on the strings, or None if the two are already separating.
-
-    shuttle_velocity, bed_velocity: of the shuttle and of the string-bed point it touches
-    [m/s], (3,); normal: unit bed normal pointing to the shuttle's side, (3,);
-    racket_compliance: J M⁻¹ Jᵀ of the contact point [1/kg], (3, 3); mass: shuttle [kg].
-    Normal impulse j_n = −(1 + e) v_n / (1/m + nᵀKn); tangential impulse opposes the sliding
-    velocity, capped by friction · j_n (Coulomb) and by what stops the sliding.
-    """
-    relative = shuttle_velocity - bed_velocity
-    v_n = float(relative @ normal)
-    if v_n >= 0.0:
-        return None
-    inv_mass = 1.0 / mass
-    j_n = -(1.0 + restitution) * v_n / (inv_mass + float(normal @ racket_compliance @ normal))
-    impulse = j_n * normal
-    sliding = relative - v_n * normal
-    speed_t = float(np.linalg.norm(sliding))
-    if speed_t > 1e-12:
-        tangent = sliding / speed_t
-        stick = speed_t / (inv_mass + float(tangent @ racket_compliance @ tangent))
-        impulse = impulse - min(friction * j_n, stick) * tangent
-    return Impulse(impulse, shuttle_velocity + impulse * inv_mass)
-
-
 class Outcome(StrEnum):
     """What became of a serve."""
 
@@ -177,56 +76,12 @@ class Outcome(StrEnum):
 
 
 @dataclass(frozen=True)
-class HitEvent:
-    """A contact of the shuttle with the string bed.
-
-    time [s]; position: contact point, world [m] (3,); velocity_in, velocity_out: shuttle
-    velocity before and after [m/s] (3,); racket_velocity: of the bed point hit [m/s] (3,);
-    normal: bed normal towards the shuttle's side (3,); impulse: on the shuttle [N s] (3,).
-    """
-
-    time: float
-    position: np.ndarray
-    velocity_in: np.ndarray
-    velocity_out: np.ndarray
-    racket_velocity: np.ndarray
-    normal: np.ndarray
-    impulse: np.ndarray
-
-
-@dataclass(frozen=True)
 class PlaneCrossing:
     """The shuttle passing a vertical plane: time [s], position [m] (3,), velocity [m/s] (3,)."""
 
     time: float
     position: np.ndarray
     velocity: np.ndarray
-
-
-@dataclass(frozen=True)
-class NetCrossing:
-    """The shuttle reaching the net's plane x = net_x.
-
-    time [s]; position [m] (3,); velocity [m/s] (3,); over: it passed above the tape;
-    caught: it hit the net and dropped.
-    """
-
-    time: float
-    position: np.ndarray
-    velocity: np.ndarray
-    over: bool
-    caught: bool
-
-
-@dataclass(frozen=True)
-class Landing:
-    """Where the shuttle reached the floor: time [s], position [m] (3,) with z = 0, in_court
-    (inside the far half's doubles lines), in_target (inside the target rectangle)."""
-
-    time: float
-    position: np.ndarray
-    in_court: bool
-    in_target: bool
 
 
 @dataclass(frozen=True)
@@ -240,22 +95,6 @@ class ClosestApproach:
     shuttle: np.ndarray
     racket: np.ndarray
     distance: float
-
-
-class RacketContact(Protocol):
-    """What the flight needs from the arm (implemented by the rig's scene)."""
-
-    def bed_pose(self) -> tuple[float, ...]:
-        """String-bed pose now as (centre (3), row-major rotation (9)), see :func:`sweep_string_bed`."""
-        ...
-
-    def contact_response(self, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Velocity of the racket's material point at ``point`` [m/s] (3,) and J M⁻¹ Jᵀ (3, 3)."""
-        ...
-
-    def apply_impulse(self, point: np.ndarray, impulse: np.ndarray) -> None:
-        """Apply ``impulse`` [N s] (3,) to the racket at ``point``: change the arm's joint velocities."""
-        ...
 
 
 def _hermite_midpoint(a: tuple[float, ...], b: tuple[float, ...], span: float) -> tuple[float, ...]:
@@ -400,11 +239,7 @@ class ShuttleFlight:
             return None
         f = crossing.fraction
         contact = _lerp(s0, s1, f)
-        normal0, normal1 = np.array(bed0[3:12:3]), np.array(bed1[3:12:3])
-        normal = normal0 + f * (normal1 - normal0)
-        normal *= crossing.side / np.linalg.norm(normal)
-        rotation1 = np.array(bed1[3:]).reshape(3, 3)
-        point = np.array(bed1[:3]) + rotation1 @ np.array([0.0, crossing.local_y, crossing.local_z])
+        point, normal = bed_contact(crossing, bed0, bed1)
         bed_velocity, compliance = racket.contact_response(point)
         shuttle = self._config.shuttle
         result = string_bed_impulse(
@@ -433,12 +268,7 @@ class ShuttleFlight:
         )
         contact_state = (*contact[:3].tolist(), *result.velocity.tolist())
         after = flight_step(contact_state, (1.0 - f) * self._h, self._g, self._inv_length)
-        local_x = _to_local(after, bed1)[0]
-        gap = radius + SEPARATION - crossing.side * local_x
-        if gap > 0.0:
-            push = crossing.side * gap * normal1
-            after = (after[0] + push[0], after[1] + push[1], after[2] + push[2], *after[3:])
-        return f, contact_state, after
+        return f, contact_state, clear_of_strings(after, bed1, crossing.side, radius)
 
     def _track_closest(self, s: tuple[float, ...], bed: tuple[float, ...], time: float) -> None:
         distance = math.dist(s[:3], bed[:3])
@@ -455,17 +285,13 @@ class ShuttleFlight:
             self.crossing = PlaneCrossing(t0 + f * span, state[:3], state[3:])
 
     def _check_net(self, s0: tuple[float, ...], t0: float) -> None:
-        config, s1 = self._config, self._state
-        net_x = config.net_x
+        s1, net_x = self._state, self._net_x
         f = (s0[0] - net_x) / (s0[0] - s1[0])
-        state = _lerp(s0, s1, f)
-        y, z = float(state[1]), float(state[2])
-        top = config.net_height(y)
-        caught = abs(y) <= config.court_width / 2 and top - config.net_depth <= z <= top
-        time = t0 + f * (self._time - t0)
-        self.net_crossings.append(NetCrossing(time, state[:3], state[3:], z > top, caught))
-        if caught:
-            back = math.copysign(config.shuttle.radius, s0[0] - net_x)
+        crossing = classify_net_crossing(self._config, t0 + f * (self._time - t0), _lerp(s0, s1, f))
+        self.net_crossings.append(crossing)
+        if crossing.caught:
+            back = math.copysign(self._config.shuttle.radius, s0[0] - net_x)
+            y, z = float(crossing.position[1]), float(crossing.position[2])
             self._state = (net_x + back, y, z, 0.0, 0.0, 0.0)
 
     def _check_floor(self, s0: tuple[float, ...], t0: float) -> None:
@@ -473,16 +299,8 @@ class ShuttleFlight:
         f = s0[2] / (s0[2] - s1[2]) if s0[2] > s1[2] else 1.0
         position = _lerp(s0[:3], s1[:3], f)
         position[2] = 0.0
-        config = self._config
-        x, y = float(position[0]), float(position[1])
-        in_court = (
-            config.net_x < x <= config.net_x + config.court_half_length
-            and abs(y) <= config.court_width / 2
-        )
-        (tx, ty), (lx, ly) = config.target_centre, config.target_size
-        in_target = abs(x - tx) <= lx / 2 and abs(y - ty) <= ly / 2
-        self.landing = Landing(t0 + f * (self._time - t0), position, in_court, in_target)
-        self._state = (x, y, 0.0, 0.0, 0.0, 0.0)
+        self.landing = classify_landing(self._config, t0 + f * (self._time - t0), position)
+        self._state = (float(position[0]), float(position[1]), 0.0, 0.0, 0.0, 0.0)
         self.active = False
 
     @property

@@ -1,7 +1,7 @@
 """Ground truth of the rig as bus messages (``birdie/simrig/truth/...``).
 
 Builders from the in-process rig's types (:class:`~birdie.simrig.rig.Truth`,
-:class:`~birdie.simrig.rig.ServeResult`, :class:`~birdie.simrig.shuttle.HitEvent`) to the
+:class:`~birdie.simrig.rig.ServeResult`, :class:`~birdie.simrig.string_bed.HitEvent`) to the
 protobuf messages of ``bus/schemas/birdie.proto``. Stamps are nanoseconds on the node's
 clock: ``epoch_ns`` plus the rig's time, so rig time t [s] maps to ``epoch_ns + round(t·1e9)``.
 """
@@ -27,7 +27,8 @@ from birdie.bus.schemas.birdie_pb2 import (
     Vec3,
 )
 from birdie.simrig.rig import ServeResult, Truth
-from birdie.simrig.shuttle import HitEvent, Outcome
+from birdie.simrig.shuttle import Outcome
+from birdie.simrig.string_bed import HitEvent
 
 #: The rig's outcomes as the wire's enum.
 OUTCOMES = {

@@ -11,7 +11,8 @@ from scipy.integrate import solve_ivp
 from birdie.simrig.config import RigConfig
 from birdie.simrig.rig import JointCommand, Rig
 from birdie.simrig.serve import Serve
-from birdie.simrig.shuttle import Outcome, ShuttleFlight, string_bed_impulse, sweep_string_bed
+from birdie.simrig.shuttle import Outcome, ShuttleFlight
+from birdie.simrig.string_bed import string_bed_impulse, sweep_string_bed
 
 #: An arm pose that keeps the racket far from every test flight (folded back and down).
 PARKED = (0.0, -1.5, 0.0, 0.5, 0.0, 0.0, 0.0)
