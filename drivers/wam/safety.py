@@ -3,14 +3,16 @@
 Every accepted command (a joint position + velocity target, optionally an acceleration
 feed-forward, with stamp and sequence number) becomes a *plan*: a Ruckig trajectory from the
 state last sent to the target within the position, velocity, acceleration and jerk limits,
-followed by a brake to a standstill (Ruckig velocity interface, target velocity 0). The plan
-is checked before it is accepted: every joint stays inside its range over the whole plan
-(exact Ruckig extrema), and the racket and the links stay out of the keep-out zones on the
-way to the target (:class:`~birdie.drivers.wam.keepout.PlanGuard`; with
+followed by a brake to a standstill (Ruckig velocity interface, target velocity 0). The
+command and then its plan are checked before it is accepted
+(:class:`~birdie.drivers.wam.command_check.CommandCheck`): every joint stays inside its range
+over the whole plan (exact Ruckig extrema), and the racket and the links stay out of the
+keep-out zones on the way to the target (:class:`~birdie.drivers.wam.keepout.PlanGuard`; with
 ``SafetyConfig.check_brake`` through the brake too, so running the active plan to its end is
 always safe). A command that fails a check is rejected with a reason and the active plan
 continues. Each plan starts from the exact state last sent, so position, velocity and
-acceleration stay continuous and the jerk bounded across switches.
+acceleration stay continuous and the jerk bounded across switches
+(:class:`~birdie.drivers.wam.active_plan.ActivePlan` plays plans, brakes and holds).
 
 Watchdog: no accepted command for ``watchdog_timeout`` while tracking → brake to a
 standstill at once (each joint as fast as its limits allow) and hold; a plan already in its
@@ -25,22 +27,16 @@ from __future__ import annotations
 
 import enum
 import math
-import operator
 import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from ruckig import (
-    ControlInterface,
-    InputParameter,
-    Ruckig,
-    RuckigError,
-    Synchronization,
-    Trajectory,
-)
+from ruckig import InputParameter, Ruckig, RuckigError, Synchronization, Trajectory
 
+from birdie.drivers.wam.active_plan import ActivePlan, brake_input, limited_input
 from birdie.drivers.wam.backend import ArmSetpoint
+from birdie.drivers.wam.command_check import CommandCheck
 from birdie.drivers.wam.errors import CommandRejected, SafetyConfigError
 from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig, PlanGuard
 from birdie.drivers.wam.limits import N_JOINTS, JointLimits
@@ -155,55 +151,6 @@ class SafetyConfig:
             )
 
 
-class _Segment(enum.Enum):
-    HOLD = 0
-    PLAN = 1
-    STOP = 2
-
-
-def _seven_floats(name: str, values: object) -> list[float]:
-    """A command field as 7 Python floats, or CommandRejected("wrong_size")."""
-    if type(values) is np.ndarray and values.shape == _SEVEN and values.dtype == _FLOAT:
-        return values.tolist()  # the common case, without the checks' calls
-    try:
-        if isinstance(values, np.ndarray):
-            if values.shape != (N_JOINTS,):
-                raise CommandRejected(
-                    "wrong_size", f"{name} has shape {values.shape}; it must be (7,)"
-                )
-            return values.astype(float, copy=False).tolist()
-        out = [float(x) for x in values]
-    except (TypeError, ValueError) as err:
-        raise CommandRejected("wrong_size", f"{name} is not 7 numbers: {err}") from err
-    if len(out) != N_JOINTS:
-        raise CommandRejected("wrong_size", f"{name} has {len(out)} values; it must have 7")
-    return out
-
-
-_SEVEN, _FLOAT = (N_JOINTS,), np.dtype(np.float64)
-
-
-def _set_limits(inp: InputParameter, limits: JointLimits) -> None:
-    inp.max_velocity = list(limits.velocity)
-    inp.max_acceleration = list(limits.acceleration)
-    inp.max_jerk = list(limits.jerk)
-
-
-def _extrema(trajectory: Trajectory, end: list[float]) -> tuple[list[float], list[float]]:
-    """Per-joint minimum and maximum position of a trajectory ending at ``end``, 7 each.
-
-    Ruckig 0.19's bounds of a zero-duration trajectory include 0 whatever the position, so
-    that case is the end point itself.
-    """
-    if trajectory.duration <= 0.0:
-        return end, end
-    bounds = trajectory.position_extrema
-    return list(map(_BOUND_MIN, bounds)), list(map(_BOUND_MAX, bounds))
-
-
-_BOUND_MIN, _BOUND_MAX = operator.attrgetter("min"), operator.attrgetter("max")
-
-
 class SafetyFilter:
     """Turns a stream of joint commands into a limit-respecting, keep-out-checked setpoint
     stream; call :meth:`step` once per control cycle with the newest command received.
@@ -222,27 +169,14 @@ class SafetyFilter:
 
     def __init__(self, initial_position: np.ndarray, config: SafetyConfig = SafetyConfig()) -> None:
         self.config = config
-        self._limits = config.limits.arrays()
-        self._half_inverse_jerk = [0.5 / j for j in config.limits.jerk]
-        self._dt = config.dt
-        self._max_age_ns = round(config.max_age * 1e9)
-        self._future_ns = round(config.future_tolerance * 1e9)
         self._watchdog_ns = round(config.watchdog_timeout * 1e9)
         self._otg = Ruckig(N_JOINTS, config.dt)
-        self._approach_input = InputParameter(N_JOINTS)
-        _set_limits(self._approach_input, config.limits)
+        self._approach_input = limited_input(config.limits)
         # A streamed target one cycle ahead is reached exactly at the next cycle, not earlier
         # (which would start its brake and drift from the reference).
         self._approach_input.minimum_duration = config.dt
-        self._stop_input = InputParameter(N_JOINTS)
-        _set_limits(self._stop_input, config.limits)
-        self._stop_input.control_interface = ControlInterface.Velocity
-        self._stop_input.synchronization = Synchronization.No
-        self._stop_input.target_velocity = [0.0] * N_JOINTS
-        self._stop_input.target_acceleration = [0.0] * N_JOINTS
-        self._approach, self._candidate = Trajectory(N_JOINTS), Trajectory(N_JOINTS)
-        self._brake, self._candidate_brake = Trajectory(N_JOINTS), Trajectory(N_JOINTS)
-        self._stop = Trajectory(N_JOINTS)
+        self._brake_input = brake_input(config.limits)
+        self._candidate, self._candidate_brake = Trajectory(N_JOINTS), Trajectory(N_JOINTS)
         self._retry = Trajectory(N_JOINTS)
         self._long_plan_s = LONG_PLAN_CYCLES * config.dt
         self._guard = (
@@ -250,10 +184,18 @@ class SafetyFilter:
             if config.keepout is None
             else PlanGuard(
                 KeepOut(config.keepout),
-                acceleration_bound=self._limits.acceleration,
+                acceleration_bound=config.limits.arrays().acceleration,
                 check_interval=config.check_interval,
             )
         )
+        self._check = CommandCheck(
+            config.limits,
+            max_age=config.max_age,
+            future_tolerance=config.future_tolerance,
+            guard=self._guard,
+            check_brake=config.check_brake,
+        )
+        self._plan = ActivePlan(self._otg, config.limits, config.dt)
         self.counters: dict[str, int] = dict.fromkeys(
             (
                 "steps",
@@ -292,36 +234,24 @@ class SafetyFilter:
         qd = np.zeros(N_JOINTS) if velocity is None else np.asarray(velocity, dtype=float)
         if qd.shape != (N_JOINTS,) or not np.isfinite(qd).all():
             raise SafetyConfigError(f"velocity must be 7 finite numbers [rad/s], got {velocity!r}")
-        self._p = q.tolist()
-        self._v = [0.0] * N_JOINTS
-        self._a = [0.0] * N_JOINTS
-        self._hold = self._p
-        self._segment = _Segment.HOLD
-        self._t = 0.0
-        self._approach_duration = 0.0
-        self._brake_duration = 0.0
-        self._last_seq = -1
+        self._plan.hold(q.tolist())
+        self._check.forget_sequence()
         self._last_fresh_ns = now_ns
         self._mode = FilterMode.ESTOP if self._estop_latched else FilterMode.HOLD
         if float(np.max(np.abs(qd))) < MOVING_SPEED:
             return
-        brake = self._stop_input
-        brake.current_position, brake.current_velocity = self._p, qd.tolist()
-        brake.current_acceleration = self._a
         try:
-            self._otg.calculate(brake, self._stop)
+            self._plan.brake_from(qd.tolist())
         except RuckigError:
             self.counters["stop_errors"] += 1  # no brake from this state: hold it
             return
-        self._v = qd.tolist()
-        self._segment = _Segment.STOP
         if not self._estop_latched:
             self._mode = FilterMode.STOPPING
 
     @property
     def position(self) -> np.ndarray:
         """The position last sent (where the filter's plans start) [rad], (7,)."""
-        return np.array(self._p)
+        return np.array(self._plan.position)
 
     @property
     def mode(self) -> FilterMode:
@@ -347,7 +277,7 @@ class SafetyFilter:
         are accepted again."""
         self._estop_latched = False
         if self._mode is FilterMode.ESTOP:
-            self._mode = FilterMode.STOPPING if self._segment is _Segment.STOP else FilterMode.HOLD
+            self._mode = FilterMode.STOPPING if self._plan.braking else FilterMode.HOLD
 
     def step(self, now_ns: int, command: JointTarget | None = None) -> FilterStep:
         """Advance one control cycle.
@@ -372,95 +302,28 @@ class SafetyFilter:
         elif self._mode is FilterMode.TRACKING and now_ns - self._last_fresh_ns > self._watchdog_ns:
             self.counters["watchdog_stops"] += 1
             self._begin_stop(FilterMode.STOPPING)
-        self._advance()
+        plan = self._plan
+        if plan.advance() and self._mode in (FilterMode.TRACKING, FilterMode.STOPPING):
+            self._mode = FilterMode.HOLD
         self.counters["steps"] += 1
-        setpoint = ArmSetpoint(np.array(self._p), np.array(self._v), np.array(self._a))
+        setpoint = ArmSetpoint(
+            np.array(plan.position), np.array(plan.velocity), np.array(plan.acceleration)
+        )
         self.last_calc_ns = time.perf_counter_ns() - start
         accepted = command is not None and rejection is None
         return FilterStep(setpoint, self._mode, accepted, rejection, self.last_calc_ns)
 
-    def _validated(self, command: JointTarget, now_ns: int) -> tuple[list, list, list]:
-        """The command's target as three lists of 7 floats, or CommandRejected. Plain Python
-        on 7 numbers: cheaper here than a dozen small numpy calls."""
-        p = _seven_floats("position", command.position)
-        v = _seven_floats("velocity", command.velocity)
-        a = (
-            [0.0] * N_JOINTS
-            if command.acceleration is None
-            else _seven_floats("acceleration", command.acceleration)
-        )
-        # One sum is finite when every term is (a finite sum that overflowed gets the full test).
-        if not math.isfinite(sum(p) + sum(v) + sum(a)) and not all(
-            map(math.isfinite, (*p, *v, *a))
-        ):
-            raise CommandRejected(
-                "non_finite", "position, velocity and acceleration must be finite"
-            )
-        age = now_ns - command.stamp_ns
-        if age > self._max_age_ns:
-            raise CommandRejected(
-                "stale",
-                f"stamp is {age * 1e-6:.1f} ms old; max_age is {self._max_age_ns * 1e-6:.1f} ms",
-            )
-        if -age > self._future_ns:
-            raise CommandRejected(
-                "future_stamp",
-                f"stamp is {-age * 1e-6:.1f} ms in the future; tolerance is {self._future_ns * 1e-6:.1f} ms",
-            )
-        if command.seq <= self._last_seq:
-            raise CommandRejected("out_of_order", f"seq {command.seq} <= last seq {self._last_seq}")
-        self._last_seq = command.seq
-        if self._estop_latched:
-            raise CommandRejected("estop", "the e-stop is latched; reset it first")
-        # The common case in C-level loops: positions in range and, as a bound of the exact
-        # test below, |v| + a²/(2j) within the velocity limit for every joint.
-        lim = self.config.limits
-        le, mul = operator.le, operator.mul
-        if (
-            all(map(le, lim.position_min, p))
-            and all(map(le, p, lim.position_max))
-            and all(map(le, map(abs, a), lim.acceleration))
-            and all(
-                map(
-                    le,
-                    map(
-                        operator.add, map(abs, v), map(mul, map(mul, a, a), self._half_inverse_jerk)
-                    ),
-                    lim.velocity,
-                )
-            )
-        ):
-            return p, v, a
-        for j in range(N_JOINTS):
-            if not lim.position_min[j] <= p[j] <= lim.position_max[j]:
-                raise CommandRejected(
-                    "out_of_range",
-                    f"joint {j} target position {p[j]:.4f} outside [{lim.position_min[j]:.4f}, "
-                    f"{lim.position_max[j]:.4f}] rad",
-                )
-            # Releasing an acceleration that pushes the speed up adds a²/(2 j) before braking.
-            peak = abs(v[j]) + (
-                a[j] * a[j] * self._half_inverse_jerk[j] if v[j] * a[j] >= 0.0 else 0.0
-            )
-            if peak > lim.velocity[j] or abs(a[j]) > lim.acceleration[j]:
-                raise CommandRejected(
-                    "out_of_range",
-                    f"joint {j} target velocity {v[j]:.3f} rad/s (peak {peak:.3f} with its acceleration "
-                    f"{a[j]:.3f}) or acceleration above the limits {lim.velocity[j]} rad/s, "
-                    f"{lim.acceleration[j]} rad/s²",
-                )
-        return p, v, a
-
     def _accept(self, command: JointTarget, now_ns: int) -> None:
-        p, v, a = self._validated(command, now_ns)
+        p, v, a = self._check.validated(command, now_ns, self._estop_latched)
+        plan = self._plan
         inp = self._approach_input
         inp.current_position, inp.current_velocity, inp.current_acceleration = (
-            self._p,
-            self._v,
-            self._a,
+            plan.position,
+            plan.velocity,
+            plan.acceleration,
         )
         inp.target_position, inp.target_velocity, inp.target_acceleration = p, v, a
-        brake = self._stop_input
+        brake = self._brake_input
         brake.current_position, brake.current_velocity, brake.current_acceleration = p, v, a
         try:
             self._otg.calculate(inp, self._candidate)
@@ -469,44 +332,10 @@ class SafetyFilter:
             self._otg.calculate(brake, self._candidate_brake)
         except RuckigError as err:
             raise CommandRejected("infeasible", f"Ruckig: {str(err).strip()}") from err
-        low, high = _extrema(self._candidate, p)
-        brake_low, brake_high = _extrema(self._candidate_brake, p)
-        lim = self.config.limits
-        le, range_min, range_max = operator.le, lim.position_min, lim.position_max
-        if not (
-            all(map(le, range_min, low))
-            and all(map(le, range_min, brake_low))
-            and all(map(le, high, range_max))
-            and all(map(le, brake_high, range_max))
-        ):
-            j = next(
-                j
-                for j in range(N_JOINTS)
-                if min(low[j], brake_low[j]) < range_min[j]
-                or max(high[j], brake_high[j]) > range_max[j]
-            )
-            raise CommandRejected(
-                "overshoot",
-                f"joint {j} would leave its range on the way to the target or braking after it",
-            )
-        if self._guard is not None:
-            violation = self._guard.check(
-                self._candidate,
-                low,
-                high,
-                self._candidate_brake if self.config.check_brake else None,
-            )
-            if violation is not None:
-                raise CommandRejected(
-                    "keep_out",
-                    f"{violation.link} would enter {violation.zone} (clearance {violation.clearance:+.3f} m)",
-                )
-        self._approach, self._candidate = self._candidate, self._approach
-        self._brake, self._candidate_brake = self._candidate_brake, self._brake
-        self._approach_duration = self._approach.duration
-        self._brake_duration = self._brake.duration
-        self._segment = _Segment.PLAN
-        self._t = 0.0
+        approach, brake_after = self._candidate, self._candidate_brake
+        self._check.check_plan(approach, brake_after, p)
+        self._candidate, self._candidate_brake = plan.approach, plan.brake
+        plan.follow(approach, brake_after)
         self._mode = FilterMode.TRACKING
         self._last_fresh_ns = now_ns
         self.counters["accepted"] += 1
@@ -527,45 +356,8 @@ class SafetyFilter:
 
     def _begin_stop(self, mode: FilterMode) -> None:
         self._mode = mode
-        if self._segment is _Segment.HOLD or (not any(self._v) and not any(self._a)):
-            self._segment = _Segment.HOLD
-            self._hold = self._p
-            return
-        if self._segment is _Segment.PLAN and self._t >= self._approach_duration:
-            return  # already in the plan's own (checked) brake
-        inp = self._stop_input
-        inp.current_position, inp.current_velocity, inp.current_acceleration = (
-            self._p,
-            self._v,
-            self._a,
-        )
         try:
-            self._otg.calculate(inp, self._stop)
+            self._plan.stop()
         except RuckigError:
             # No emergency brake from this state: the active plan itself ends in a checked brake.
             self.counters["stop_errors"] += 1
-            return
-        self._segment = _Segment.STOP
-        self._t = 0.0
-
-    def _advance(self) -> None:
-        if self._segment is _Segment.HOLD:
-            return
-        self._t += self._dt
-        if self._segment is _Segment.STOP:
-            if self._t < self._stop.duration:
-                self._p, self._v, self._a = self._stop.at_time(self._t)
-                return
-            self._hold = self._stop.at_time(self._stop.duration)[0]
-        elif self._t <= self._approach_duration:
-            self._p, self._v, self._a = self._approach.at_time(self._t)
-            return
-        elif self._t - self._approach_duration < self._brake_duration:
-            self._p, self._v, self._a = self._brake.at_time(self._t - self._approach_duration)
-            return
-        else:
-            self._hold = self._brake.at_time(self._brake_duration)[0]
-        self._segment = _Segment.HOLD
-        self._p, self._v, self._a = self._hold, [0.0] * N_JOINTS, [0.0] * N_JOINTS
-        if self._mode in (FilterMode.TRACKING, FilterMode.STOPPING):
-            self._mode = FilterMode.HOLD

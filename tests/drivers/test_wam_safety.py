@@ -480,8 +480,8 @@ def test_a_plan_that_synchronisation_makes_long_is_replanned_per_joint() -> None
     re-plans without synchronisation and keeps the short plan, within the limits."""
     filt = SafetyFilter(READY, SafetyConfig(keepout=None))
     # A state the stream could have reached (set directly: it needs many cycles otherwise).
-    filt._p = READY.tolist()
-    filt._v = [
+    filt._plan.position = READY.tolist()
+    filt._plan.velocity = [
         -0.007690691325247689,
         0.4473149360944553,
         0.10344393035945754,
@@ -490,7 +490,7 @@ def test_a_plan_that_synchronisation_makes_long_is_replanned_per_joint() -> None
         -0.04908783731425903,
         0.45227263098194825,
     ]
-    filt._a = [
+    filt._plan.acceleration = [
         -3.062949893594513,
         -8.110846827564172,
         3.9823601938157203,
@@ -534,7 +534,7 @@ def test_a_plan_that_synchronisation_makes_long_is_replanned_per_joint() -> None
     )
     step = filt.step(_now(0), _target(target, velocity, k=0, seq=1, acceleration=acceleration))
     assert step.accepted and filt.counters["unsynchronized"] == 1
-    assert filt._approach_duration < 0.08
+    assert filt._plan.approach.duration < 0.08
     steps = [filt.step(_now(k)) for k in range(1, 60)]
     _assert_within_limits(
         np.array([s.setpoint.position for s in steps]),
