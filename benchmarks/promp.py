@@ -27,7 +27,8 @@ import numpy as np
 from birdie.control.basis import RbfBasis
 from birdie.control.demos import load_strokes
 from birdie.control.errors import ControlError
-from birdie.control.promp import ProMP, ViaPoint, learn_promp
+from birdie.control.promp import ProMP, learn_promp
+from birdie.control.promp_conditioning import ViaPoint
 
 NAME = "promp"
 

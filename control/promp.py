@@ -3,9 +3,9 @@
 Joint j follows q_j(z) = φ(z)ᵀ w_j over the phase z = t / T of a movement of duration T,
 with the weights of all joints w = [w_0; …; w_{n_dof−1}] ∈ R^{n_dof·n_basis} (joint-major)
 drawn from N(μ_w, Σ_w) with a full covariance across joints. Velocities use the chain rule
-q̇_j = φ'(z)ᵀ w_j / T, so conditioning on a joint velocity at a via-point stacks the rows
-φ'(z)ᵀ / T next to the position rows φ(z)ᵀ and applies the Gaussian conditioning formulas
-to the joint observation.
+q̇_j = φ'(z)ᵀ w_j / T. This module holds the distribution (mean and covariance of the joint
+state, sampling, time scaling, save/load) and learns it from demonstrations; conditioning
+on position and velocity via-points is in ``birdie.control.promp_conditioning``.
 """
 
 from __future__ import annotations
@@ -17,10 +17,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import lapack
 
-from birdie.control.basis import BasisValues, RbfBasis, check_phases
-from birdie.control.errors import NotPositiveDefiniteError, PrompError
+from birdie.control.basis import BasisValues, RbfBasis
+from birdie.control.errors import PrompError
+from birdie.control.promp_checks import check_duration, check_psd, finite_array
+from birdie.control.promp_conditioning import LowRankUpdate, ViaPoint, condition_weights
 
 _FORMAT_VERSION = 1
 
@@ -47,29 +48,6 @@ class StateDistribution(NamedTuple):
     q_mean: np.ndarray
     qd_mean: np.ndarray
     cov: np.ndarray
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class ViaPoint:
-    """An observation of the joint state at one phase, to condition a ProMP on.
-
-    phase: z in [0, 1].
-    q: (n_dof,) positions [rad] or None; qd: (n_dof,) velocities [rad/s] or None
-        (at least one of the two).
-    q_cov, qd_cov: observation noise, a variance (scalar, isotropic) or an (n_dof, n_dof)
-        positive semidefinite covariance [rad², rad²/s²]; 0 makes the via-point exact.
-    """
-
-    phase: float
-    q: np.ndarray | None = None
-    qd: np.ndarray | None = None
-    q_cov: np.ndarray | float = 0.0
-    qd_cov: np.ndarray | float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.q is None and self.qd is None:
-            raise PrompError("a ViaPoint needs `q`, `qd` or both; got neither")
-        check_phases(self.phase)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -123,33 +101,31 @@ class ProMP:
         if isinstance(n_dof, bool) or not isinstance(n_dof, int | np.integer) or n_dof < 1:
             raise PrompError(f"`n_dof` must be an integer ≥ 1, got {n_dof!r}")
         size = int(n_dof) * basis.n_basis
-        mean = _finite_array("weight_mean", weight_mean, (size,))
-        cov = _finite_array("weight_cov", weight_cov, (size, size))
-        _check_psd("weight_cov", cov)
-        self._set(basis, int(n_dof), mean, 0.5 * (cov + cov.T), _check_duration(duration))
+        mean = finite_array("weight_mean", weight_mean, (size,))
+        cov = finite_array("weight_cov", weight_cov, (size, size))
+        check_psd("weight_cov", cov)
+        self._set(basis, int(n_dof), mean, 0.5 * (cov + cov.T), check_duration(duration))
 
     def _set(
         self,
         basis: RbfBasis,
         n_dof: int,
         mean: np.ndarray,
-        cov: np.ndarray | tuple[np.ndarray, np.ndarray],
+        cov: np.ndarray | LowRankUpdate,
         duration: float,
     ) -> None:
-        """cov: Σ_w, or (Σ_prior, V) for Σ_w = Σ_prior − VᵀV formed on first use."""
+        """cov: Σ_w, or a LowRankUpdate Σ_w = Σ_prior − VᵀV formed on first use."""
         mean.setflags(write=False)
         self._basis, self._n_dof, self._mean, self._duration = basis, n_dof, mean, duration
         self._cov: np.ndarray | None = None
-        self._cov_update: tuple[np.ndarray, np.ndarray] | None = None
-        if isinstance(cov, tuple):
+        self._cov_update: LowRankUpdate | None = None
+        if isinstance(cov, LowRankUpdate):
             self._cov_update = cov
         else:
             cov.setflags(write=False)
             self._cov = cov
 
-    def _derived(
-        self, mean: np.ndarray, cov: np.ndarray | tuple[np.ndarray, np.ndarray], duration: float
-    ) -> ProMP:
+    def _derived(self, mean: np.ndarray, cov: np.ndarray | LowRankUpdate, duration: float) -> ProMP:
         """A ProMP of the same basis from already validated weights (skips the checks)."""
         promp = ProMP.__new__(ProMP)
         promp._set(self._basis, self._n_dof, mean, cov, duration)
@@ -185,8 +161,7 @@ class ProMP:
     def weight_cov(self) -> np.ndarray:
         """(n_dof·n_basis, n_dof·n_basis) read-only Σ_w."""
         if self._cov is None:
-            prior_cov, whitened = self._cov_update
-            cov = prior_cov - whitened.T @ whitened
+            cov = self._cov_update.covariance()
             cov.setflags(write=False)
             self._cov, self._cov_update = cov, None
         return self._cov
@@ -194,7 +169,7 @@ class ProMP:
     def with_duration(self, duration: float) -> ProMP:
         """The same shape in phase stretched to a movement of `duration` [s] (> 0)."""
         cov = self._cov if self._cov is not None else self._cov_update
-        return self._derived(self._mean, cov, _check_duration(duration))
+        return self._derived(self._mean, cov, check_duration(duration))
 
     def phases(self, times: np.ndarray) -> np.ndarray:
         """Phases z = t / T of times (n,) [s] in [0, T]; raises PrompError outside."""
@@ -251,73 +226,12 @@ class ProMP:
         """The ProMP conditioned on via-points of position and/or velocity (one joint solve).
 
         With observations y = H w + ε, ε ~ N(0, R): K = Σ Hᵀ (H Σ Hᵀ + R)⁻¹,
-        μ' = μ + K (y − H μ), Σ' = Σ − K H Σ. H Σ Hᵀ + R is factored by Cholesky; when it is
-        singular (zero noise on a direction the prior already fixes) a pseudo-inverse is used.
+        μ' = μ + K (y − H μ), Σ' = Σ − K H Σ (see ``birdie.control.promp_conditioning``).
         """
-        if len(via_points) == 0:
-            raise PrompError("`via_points` must hold at least one ViaPoint")
-        rows, targets, noises, labels = [], [], [], []
-        for index, point in enumerate(via_points):
-            if not isinstance(point, ViaPoint):
-                raise PrompError(
-                    f"via_points[{index}] must be a ViaPoint, got {type(point).__name__}"
-                )
-            values, derivatives = self._basis.at_phase(point.phase)
-            if point.q is not None:
-                rows.append(values)
-                targets.append(point.q)
-                labels.append((index, "q"))
-                noises.append(self._noise(index, "q_cov", point.q_cov))
-            if point.qd is not None:
-                rows.append(derivatives / self._duration)
-                targets.append(point.qd)
-                labels.append((index, "qd"))
-                noises.append(self._noise(index, "qd_cov", point.qd_cov))
-        return self._condition_rows(np.array(rows), self._targets(labels, targets), noises)
-
-    def _targets(
-        self, labels: Sequence[tuple[int, str]], targets: Sequence[np.ndarray]
-    ) -> np.ndarray:
-        """Observed joint vectors stacked to (m, n_dof); raises PrompError naming a bad one."""
-        try:
-            stacked = np.array(targets, dtype=float)
-        except (TypeError, ValueError):
-            stacked = np.empty(0)
-        # A finite sum means every entry is finite; otherwise look for the culprit.
-        if stacked.shape != (len(targets), self._n_dof) or not math.isfinite(stacked.sum()):
-            for (index, field), target in zip(labels, targets, strict=True):
-                _finite_array(f"via_points[{index}].{field}", target, (self._n_dof,))
-        return stacked
-
-    def _condition_rows(
-        self, rows: np.ndarray, targets: np.ndarray, noises: Sequence[np.ndarray | None]
-    ) -> ProMP:
-        """Condition on m observed joint vectors: rows (m, n_basis), targets (m, n_dof);
-        noises: per observation an (n_dof, n_dof) covariance, or None for exact.
-
-        H = kron(I_{n_dof}, rows) is never formed: observation j·m + k (joint j, observation
-        k) reads the joint-j block of w, so Σ Hᵀ and H Σ Hᵀ are products with `rows` alone.
-        """
-        m, n_dof, n_basis = rows.shape[0], self._n_dof, self._basis.n_basis
-        prior_cov = self.weight_cov
-        size = prior_cov.shape[0]
-        cross = (prior_cov.reshape(size * n_dof, n_basis) @ rows.T).reshape(size, n_dof * m)
-        innovation_cov = (rows @ cross.reshape(n_dof, n_basis, n_dof * m)).reshape(n_dof * m, -1)
-        for k, block in enumerate(noises):
-            if block is not None:
-                innovation_cov[k::m, k::m] += block
-        residual = targets.T.ravel() - (self._mean.reshape(n_dof, n_basis) @ rows.T).ravel()
-        chol, info = lapack.dpotrf(innovation_cov, lower=1, clean=1)
-        if info == 0:
-            # With V = L⁻¹ H Σ: μ' = μ + Vᵀ L⁻¹ (y − H μ) and Σ' = Σ − VᵀV (exactly symmetric,
-            # formed when first needed: a stroke only streams the mean).
-            chol_inv, _ = lapack.dtrtri(chol, lower=1)
-            whitened = chol_inv @ cross.T
-            mean = self._mean + (chol_inv @ residual) @ whitened
-            return self._derived(mean, (prior_cov, whitened), self._duration)
-        gain_t = np.linalg.pinv(innovation_cov, hermitian=True) @ cross.T
-        cov = prior_cov - cross @ gain_t
-        return self._derived(self._mean + residual @ gain_t, 0.5 * (cov + cov.T), self._duration)
+        mean, cov = condition_weights(
+            self._mean, self.weight_cov, via_points, basis=self._basis, duration=self._duration
+        )
+        return self._derived(mean, cov, self._duration)
 
     def condition_hit(
         self,
@@ -396,21 +310,6 @@ class ProMP:
             duration=float(fields["duration"]),
         )
 
-    def _noise(self, index: int, field: str, value: np.ndarray | float) -> np.ndarray | None:
-        """via_points[index].field as an (n_dof, n_dof) covariance; None for zero noise."""
-        if isinstance(value, float | int) and not isinstance(value, bool) and value == 0.0:
-            return None
-        name = f"via_points[{index}].{field}"
-        array = np.asarray(value, dtype=float)
-        if array.ndim == 0:
-            variance = float(array)
-            if not (math.isfinite(variance) and variance >= 0.0):
-                raise PrompError(f"`{name}` as a variance must be finite and ≥ 0, got {value!r}")
-            return variance * np.eye(self._n_dof) if variance > 0.0 else None
-        matrix = _finite_array(name, array, (self._n_dof, self._n_dof))
-        _check_psd(name, matrix)
-        return 0.5 * (matrix + matrix.T)
-
 
 def learn_promp(
     times: Sequence[np.ndarray],
@@ -437,10 +336,10 @@ def learn_promp(
     n_dof = first.shape[1]
     weights, durations = [], []
     for index, (t_raw, q_raw) in enumerate(zip(times, positions, strict=True)):
-        t = _finite_array(f"times[{index}]", t_raw, (None,))
+        t = finite_array(f"times[{index}]", t_raw, (None,))
         if t.size < 2 or np.any(np.diff(t) <= 0.0):
             raise PrompError(f"times[{index}] must hold ≥ 2 strictly increasing times [s]")
-        q = _finite_array(f"positions[{index}]", q_raw, (t.size, n_dof))
+        q = finite_array(f"positions[{index}]", q_raw, (t.size, n_dof))
         phi = basis.evaluate((t - t[0]) / (t[-1] - t[0])).values
         normal = phi.T @ phi + config.ridge * np.eye(basis.n_basis)
         weights.append(np.linalg.solve(normal, phi.T @ q).T.ravel())
@@ -459,42 +358,3 @@ def learn_promp(
         weight_cov=cov,
         duration=float(np.mean(durations)),
     )
-
-
-def _check_duration(duration: float) -> float:
-    if not (isinstance(duration, int | float | np.floating) and math.isfinite(duration)):
-        raise PrompError(f"`duration` must be a finite number of seconds > 0, got {duration!r}")
-    if duration <= 0.0:
-        raise PrompError(f"`duration` must be > 0 s, got {duration!r}")
-    return float(duration)
-
-
-def _finite_array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> np.ndarray:
-    """A float copy of `value` with the given shape (None: any length); raises PrompError."""
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError) as error:
-        raise PrompError(f"`{name}` must be a numeric array: {error}") from error
-    if array.ndim != len(shape) or any(
-        want is not None and got != want for got, want in zip(array.shape, shape, strict=True)
-    ):
-        wanted = tuple("n" if want is None else want for want in shape)
-        raise PrompError(f"`{name}` must have shape {wanted}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise PrompError(f"`{name}` must be finite, got NaN or infinity")
-    return array
-
-
-def _check_psd(name: str, matrix: np.ndarray) -> None:
-    """Raise NotPositiveDefiniteError unless `matrix` is symmetric positive semidefinite."""
-    scale = max(1.0, float(np.max(np.abs(matrix))))
-    asymmetry = float(np.max(np.abs(matrix - matrix.T)))
-    if asymmetry > 1e-9 * scale:
-        raise NotPositiveDefiniteError(
-            f"`{name}` must be symmetric, largest |A − Aᵀ| entry is {asymmetry:.3g}"
-        )
-    smallest = float(np.linalg.eigvalsh(0.5 * (matrix + matrix.T))[0])
-    if smallest < -1e-10 * scale:
-        raise NotPositiveDefiniteError(
-            f"`{name}` must be positive semidefinite, its smallest eigenvalue is {smallest:.3g}"
-        )

@@ -19,7 +19,8 @@ from birdie.bus import frames
 from birdie.control.basis import RbfBasis
 from birdie.control.demos import STROKES_PATH, load_strokes, make_demos, stroke_promp
 from birdie.control.errors import ControlError, NotPositiveDefiniteError, PrompError
-from birdie.control.promp import LearnConfig, ProMP, ViaPoint, learn_promp
+from birdie.control.promp import LearnConfig, ProMP, learn_promp
+from birdie.control.promp_conditioning import ViaPoint
 from birdie.drivers.wam import kinematics
 from birdie.drivers.wam.limits import JointLimits
 from birdie.simrig.config import RigConfig
