@@ -82,12 +82,12 @@ class ActivePlan:
         """True while on an emergency brake (:meth:`stop` or :meth:`brake_from`)."""
         return self._segment is _Segment.STOP
 
-    def follow(self, approach: Trajectory, brake: Trajectory) -> None:
-        """Switch to a plan from the state last sent: ``approach`` to its target, then
-        ``brake`` from the target to a standstill. The plan's first setpoint is the next
-        cycle's."""
+    def follow(self, approach: Trajectory, brake: Trajectory, end: float | None = None) -> None:
+        """Switch to a plan from the state last sent: ``approach`` to its target (or to its
+        state at ``end`` [s], when given), then ``brake`` from there to a standstill. The
+        plan's first setpoint is the next cycle's."""
         self.approach, self.brake = approach, brake
-        self._approach_duration = approach.duration
+        self._approach_duration = approach.duration if end is None else end
         self._brake_duration = brake.duration
         self._segment = _Segment.PLAN
         self._t = 0.0

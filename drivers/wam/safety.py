@@ -325,34 +325,54 @@ class SafetyFilter:
         inp.target_position, inp.target_velocity, inp.target_acceleration = p, v, a
         brake = self._brake_input
         brake.current_position, brake.current_velocity, brake.current_acceleration = p, v, a
+        end = None
         try:
             self._otg.calculate(inp, self._candidate)
             if self._candidate.duration > self._long_plan_s:
-                self._unsynchronized_retry(inp)
+                end = self._unsynchronized_retry(inp, v, a)
+                if end is not None:
+                    p, brake.current_velocity, brake.current_acceleration = self._candidate.at_time(
+                        end
+                    )
+                    brake.current_position = p
             self._otg.calculate(brake, self._candidate_brake)
         except RuckigError as err:
             raise CommandRejected("infeasible", f"Ruckig: {str(err).strip()}") from err
         approach, brake_after = self._candidate, self._candidate_brake
         self._check.check_plan(approach, brake_after, p)
         self._candidate, self._candidate_brake = plan.approach, plan.brake
-        plan.follow(approach, brake_after)
+        plan.follow(approach, brake_after, end)
         self._mode = FilterMode.TRACKING
         self._last_fresh_ns = now_ns
         self.counters["accepted"] += 1
 
-    def _unsynchronized_retry(self, inp: InputParameter) -> None:
+    def _unsynchronized_retry(
+        self, inp: InputParameter, velocity: list[float], acceleration: list[float]
+    ) -> float | None:
         """A streamed target a cycle ahead can make the time-synchronised plan far longer
         than the slowest joint needs (near the acceleration limits, synchronising the
         joints' profiles can take half a second), so the arm drifts from the stream: plan
-        each joint on its own instead and keep whichever plan ends sooner."""
+        each joint on its own instead and keep whichever plan ends sooner.
+
+        Planned on its own, a joint that arrives early is carried on by Ruckig at its
+        target velocity and acceleration until the last joint arrives: past its extrema
+        (so past the range check) and possibly past its velocity limit. A kept
+        unsynchronised plan therefore ends where the first joint with a moving target
+        (velocity or acceleration ≠ 0) arrives, and its brake starts there; joints still
+        on their way are inside their extrema, joints that arrived at rest stay put.
+        Returns that end [s], or None when the synchronised plan is kept."""
         self.counters["unsynchronized"] += 1
         inp.synchronization = Synchronization.No
         try:
             self._otg.calculate(inp, self._retry)
         finally:
             inp.synchronization = Synchronization.Time
-        if self._retry.duration < self._candidate.duration:
-            self._candidate, self._retry = self._retry, self._candidate
+        if self._retry.duration >= self._candidate.duration:
+            return None
+        self._candidate, self._retry = self._retry, self._candidate
+        arrivals = self._candidate.independent_min_durations
+        moving = [t for t, v, a in zip(arrivals, velocity, acceleration, strict=True) if v or a]
+        return min(moving, default=self._candidate.duration)
 
     def _begin_stop(self, mode: FilterMode) -> None:
         self._mode = mode

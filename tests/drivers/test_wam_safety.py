@@ -543,6 +543,32 @@ def test_a_plan_that_synchronisation_makes_long_is_replanned_per_joint() -> None
     )
 
 
+def test_an_unsynchronised_plan_never_coasts_a_finished_joint_past_its_limits() -> None:
+    """Planned joint by joint, a joint reaches its target early; Ruckig then carries it on
+    at the target's velocity and acceleration until the slowest joint arrives, beyond what
+    its extrema (the range check) describe. Here joint 1 arrives after 20 ms at -1.87 rad/s
+    accelerating at -5.2 rad/s²; carried on to the watchdog's stop it would pass the
+    2 rad/s limit by 5 %. The filter ends such a plan where the first joint with a moving
+    target arrives and brakes from there, so the stream keeps every limit."""
+    filt = SafetyFilter(READY, SafetyConfig(keepout=None))
+    filt._plan.position = READY.tolist()
+    filt._plan.velocity = [1.6696, -1.7863, -1.2486, -1.8210, -0.1032, 0.2615, 0.2757]
+    filt._plan.acceleration = [5.2513, -3.8307, -0.9051, -5.2629, -7.2459, -3.1683, -12.7799]
+    target = READY + np.array([0.04303, -0.03700, 0.04994, 0.02037, 0.00755, -0.02592, 0.00106])
+    velocity = np.array([-1.48022, -1.87131, 1.65898, 1.80059, -0.43983, 0.74896, 0.40831])
+    acceleration = np.array([9.84818, -5.20679, 1.69376, 8.49277, 1.17306, -0.44096, -6.05158])
+    step = filt.step(_now(0), _target(target, velocity, k=0, seq=1, acceleration=acceleration))
+    assert step.accepted and filt.counters["unsynchronized"] == 1
+    steps = [filt.step(_now(k)) for k in range(1, 300)]
+    assert steps[-1].mode is FilterMode.HOLD
+    sent = [step, *steps]
+    _assert_within_limits(
+        np.array([s.setpoint.position for s in sent]),
+        np.array([s.setpoint.velocity for s in sent]),
+        np.array([s.setpoint.acceleration for s in sent]),
+    )
+
+
 def test_config_is_validated() -> None:
     """Non-positive periods and a watchdog shorter than a cycle are refused."""
     with pytest.raises(SafetyConfigError, match="dt"):
