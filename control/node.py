@@ -61,10 +61,13 @@ from birdie.bus.schemas.birdie_pb2 import (
 )
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
 from birdie.control.errors import ControlError
+from birdie.control.lab_referee import LabReferee
 from birdie.control.policy import DEFAULT_POLICY_PATH, MODES, HitPolicy
 from birdie.control.prediction import InterceptView
 from birdie.control.promp import ProMP
-from birdie.control.referee import LabReferee, Referee, RefereeConfig, RigReferee, Verdict
+from birdie.control.referee import Referee, Verdict
+from birdie.control.reward import RefereeConfig
+from birdie.control.rig_referee import RigReferee
 from birdie.control.smoothing import MotionState
 from birdie.control.stroke import Phase, StrokeConfig, StrokePlanner
 

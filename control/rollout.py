@@ -4,7 +4,7 @@ One :meth:`Rollout.episode` is one serve: the rig launches it with the arm at re
 planner is offered the hitting-plane prediction every control tick and streams its
 setpoints, optionally through the WAM driver's safety filter (limits and keep-out zones, as
 the driver node runs it), with ``command_delay_ticks`` of latency, until the shuttle lands.
-The reward is :func:`birdie.control.referee.reward` on the closest approach seen in the
+The reward is :func:`birdie.control.reward.reward` on the closest approach seen in the
 rig's truth during the stroke.
 
 Context (say which): the prediction is the rig's truth — the shuttle's current state flown
@@ -23,10 +23,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from birdie.bus.schemas.birdie_pb2 import Outcome as OutcomeMsg
+from birdie.control.approach import ApproachTracker
 from birdie.control.demos import stroke_promp
 from birdie.control.prediction import InterceptView
 from birdie.control.promp import ProMP
-from birdie.control.referee import ApproachTracker, RefereeConfig, reward
+from birdie.control.reward import RefereeConfig, reward
 from birdie.control.smoothing import MotionState
 from birdie.control.stroke import Decision, StrokeConfig, StrokePlanner
 from birdie.drivers.wam.limits import JointLimits

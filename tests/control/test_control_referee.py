@@ -19,15 +19,10 @@ from birdie.bus.schemas.birdie_pb2 import (
     Vec3,
 )
 from birdie.bus.session import RouterHost, SessionOptions, open_session
-from birdie.control.referee import (
-    Approach,
-    ApproachTracker,
-    LabJudge,
-    RefereeConfig,
-    RefereeConfigError,
-    RigReferee,
-    reward,
-)
+from birdie.control.approach import Approach, ApproachTracker
+from birdie.control.lab_referee import LabJudge
+from birdie.control.reward import RefereeConfig, RefereeConfigError, reward
+from birdie.control.rig_referee import RigReferee
 from birdie.drivers.wam.kinematics import joint_frames, racket_pose
 from birdie.simrig.config import HOME_POSITION
 from birdie.simrig.shuttle import flight_step
