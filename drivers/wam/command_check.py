@@ -26,7 +26,7 @@ from birdie.drivers.wam.limits import N_JOINTS, JointLimits
 if TYPE_CHECKING:
     from ruckig import Trajectory
 
-    from birdie.drivers.wam.keepout import PlanGuard
+    from birdie.drivers.wam.plan_guard import PlanGuard
     from birdie.drivers.wam.safety import JointTarget
 
 _SEVEN, _FLOAT = (N_JOINTS,), np.dtype(np.float64)

@@ -7,7 +7,7 @@ followed by a brake to a standstill (Ruckig velocity interface, target velocity 
 command and then its plan are checked before it is accepted
 (:class:`~birdie.drivers.wam.command_check.CommandCheck`): every joint stays inside its range
 over the whole plan (exact Ruckig extrema), and the racket and the links stay out of the
-keep-out zones on the way to the target (:class:`~birdie.drivers.wam.keepout.PlanGuard`; with
+keep-out zones on the way to the target (:class:`~birdie.drivers.wam.plan_guard.PlanGuard`; with
 ``SafetyConfig.check_brake`` through the brake too, so running the active plan to its end is
 always safe). A command that fails a check is rejected with a reason and the active plan
 continues. Each plan starts from the exact state last sent, so position, velocity and
@@ -38,8 +38,9 @@ from birdie.drivers.wam.active_plan import ActivePlan, brake_input, limited_inpu
 from birdie.drivers.wam.backend import ArmSetpoint
 from birdie.drivers.wam.command_check import CommandCheck
 from birdie.drivers.wam.errors import CommandRejected, SafetyConfigError
-from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig, PlanGuard
+from birdie.drivers.wam.keepout import KeepOut, KeepOutConfig
 from birdie.drivers.wam.limits import N_JOINTS, JointLimits
+from birdie.drivers.wam.plan_guard import PlanGuard
 
 #: An approach plan longer than this many cycles is re-planned without synchronisation.
 LONG_PLAN_CYCLES = 5

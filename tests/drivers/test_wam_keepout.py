@@ -11,8 +11,9 @@ from ruckig import InputParameter, Ruckig, Trajectory
 
 from birdie.drivers.wam import kinematics as kin
 from birdie.drivers.wam.errors import KeepOutError
-from birdie.drivers.wam.keepout import PARTS, KeepOut, KeepOutConfig, PlanGuard
+from birdie.drivers.wam.keepout import PARTS, KeepOut, KeepOutConfig
 from birdie.drivers.wam.limits import JointLimits
+from birdie.drivers.wam.plan_guard import PlanGuard
 
 READY = np.array([0.0, 0.6, 0.0, 1.6, 0.0, 0.4, 0.0])
 
