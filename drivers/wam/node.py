@@ -9,13 +9,15 @@ Keys (:mod:`birdie.bus.keys`):
   standstill, and the driver homes again (commands stamped before the reset are ignored);
 - out ``birdie/wam/state`` foxglove.JointStates of the backend's reading, every cycle;
 - out ``birdie/wam/sent`` birdie.JointCommand actually sent to the arm, every cycle;
-- out ``birdie/wam/status`` birdie.DriverStatus at ``status_hz`` and on every state change:
-  state, faults, counters (every rejection reason, watchdog stops, ignored commands, filter
-  calculation time p50/p99/max, time from the cycle's start (the read) to the send done
-  p50/p99, loop lateness p50/p99/max and missed deadlines, GC passes),
-  the last rejection reason and message, the real-time settings granted and denied.
+- out ``birdie/wam/status`` birdie.DriverStatus at ``status_hz`` and on every state change
+  (:mod:`birdie.drivers.wam.node_status`): state, faults, counters (every rejection reason,
+  watchdog stops, ignored commands, filter calculation time p50/p99/max, time from the
+  cycle's start (the read) to the send done p50/p99, loop lateness p50/p99/max and missed
+  deadlines, GC passes), the last rejection reason and message, the real-time settings
+  granted and denied.
 
-Per cycle: read the backend → take the newest command → :class:`DriverStateMachine`
+Per cycle: read the backend → take the newest command
+(:mod:`birdie.drivers.wam.command_intake`) → :class:`DriverStateMachine`
 (:mod:`birdie.drivers.wam.states`) and its safety filter → ``backend.send`` → publish the
 joint state and what was sent (and the status when due). In lockstep the joint state goes
 out right after the read, before waiting for the tick's command, for the commander.
@@ -54,18 +56,17 @@ import threading
 import time
 import weakref
 
-import numpy as np
 import zenoh
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 
 from birdie.bus import keys
 from birdie.bus.joint_states import to_joint_states
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
-from birdie.bus.pubsub import Received
 from birdie.bus.rate import Rate
-from birdie.bus.schemas.birdie_pb2 import Counter, DriverState, DriverStatus, JointCommand
+from birdie.bus.schemas.birdie_pb2 import DriverStatus, JointCommand
 from birdie.drivers.wam.backend import ArmBackend, ArmReading
 from birdie.drivers.wam.barrett_backend import BarrettBackend
+from birdie.drivers.wam.command_intake import CommandIntake, command_target
 from birdie.drivers.wam.errors import BackendError
 from birdie.drivers.wam.node_config import (
     BACKENDS,
@@ -74,28 +75,13 @@ from birdie.drivers.wam.node_config import (
     WamNodeConfig,
     config_from_args,
 )
+from birdie.drivers.wam.node_status import StatusReport
 from birdie.drivers.wam.realtime import apply_realtime_hygiene, release_gc
 from birdie.drivers.wam.rig_backend import RigBackend
-from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget
 from birdie.drivers.wam.states import DriverState as State
 from birdie.drivers.wam.states import DriverStateMachine
 
 log = logging.getLogger("birdie.wam")
-_PROTO_STATE = {s: getattr(DriverState, f"DRIVER_{s.name}") for s in State}
-#: Longest age of the timing percentiles in the status [s].
-_TIMING_REFRESH_S = 0.5
-
-
-def command_target(message: JointCommand) -> JointTarget:
-    """The filter's view of a JointCommand (acceleration None when the command has none)."""
-    acceleration = np.asarray(message.acceleration, dtype=float) if message.acceleration else None
-    return JointTarget(
-        np.asarray(message.position, dtype=float),
-        np.asarray(message.velocity, dtype=float),
-        int(message.stamp_ns),
-        int(message.seq),
-        acceleration,
-    )
 
 
 class WamNode(Node):
@@ -107,26 +93,17 @@ class WamNode(Node):
         self.machine = DriverStateMachine(config.safety(), config.machine())
         self.backend: ArmBackend | None = None
         self.period_ns = round(1e9 / config.rate_hz)
-        self.granted: list[str] = []
-        self.denied: list[str] = []
-        self.counts = dict.fromkeys(
-            ("cycles", "commands_received", "commands_superseded", "commands_late",
-             "backend_errors", "estop_requests", "reset_requests", "resets", "resets_refused",
-             "gc_collections", "gc_collected", "gc_collect_max_us"), 0,
-        )  # fmt: skip
+        self.report = StatusReport(self.machine, config.stats_window)
+        self.counts = self.report.counts  # the node writes its own counters straight in
+        self.intake: CommandIntake | None = None
         self._estop = threading.Event()
         self._reset = threading.Event()
-        self._calc_ns = np.zeros(config.stats_window)
-        self._send_ns = np.zeros(config.stats_window)
-        self._rate: Rate | None = None
         self._last_status = -math.inf
         self._last_state: State | None = None
         self._last_gc = time.monotonic()
         self._source_stamp_ns = 0
         self._arm_stamp = (0, time.monotonic_ns())
         self._arm_now_ns = 0
-        self._timing_cache: dict[str, int] = {}
-        self._timing_at = -math.inf
 
     # --- configure ---
     def configure(self, runtime: NodeRuntime) -> None:
@@ -146,13 +123,15 @@ class WamNode(Node):
         else:
             backend = BarrettBackend(config.barrett_config or None)
         backend.open()
-        self.backend = backend
+        self.backend = self.report.backend = backend
         fast = {"express": True, "priority": zenoh.Priority.REAL_TIME, "drop": not config.lockstep}
         self.state_pub = runtime.publisher(keys.WAM_STATE, JointStates, **fast)
         self.sent_pub = runtime.publisher(keys.WAM_SENT, JointCommand, **fast)
         self.status_pub = runtime.publisher(keys.WAM_STATUS, DriverStatus)
-        self.command_sub = runtime.subscriber(
-            keys.WAM_COMMAND, JointCommand, queue_size=config.queue_size
+        self.intake = CommandIntake(
+            runtime.subscriber(keys.WAM_COMMAND, JointCommand, queue_size=config.queue_size),
+            self.counts,
+            config.command_timeout_s if config.lockstep and config.wait_for_command else None,
         )
         counts, latch, reset = self.counts, self._estop, self._reset
 
@@ -170,7 +149,7 @@ class WamNode(Node):
         runtime.close_later(runtime.session.declare_subscriber(keys.WAM_RESET, on_reset))
         # Weakly: the runtime outlives the run in its shutdown timer thread, and a node still
         # alive at exit makes nanobind report its Ruckig objects as leaked.
-        counters = weakref.WeakMethod(self.counters)
+        counters = weakref.WeakMethod(self.report.counters)
         runtime.add_counters(lambda: counters()() if counters() is not None else {})
 
     def shutdown(self, runtime: NodeRuntime) -> None:
@@ -181,7 +160,7 @@ class WamNode(Node):
     # --- run ---
     def run(self, runtime: NodeRuntime) -> None:
         """The control loop until stopped, with the real-time hygiene the OS grants."""
-        self.granted, self.denied = apply_realtime_hygiene(
+        self.report.granted, self.report.denied = apply_realtime_hygiene(
             self.config.realtime_priority, self.config.lock_memory
         )
         try:
@@ -191,13 +170,13 @@ class WamNode(Node):
                 self._run_realtime(runtime)
         finally:
             release_gc()
-            self._timing(refresh=True)
+            self.report.timing(refresh=True)
             self._publish_status(force=True)
-            sys.stderr.write(f"{self.name}: {self.summary()}\n")
+            sys.stderr.write(f"{self.name}: {self.report.summary()}\n")
 
     def _run_realtime(self, runtime: NodeRuntime) -> None:
         rate = Rate(self.config.rate_hz, spin_s=self.config.spin_s, window=self.config.stats_window)
-        self._rate = runtime.rate = rate
+        self.report.rate = runtime.rate = rate
         wall = self.config.clock == "wall"
         while not runtime.stopping.is_set():
             rate.sleep()
@@ -246,7 +225,7 @@ class WamNode(Node):
             self._reset.clear()
             counts_key = "resets" if machine.reset(reading, now_ns) else "resets_refused"
             self.counts[counts_key] += 1
-        received = self._newest_command(now_ns)
+        received = self.intake.newest(now_ns)
         command = None if received is None else command_target(received.message)
         cycle = machine.cycle(now_ns, reading, command)
         try:
@@ -272,14 +251,12 @@ class WamNode(Node):
                 ),
                 stamp_ns=now_ns,
             )
-        self._calc_ns[seq % len(self._calc_ns)] = cycle.step.calc_ns
-        self._send_ns[seq % len(self._send_ns)] = to_send_ns
-        self.counts["cycles"] += 1
+        self.report.record_cycle(cycle.step.calc_ns, to_send_ns)
         changed = cycle.state is not self._last_state
         if changed and cycle.state in (State.READY, State.FAULT):
             # Rare transitions only (a stderr write can block on a full pipe).
             level = logging.WARNING if cycle.state is State.FAULT else logging.INFO
-            log.log(level, "%s", self.status_message().message)
+            log.log(level, "%s", self.report.status_message(self.name).message)
         self._publish_status(force=changed)
         self._last_state = cycle.state
         self._maybe_collect()
@@ -306,31 +283,6 @@ class WamNode(Node):
         if self.machine.state is not State.DISABLED:
             self.machine.backend_failed(str(exc))
 
-    def _newest_command(self, now_ns: int) -> Received[JointCommand] | None:
-        """The newest queued command (older ones in the queue are counted as superseded);
-        in lockstep with ``wait_for_command``, first wait for one stamped ``now_ns``."""
-        subscriber = self.command_sub
-        newest: Received[JointCommand] | None = None
-        while (received := subscriber.poll()) is not None:
-            newest = self._take(newest, received)
-        if self.config.lockstep and self.config.wait_for_command:
-            deadline = time.monotonic() + self.config.command_timeout_s
-            while newest is None or newest.message.stamp_ns < now_ns:
-                received = subscriber.recv(max(0.0, deadline - time.monotonic()))
-                if received is None:
-                    self.counts["commands_late"] += 1
-                    break
-                newest = self._take(newest, received)
-        return newest
-
-    def _take(
-        self, newest: Received[JointCommand] | None, received: Received[JointCommand]
-    ) -> Received[JointCommand]:
-        self.counts["commands_received"] += 1
-        if newest is not None:
-            self.counts["commands_superseded"] += 1
-        return received
-
     def _maybe_collect(self) -> None:
         period = self.config.gc_collect_period_s
         if period <= 0 or time.monotonic() - self._last_gc < period:
@@ -342,90 +294,11 @@ class WamNode(Node):
         self.counts["gc_collections"] += 1
         self.counts["gc_collect_max_us"] = max(self.counts["gc_collect_max_us"], took_us)
 
-    # --- status ---
-    def counters(self) -> dict[str, int]:
-        """Node, state-machine, filter and backend counters, timing in µs."""
-        machine = self.machine
-        values = dict(self.counts)
-        values.update(machine.counters)
-        values.update(machine.filter.counters)
-        values.update(getattr(self.backend, "counts", {}))
-        values.update(self._timing())
-        return values
-
-    def _timing(self, refresh: bool = False) -> dict[str, int]:
-        """Filter calculation time and loop lateness over the stats window [µs]; recomputed
-        at most every :data:`_TIMING_REFRESH_S` (percentiles of 5000 samples cost a few
-        hundred µs of the loop's thread) unless ``refresh``."""
-        now = time.monotonic()
-        if not refresh and now - self._timing_at < _TIMING_REFRESH_S:
-            return self._timing_cache
-        timing: dict[str, int] = {}
-        n = min(self.counts["cycles"], len(self._calc_ns))
-        if n:
-            p50, p99 = np.percentile(self._calc_ns[:n], [50, 99]) / 1e3
-            timing.update(calc_p50_us=round(p50), calc_p99_us=round(p99))
-            timing["calc_max_us"] = round(float(self._calc_ns[:n].max()) / 1e3)
-            p50, p99 = np.percentile(self._send_ns[:n], [50, 99]) / 1e3
-            timing.update(read_to_send_p50_us=round(p50), read_to_send_p99_us=round(p99))
-        if self._rate is not None:
-            stats = self._rate.stats()
-            timing.update(
-                lateness_p50_us=round(stats.p50_us),
-                lateness_p99_us=round(stats.p99_us),
-                lateness_max_us=round(stats.max_us),
-                missed_deadlines=stats.missed,
-            )
-        self._timing_cache, self._timing_at = timing, now
-        return timing
-
-    def summary(self) -> str:
-        """One line: state, cycles, filter time, loop lateness, rejections, real-time hygiene."""
-        values = self.counters()
-        rejected = sum(values[reason] for reason in REJECTION_REASONS)
-        text = (
-            f"{self.machine.state.value} after {values['cycles']} cycles, filter "
-            f"p50 {values.get('calc_p50_us', 0)} us p99 {values.get('calc_p99_us', 0)} us"
-        )
-        if self._rate is not None:
-            text += (
-                f", lateness p50 {values['lateness_p50_us']} us p99 {values['lateness_p99_us']}"
-                f" us max {values['lateness_max_us']} us, {values['missed_deadlines']} missed"
-            )
-        return (
-            f"{text}, {values['accepted']} commands accepted, {rejected} rejected, "
-            f"granted {self.granted}, denied {self.denied}"
-        )
-
-    def status_message(self) -> DriverStatus:
-        """The driver's current DriverStatus."""
-        machine = self.machine
-        faults = [f"{kind}: {text}" for kind, text in machine.faults.items()]
-        last = machine.filter.last_rejection or ""
-        summary = f"{machine.state.value}"
-        if last:
-            summary += f"; last rejection {machine.filter.last_rejection_message}"
-        if faults:
-            summary += f"; faults: {'; '.join(faults)}"
-        return DriverStatus(
-            stamp_ns=time.time_ns(),
-            node=self.name,
-            state=_PROTO_STATE[machine.state],
-            faults=faults,
-            counters=[
-                Counter(name=k, value=max(0, int(v))) for k, v in sorted(self.counters().items())
-            ],
-            last_rejection_reason=last,
-            message=summary,
-            realtime_granted=self.granted,
-            realtime_denied=self.denied,
-        )
-
     def _publish_status(self, force: bool = False) -> None:
         now = time.monotonic()
         if force or now - self._last_status >= 1.0 / self.config.status_hz:
             self._last_status = now
-            self.status_pub.put(self.status_message())
+            self.status_pub.put(self.report.status_message(self.name))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -7,7 +7,8 @@ import argparse
 import pytest
 
 from birdie.bus.schemas.birdie_pb2 import JointCommand
-from birdie.drivers.wam.node import add_arguments, command_target
+from birdie.drivers.wam.command_intake import command_target
+from birdie.drivers.wam.node import add_arguments
 from birdie.drivers.wam.node_config import WamConfigError, WamNodeConfig, config_from_args
 from birdie.drivers.wam.states import StateMachineError
 

@@ -34,8 +34,8 @@ from birdie.bus.rate import Rate
 from birdie.bus.schemas.birdie_pb2 import DriverState, DriverStatus, JointCommand
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.drivers.wam.backend import ArmReading
+from birdie.drivers.wam.command_intake import command_target
 from birdie.drivers.wam.limits import JointLimits
-from birdie.drivers.wam.node import command_target
 from birdie.drivers.wam.node_config import WamNodeConfig
 from birdie.drivers.wam.states import DEFAULT_HOME, DriverStateMachine
 from birdie.drivers.wam.states import DriverState as DriverStateKind
