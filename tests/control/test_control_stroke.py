@@ -7,7 +7,7 @@ import pytest
 
 from birdie.control.demos import load_strokes
 from birdie.control.demos.make_demos import stroke
-from birdie.control.make_default_policy import STROKE_BASIS
+from birdie.control.nominal_stroke import STROKE_BASIS
 from birdie.control.prediction import InterceptView, hit_target
 from birdie.control.promp import learn_promp
 from birdie.control.smoothing import MotionState
