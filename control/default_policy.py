@@ -19,5 +19,5 @@ def default_policy(*, mode: str = "evaluation", seed: int = 0) -> HitPolicy:
 
 
 def default_stroke() -> ProMP:
-    """The shipped stroke ProMP (1.2 s, hit at phase 0.7)."""
+    """The shipped stroke ProMP (1.4 s, hit at phase 0.5: `StrokeConfig`'s defaults)."""
     return ProMP.load(DEFAULT_STROKE_PATH)
