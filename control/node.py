@@ -19,22 +19,15 @@ Lockstep (``lockstep: true``, sim clock): for each rig tick the controller waits
 (``LockstepAck.published``) and the driver's joint state stamped with the tick, processes
 them, publishes the tick's command and then acknowledges the tick as ``participant``.
 
-Parameters: ``mode`` (evaluation | learning), ``policy`` (file; "" = the shipped default),
-``stroke`` (ProMP .npz; "" = the default policy's stroke), ``seed``, ``referee`` (rig | lab),
-``clock`` (sim | wall), ``lockstep``, ``participant``, ``upstream``, ``rate_hz``,
-``status_hz``, ``target_bonus``, and the stroke planner's fields (``t_min_s``, ``t_max_s``,
-``max_position_std_m``, ``lock_s``, ``duration_s``, ``hit_phase``, ``x_hit``, ...).
+Parameters: :class:`~birdie.control.controller_config.ControllerConfig` (each one is
+described in :mod:`birdie.control.controller_config`).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import threading
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import zenoh
@@ -57,99 +50,22 @@ from birdie.bus.schemas.birdie_pb2 import (
     JointCommand,
     LockstepAck,
     Policy,
-    Vec3,
 )
+from birdie.control.controller_config import ControllerConfig
+from birdie.control.controller_messages import episode_message, intercept_view
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
-from birdie.control.errors import ControlError
 from birdie.control.lab_referee import LabReferee
-from birdie.control.policy import DEFAULT_POLICY_PATH, MODES, HitPolicy
+from birdie.control.policy import DEFAULT_POLICY_PATH, HitPolicy
 from birdie.control.prediction import InterceptView
 from birdie.control.promp import ProMP
 from birdie.control.referee import Referee, Verdict
 from birdie.control.reward import RefereeConfig
 from birdie.control.rig_referee import RigReferee
 from birdie.control.smoothing import MotionState
-from birdie.control.stroke import Phase, StrokeConfig, StrokePlanner
+from birdie.control.stroke import Phase, StrokePlanner
 
 #: Lockstep: the longest wait for the joint state of a tick [s] before going on without it.
 LOCKSTEP_STATE_WAIT_S = 1.0
-
-_NODE_PARAMS = (
-    "mode", "policy", "stroke", "seed", "referee", "clock", "lockstep", "participant",
-    "upstream", "rate_hz", "status_hz", "target_bonus",
-)  # fmt: skip
-
-
-class ControllerConfigError(ControlError):
-    """The controller node was given invalid parameters."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class ControllerConfig:
-    """Controller node settings (see the module docstring for each parameter)."""
-
-    mode: str = "evaluation"
-    policy: str = ""
-    stroke: str = ""
-    seed: int = 0
-    referee: str = "rig"
-    clock: str = "sim"
-    lockstep: bool = False
-    participant: str = "controller"
-    upstream: str = "estimator"
-    rate_hz: float = 500.0
-    status_hz: float = 2.0
-    target_bonus: float = 1.0
-    planner: StrokeConfig = field(default_factory=StrokeConfig)
-
-    def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ControllerConfigError(f"`mode` must be one of {MODES}, got {self.mode!r}")
-        if self.referee not in ("rig", "lab"):
-            raise ControllerConfigError(f"`referee` must be 'rig' or 'lab', got {self.referee!r}")
-        if self.clock not in ("sim", "wall"):
-            raise ControllerConfigError(f"`clock` must be 'sim' or 'wall', got {self.clock!r}")
-        if self.lockstep and self.clock != "sim":
-            raise ControllerConfigError("`lockstep` needs `clock` = 'sim' (the rig's ticks)")
-        for name in ("rate_hz", "status_hz"):
-            if not getattr(self, name) > 0:
-                raise ControllerConfigError(f"`{name}` must be > 0 Hz, got {getattr(self, name)!r}")
-        try:
-            keys.check_participants(participant=self.participant, upstream=self.upstream)
-        except ValueError as exc:
-            raise ControllerConfigError(str(exc)) from exc
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> ControllerConfig:
-        """Node settings and stroke-planner fields from one parameter table."""
-        own = {k: params[k] for k in _NODE_PARAMS if k in params}
-        planner_fields = {f.name for f in dataclasses.fields(StrokeConfig)}
-        rest = {k: v for k, v in params.items() if k not in _NODE_PARAMS}
-        unknown = sorted(set(rest) - planner_fields)
-        if unknown:
-            raise ControllerConfigError(
-                f"unknown controller parameters {unknown}; allowed: {sorted(_NODE_PARAMS)}"
-                f" and the stroke planner's {sorted(planner_fields)}"
-            )
-        if "rest_position" in rest and rest["rest_position"] is not None:
-            rest["rest_position"] = tuple(rest["rest_position"])
-        return cls(planner=StrokeConfig(**rest), **own)
-
-
-def intercept_view(message: Intercept) -> InterceptView:
-    """The planner's view of a ``birdie.Intercept`` (valid only from a confirmed track)."""
-    covariance = np.asarray(message.covariance, dtype=float)
-    cov = covariance.reshape(6, 6) if covariance.size == 36 else np.full((6, 6), np.inf)
-    return InterceptView(
-        track_id=int(message.track_id),
-        valid=bool(message.valid) and covariance.size == 36 and bool(np.isfinite(cov).all()),
-        stamp_ns=int(message.stamp_ns),
-        hit_stamp_ns=int(message.hit_stamp_ns),
-        position=np.array([message.position.x, message.position.y, message.position.z]),
-        velocity=np.array([message.velocity.x, message.velocity.y, message.velocity.z]),
-        covariance=cov,
-        source_stamp_ns=int(message.source_stamp_ns),
-    )
 
 
 class ControllerNode(Node):
@@ -356,27 +272,15 @@ class ControllerNode(Node):
         self._publish_status(time.monotonic())
 
     def _publish_episode(self, verdict: Verdict, now_ns: int) -> None:
-        record = self.planner.finish_serve()
-        if record is not None and record.committed_ns < verdict.serve_start_ns:
-            record = None
-        approach = verdict.approach
-        landing = verdict.landing_point
-        episode = Episode(
+        episode = episode_message(
+            verdict,
+            self.planner.finish_serve(),
             stamp_ns=now_ns,
             episode_id=self._episode_id,
-            serve_id=verdict.serve_id,
             policy_version=self.policy.version,
-            context=[] if record is None else record.context.tolist(),
-            theta=[] if record is None else record.theta.tolist(),
-            reward=verdict.reward if np.isfinite(verdict.reward) else -1e9,
-            outcome=verdict.outcome,
-            min_distance_m=approach.distance if approach is not None else float("inf"),
-            racket_speed_at_hit=verdict.racket_speed_at_hit,
             evaluation=self.policy.evaluation,
             hit_time_s=self.config.planner.hit_phase * self.config.planner.duration_s,
         )
-        if landing is not None:
-            episode.landing_point.CopyFrom(Vec3(x=landing[0], y=landing[1], z=landing[2]))
         self.episode_pub.put(episode, stamp_ns=now_ns)
         self._episode_id += 1
         self.counts["episodes"] += 1

@@ -1,0 +1,83 @@
+"""The controller node's parameters: one table, validated, split into node and planner fields.
+
+``mode`` (evaluation | learning), ``policy`` (file; "" = the shipped default), ``stroke``
+(ProMP .npz; "" = the default policy's stroke), ``seed``, ``referee`` (rig | lab), ``clock``
+(sim | wall), ``lockstep``, ``participant``, ``upstream``, ``rate_hz``, ``status_hz``,
+``target_bonus``, and the stroke planner's fields (:class:`~birdie.control.stroke.StrokeConfig`:
+``t_min_s``, ``t_max_s``, ``max_position_std_m``, ``lock_s``, ``duration_s``, ``hit_phase``,
+``x_hit``, ...). What the clock and lockstep settings do is described in
+:mod:`birdie.control.node`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from birdie.bus import keys
+from birdie.control.errors import ControlError
+from birdie.control.policy import MODES
+from birdie.control.stroke import StrokeConfig
+
+_NODE_PARAMS = (
+    "mode", "policy", "stroke", "seed", "referee", "clock", "lockstep", "participant",
+    "upstream", "rate_hz", "status_hz", "target_bonus",
+)  # fmt: skip
+
+
+class ControllerConfigError(ControlError):
+    """The controller node was given invalid parameters."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerConfig:
+    """Controller node settings (see the module docstring for each parameter)."""
+
+    mode: str = "evaluation"
+    policy: str = ""
+    stroke: str = ""
+    seed: int = 0
+    referee: str = "rig"
+    clock: str = "sim"
+    lockstep: bool = False
+    participant: str = "controller"
+    upstream: str = "estimator"
+    rate_hz: float = 500.0
+    status_hz: float = 2.0
+    target_bonus: float = 1.0
+    planner: StrokeConfig = field(default_factory=StrokeConfig)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ControllerConfigError(f"`mode` must be one of {MODES}, got {self.mode!r}")
+        if self.referee not in ("rig", "lab"):
+            raise ControllerConfigError(f"`referee` must be 'rig' or 'lab', got {self.referee!r}")
+        if self.clock not in ("sim", "wall"):
+            raise ControllerConfigError(f"`clock` must be 'sim' or 'wall', got {self.clock!r}")
+        if self.lockstep and self.clock != "sim":
+            raise ControllerConfigError("`lockstep` needs `clock` = 'sim' (the rig's ticks)")
+        for name in ("rate_hz", "status_hz"):
+            if not getattr(self, name) > 0:
+                raise ControllerConfigError(f"`{name}` must be > 0 Hz, got {getattr(self, name)!r}")
+        try:
+            keys.check_participants(participant=self.participant, upstream=self.upstream)
+        except ValueError as exc:
+            raise ControllerConfigError(str(exc)) from exc
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> ControllerConfig:
+        """Node settings and stroke-planner fields from one parameter table."""
+        own = {k: params[k] for k in _NODE_PARAMS if k in params}
+        planner_fields = {f.name for f in dataclasses.fields(StrokeConfig)}
+        rest = {k: v for k, v in params.items() if k not in _NODE_PARAMS}
+        unknown = sorted(set(rest) - planner_fields)
+        if unknown:
+            raise ControllerConfigError(
+                f"unknown controller parameters {unknown}; allowed: {sorted(_NODE_PARAMS)}"
+                f" and the stroke planner's {sorted(planner_fields)}"
+            )
+        if "rest_position" in rest and rest["rest_position"] is not None:
+            rest["rest_position"] = tuple(rest["rest_position"])
+        return cls(planner=StrokeConfig(**rest), **own)
