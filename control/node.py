@@ -294,6 +294,8 @@ class ControllerNode(Node):
         if self.planner is not None:
             values["clipped_cycles"] = self.planner.clipped_cycles
             values["smoother_fallbacks"] = self.planner.smoother.fallbacks
+            values["aborted_strokes"] = self.planner.aborted_strokes
+            values["resyncs"] = self.planner.resyncs
         return values
 
     def _publish_status(self, now: float) -> None:

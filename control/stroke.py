@@ -79,6 +79,11 @@ class StrokeConfig:
     resync_rad: while idle, a measured position further than this [rad] from the last
         setpoint (the arm was held or moved by someone else) restarts the smoother from the
         measurement, > 0.
+    abort_rad: during a stroke or its retract, a measured position further than this [rad]
+        from the last setpoint — the arm is not following: the driver restarted and homed,
+        holds, refused the stream or faulted — abandons the stroke and retracts from the
+        measurement instead of streaming a plan made for an arm that is elsewhere, > 0. It
+        lies well above the lag of an arm that follows (a few hundredths of a radian).
     lookahead_s: horizon of the stroke follower [s], > 0 (see the module docstring).
     """
 
@@ -96,12 +101,13 @@ class StrokeConfig:
     drag_length_m: float = 4.96
     rest_position: tuple[float, ...] | None = None
     resync_rad: float = 0.05
+    abort_rad: float = 0.2
     lookahead_s: float = 0.06
 
     def __post_init__(self) -> None:
         for name in (
             "max_position_std_m", "replan_position_m", "replan_time_s", "duration_s",
-            "resync_rad", "lookahead_s",
+            "resync_rad", "abort_rad", "lookahead_s",
         ):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -231,7 +237,10 @@ class StrokePlanner:
         self._last_view: InterceptView | None = None
         self._reported: StrokeRecord | None = None
         self._last_state = self.smoother.state
+        self._last_setpoint = self.smoother.state.position
         self.clipped_cycles = 0
+        self.aborted_strokes = 0
+        self.resyncs = 0
 
     # --- decisions ---
     def offer(
@@ -305,25 +314,40 @@ class StrokePlanner:
     def step(self, now_ns: int, measured: MotionState | None = None) -> Setpoint:
         """The setpoint for the cycle starting at ``now_ns`` (the state one cycle ahead).
 
-        measured: the arm's state now; while idle it restarts the smoother when the arm is
-        more than ``resync_rad`` away from the last setpoint.
+        measured: the arm's state now. Further than ``resync_rad`` (idle) or ``abort_rad``
+        (stroke, retract) from the last setpoint, the smoother restarts from it and a stroke
+        is abandoned for a retract (see :class:`StrokeConfig`).
         """
-        if self.phase is Phase.IDLE and measured is not None:
-            gap = float(np.max(np.abs(measured.position - self.smoother.state.position)))
-            if gap > self.config.resync_rad:
-                self.smoother.reset(
-                    MotionState(measured.position, measured.velocity, np.zeros(N_JOINTS))
-                )
+        if measured is not None:
+            self._resync(measured)
         if self.phase is Phase.STROKE:
             state = self._follow(now_ns)
             if state is not None:
+                self._last_setpoint = state.position
                 return Setpoint(state.position, state.velocity, state.acceleration)
         zero = np.zeros(N_JOINTS)
         step = self.smoother.step(self.rest_position, zero, zero)
         if self.phase is Phase.RETRACT and step.reached:
             self.phase = Phase.IDLE
         state = step.state
+        self._last_setpoint = state.position
         return Setpoint(state.position, state.velocity, state.acceleration)
+
+    def _resync(self, measured: MotionState) -> None:
+        """Restart from ``measured`` when the arm is not where the last setpoint put it."""
+        gap = float(np.max(np.abs(measured.position - self._last_setpoint)))
+        idle = self.phase is Phase.IDLE
+        if not gap > (self.config.resync_rad if idle else self.config.abort_rad):
+            return
+        if self.phase is Phase.STROKE:
+            self._done_tracks.add(self.record.track_id)
+            self.aborted_strokes += 1
+        if not idle:
+            self.phase = Phase.RETRACT
+        self.resyncs += 1
+        self.smoother.reset(MotionState(measured.position, measured.velocity, np.zeros(N_JOINTS)))
+        self._last_state = self.smoother.state
+        self._last_setpoint = measured.position
 
     def _follow(self, now_ns: int) -> MotionState | None:
         """The follower's next setpoint, or None once the stroke is over (retract begins)."""

@@ -318,6 +318,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--watchdog-timeout", type=float, default=None, help="[s]")
     group.add_argument("--max-command-age", type=float, default=None, help="[s]")
     group.add_argument("--tracking-error-bound", type=float, default=None, help="[rad]")
+    group.add_argument(
+        "--start-tolerance",
+        type=float,
+        default=None,
+        help="largest gap [rad] between the held arm and a stream's first command",
+    )
     group.add_argument("--clock", choices=CLOCKS, default=None, help="real-time command clock")
 
 

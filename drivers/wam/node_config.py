@@ -52,6 +52,8 @@ class WamNodeConfig:
     watchdog_timeout_s: no fresh command this long → brake and hold [s], > one period.
     max_command_age_s: commands older than this are rejected as stale [s], > 0.
     tracking_error_bound: [rad], > 0; tracking_error_cycles: >= 1 (FAULT when exceeded).
+    start_tolerance: in READY and HOLD, a command further than this from the held arm is
+        refused (``start_too_far``) [rad], > 0 (:mod:`birdie.drivers.wam.states`).
     keepout: check the Cartesian keep-out zones; check_brake: also through each brake.
     status_hz: DriverStatus rate [Hz], > 0.
     open_timeout_s: the backend's first reading must come within this [s], > 0.
@@ -83,6 +85,7 @@ class WamNodeConfig:
     max_command_age_s: float = 0.05
     tracking_error_bound: float = 0.2
     tracking_error_cycles: int = 25
+    start_tolerance: float = 0.1
     keepout: bool = True
     check_brake: bool = False
     status_hz: float = 20.0
@@ -113,8 +116,8 @@ class WamNodeConfig:
             raise WamConfigError(f"`participant`: {exc}") from exc
         positive = (
             "command_timeout_s", "rate_hz", "home_tolerance", "homing_timeout_s",
-            "max_command_age_s", "tracking_error_bound", "status_hz", "open_timeout_s",
-            "state_timeout_s", "lockstep_state_timeout_s",
+            "max_command_age_s", "tracking_error_bound", "start_tolerance", "status_hz",
+            "open_timeout_s", "state_timeout_s", "lockstep_state_timeout_s",
         )  # fmt: skip
         for name in positive:
             _check(name, getattr(self, name), "> 0", lambda v: v > 0)
@@ -177,6 +180,7 @@ class WamNodeConfig:
             homing_timeout_s=self.homing_timeout_s,
             tracking_error_bound=self.tracking_error_bound,
             tracking_error_cycles=self.tracking_error_cycles,
+            start_tolerance=self.start_tolerance,
         )
 
 
@@ -209,6 +213,7 @@ def config_from_args(args: argparse.Namespace, params: Mapping[str, Any]) -> Wam
         "watchdog_timeout_s": args.watchdog_timeout,
         "max_command_age_s": args.max_command_age,
         "tracking_error_bound": args.tracking_error_bound,
+        "start_tolerance": args.start_tolerance,
         "clock": args.clock,
     }
     return WamNodeConfig.from_params(params, overrides)

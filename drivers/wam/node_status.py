@@ -20,8 +20,8 @@ from birdie.bus.rate import Rate
 from birdie.bus.schemas.birdie_pb2 import Counter, DriverState, DriverStatus
 from birdie.drivers.wam.backend import ArmBackend
 from birdie.drivers.wam.safety import REJECTION_REASONS
+from birdie.drivers.wam.states import REFUSALS, DriverStateMachine
 from birdie.drivers.wam.states import DriverState as State
-from birdie.drivers.wam.states import DriverStateMachine
 
 _PROTO_STATE = {s: getattr(DriverState, f"DRIVER_{s.name}") for s in State}
 #: Longest age of the timing percentiles in the status [s].
@@ -101,7 +101,7 @@ class StatusReport:
     def summary(self) -> str:
         """One line: state, cycles, filter time, loop lateness, rejections, real-time hygiene."""
         values = self.counters()
-        rejected = sum(values[reason] for reason in REJECTION_REASONS)
+        rejected = sum(values[reason] for reason in (*REJECTION_REASONS, *REFUSALS))
         text = (
             f"{self.machine.state.value} after {values['cycles']} cycles, filter "
             f"p50 {values.get('calc_p50_us', 0)} us p99 {values.get('calc_p99_us', 0)} us"
@@ -120,10 +120,10 @@ class StatusReport:
         """The driver's current DriverStatus, as published by the node named ``node``."""
         machine = self.machine
         faults = [f"{kind}: {text}" for kind, text in machine.faults.items()]
-        last = machine.filter.last_rejection or ""
+        last = machine.last_rejection or ""
         summary = f"{machine.state.value}"
         if last:
-            summary += f"; last rejection {machine.filter.last_rejection_message}"
+            summary += f"; last rejection {machine.last_rejection_message}"
         if faults:
             summary += f"; faults: {'; '.join(faults)}"
         return DriverStatus(

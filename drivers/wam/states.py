@@ -25,6 +25,14 @@ States and transitions (one :meth:`DriverStateMachine.cycle` per control cycle):
 - **STREAMING**: the filter is tracking accepted commands.
 - **HOLD**: the filter braked (watchdog: no fresh command for ``watchdog_timeout``) or its
   plan ended; it holds still until the next accepted command.
+- In READY and HOLD a stream must start where the arm is held: a command further than
+  ``start_tolerance`` from the held setpoint on any joint is refused (``start_too_far``)
+  and not given to the filter (a malformed or out-of-range one goes to the filter, which
+  names what is wrong with it). The filter would reach it within the joint limits, but all
+  joints at their limits at once ask more torque than the arm has; and a commander that
+  streams a plan made while the driver was down or holding — a restarted driver, say — is
+  streaming a trajectory for an arm that is elsewhere. A commander that plans from the
+  measured joint state starts within a cycle's motion of it.
 - **FAULT**: |q_measured − q_sent| above ``tracking_error_bound`` for
   ``tracking_error_cycles`` cycles in a row, a backend error, or an e-stop. The filter's
   e-stop brakes the setpoint to a standstill within the limits and holds it; commands are
@@ -63,6 +71,10 @@ DEFAULT_HOME = (0.0, -0.25, 0.0, 1.9, 0.0, 0.8, 0.0)
 _AT_REST = 1e-6
 
 
+#: Reasons the state machine itself refuses a command (counters of the same name).
+REFUSALS = ("start_too_far",)
+
+
 class StateMachineError(WamError):
     """The state machine was configured or driven wrongly (bad config, cycle before enable)."""
 
@@ -87,6 +99,8 @@ class StateMachineConfig:
     homing_timeout_s: longest homing [s], > 0.
     tracking_error_bound: largest |q_measured − q_sent| on any joint before it counts [rad], > 0.
     tracking_error_cycles: consecutive cycles above the bound that make a fault, >= 1.
+    start_tolerance: in READY and HOLD, the largest distance on any joint between a command's
+        position and the held setpoint that may start a stream [rad], > 0.
     """
 
     home_position: tuple[float, ...] = DEFAULT_HOME
@@ -94,6 +108,7 @@ class StateMachineConfig:
     homing_timeout_s: float = 30.0
     tracking_error_bound: float = 0.2
     tracking_error_cycles: int = 25
+    start_tolerance: float = 0.1
 
     def __post_init__(self) -> None:
         home = tuple(float(v) for v in self.home_position)
@@ -103,7 +118,9 @@ class StateMachineConfig:
                 f"got {self.home_position!r}"
             )
         object.__setattr__(self, "home_position", home)
-        for name in ("home_tolerance", "homing_timeout_s", "tracking_error_bound"):
+        for name in (
+            "home_tolerance", "homing_timeout_s", "tracking_error_bound", "start_tolerance",
+        ):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise StateMachineError(f"`{name}` must be finite and > 0, got {value}")
@@ -149,7 +166,10 @@ class DriverStateMachine:
     config: homing and fault settings.
 
     ``faults`` maps a fault's kind (``tracking_error``, ``backend``, ``estop``, ``homing``)
-    to its message while in FAULT; ``counters`` counts ignored commands and faults.
+    to its message while in FAULT; ``counters`` counts ignored and refused commands and
+    faults; ``last_rejection`` / ``last_rejection_message`` say why the last refused command
+    was refused, by the filter (:data:`~birdie.drivers.wam.safety.REJECTION_REASONS`) or by
+    this machine (:data:`REFUSALS`).
     """
 
     def __init__(
@@ -165,6 +185,7 @@ class DriverStateMachine:
             (
                 "before_start",
                 "ignored_homing",
+                *REFUSALS,
                 "faults",
                 "tracking_error_max_mrad",
                 "homings",
@@ -180,6 +201,8 @@ class DriverStateMachine:
         self._over_bound = 0
         self._last_sent: np.ndarray | None = None
         self._moving = False
+        self.last_rejection: str | None = None
+        self.last_rejection_message = ""
 
     # --- transitions from outside ---
     def enable(self, reading: ArmReading, now_ns: int) -> None:
@@ -230,13 +253,45 @@ class DriverStateMachine:
         elif command is not None:
             if command.stamp_ns < self.start_ns:
                 self.counters["before_start"] += 1
+            elif self._starts_too_far(command):
+                pass
             else:
                 forwarded = command
         step = self.filter.step(now_ns, forwarded)
+        if step.rejection is not None:
+            self.last_rejection = step.rejection
+            self.last_rejection_message = self.filter.last_rejection_message
         self._transition(step, reading, now_ns)
         self._last_sent = step.setpoint.position
         self._moving = float(np.max(np.abs(step.setpoint.velocity))) >= _AT_REST
         return Cycle(step.setpoint, self.state, step, forwarded, error)
+
+    def _starts_too_far(self, command: JointTarget) -> bool:
+        """In READY or HOLD: refuse (count, record) a command too far from the held setpoint."""
+        if self.state not in (DriverState.READY, DriverState.HOLD):
+            return False
+        try:
+            position = np.asarray(command.position, dtype=float)
+        except (TypeError, ValueError):
+            return False  # malformed: the filter rejects it with its reason
+        limits = self.filter.config.limits
+        if position.shape != (N_JOINTS,) or not (
+            np.all(position >= limits.position_min) and np.all(position <= limits.position_max)
+        ):
+            return False  # wrong size, not finite, out of range: the filter names it
+        distance = np.abs(position - self.filter.position)
+        joint = int(np.argmax(distance))
+        gap = float(distance[joint])
+        if not gap > self.config.start_tolerance:
+            return False
+        self.counters["start_too_far"] += 1
+        self.last_rejection = "start_too_far"
+        self.last_rejection_message = (
+            f"start_too_far: a stream must start at the held arm, but joint {joint} of the "
+            f"command is {gap:.3f} rad from it (start_tolerance {self.config.start_tolerance} "
+            "rad); plan from the measured joint state"
+        )
+        return True
 
     def _transition(self, step: FilterStep, reading: ArmReading | None, now_ns: int) -> None:
         state = self.state

@@ -133,11 +133,60 @@ def test_hold_returns_to_streaming_on_a_fresh_command() -> None:
     for _ in range(100):
         cycle = loop.step()
     assert cycle.state is DriverState.HOLD
-    target = HOME - 0.05
+    target = loop.machine.filter.position - 0.08
     for _ in range(200):
         cycle = loop.step(loop.command(target))
     assert cycle.state is DriverState.STREAMING
     np.testing.assert_allclose(loop.arm.read().q, target, atol=1e-9)
+
+
+@pytest.mark.parametrize("held", ["ready", "hold"])
+def test_a_stream_that_does_not_start_at_the_held_arm_is_refused(held: str) -> None:
+    """In READY and in HOLD a command further than start_tolerance from the held setpoint on
+    any joint is refused (start_too_far, with the joint and the gap in the message) and never
+    reaches the filter — the arm stays put; a command within the tolerance starts the stream,
+    and once streaming the far target is followed within the limits."""
+    loop = Loop(HOME, StateMachineConfig(start_tolerance=0.1))
+    loop.home()
+    if held == "hold":
+        loop.step(loop.command(HOME + 0.02))
+        for _ in range(100):
+            loop.step()
+        assert loop.machine.state is DriverState.HOLD
+    start = loop.machine.filter.position
+    far = start.copy()
+    far[3] += 0.15
+    for _ in range(20):
+        cycle = loop.step(loop.command(far))
+        assert cycle.forwarded is None and not cycle.step.accepted
+    assert loop.machine.state is (DriverState.READY if held == "ready" else DriverState.HOLD)
+    np.testing.assert_allclose(loop.setpoints[-1].position, start, atol=1e-12)
+    assert loop.machine.counters["start_too_far"] == 20
+    assert loop.machine.last_rejection == "start_too_far"
+    assert "joint 3" in loop.machine.last_rejection_message
+    assert "0.150 rad" in loop.machine.last_rejection_message
+    near = start.copy()
+    near[3] += 0.09
+    assert loop.step(loop.command(near)).state is DriverState.STREAMING
+    for _ in range(400):
+        loop.step(loop.command(far))
+    np.testing.assert_allclose(loop.arm.read().q, far, atol=1e-9)
+    assert loop.machine.counters["start_too_far"] == 20
+    assert_within_limits(loop.setpoints, JointLimits())
+
+
+def test_the_filter_still_names_a_malformed_first_command() -> None:
+    """The start gate leaves bad commands to the filter: a NaN or a wrong-size first command
+    is rejected with the filter's own reason, not as start_too_far."""
+    loop = Loop(HOME)
+    loop.home()
+    bad = HOME.copy()
+    bad[2] = math.nan
+    assert loop.step(loop.command(bad)).step.rejection == "non_finite"
+    assert loop.machine.last_rejection == "non_finite"
+    short = JointTarget(HOME[:6] + 1.0, np.zeros(6), loop.now_ns, loop.seq + 1)
+    assert loop.step(short).step.rejection == "wrong_size"
+    assert loop.machine.counters["start_too_far"] == 0
 
 
 class LaggingArm(FakeBackend):
@@ -159,6 +208,7 @@ def test_tracking_error_faults_after_n_cycles_and_brakes() -> None:
     loop.arm = LaggingArm(HOME, lambda: loop.now_ns)
     loop.arm.open()
     loop.home()
+    loop.step(loop.command(HOME))  # the stream starts at the held arm, then jumps
     errors = []
     target = HOME.copy()
     target[0] += 0.6
@@ -181,6 +231,7 @@ def test_estop_latches_until_reset_at_standstill() -> None:
     before the reset."""
     loop = Loop(HOME)
     loop.home()
+    loop.step(loop.command(HOME))  # the stream starts at the held arm, then jumps
     target = HOME + np.array([0.4, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
     for _ in range(60):
         cycle = loop.step(loop.command(target))

@@ -16,8 +16,11 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from birdie.bus import keys
 from birdie.bus.info import summarize
-from birdie.bus.schemas.birdie_pb2 import Intercept, JointCommand
+from birdie.bus.pubsub import Subscriber
+from birdie.bus.schemas.birdie_pb2 import DriverState, DriverStatus, Intercept, JointCommand
+from birdie.bus.session import SessionOptions, open_session
 from tests.conftest import free_tcp_port, kill_group
 
 #: Streams that must not depend on the load, with the wall-clock field each carries.
@@ -106,8 +109,9 @@ def test_lockstep_rally_is_the_same_under_load(rallies: tuple[Path, str, Path]) 
     assert quiet_result["racket_speed_at_hit"] == loaded_result["racket_speed_at_hit"]
 
 
-def start_fixed_rally(out: Path, *, serves: int) -> subprocess.Popen:
-    """Start ``birdie rally --lockstep --serve-mode fixed`` in its own process group."""
+def start_fixed_rally(out: Path, *, serves: int, router: str | None = None) -> subprocess.Popen:
+    """Start ``birdie rally --lockstep --serve-mode fixed`` in its own process group (its
+    router on ``router``, default a free loopback port)."""
     return subprocess.Popen(
         [
             sys.executable,
@@ -122,7 +126,7 @@ def start_fixed_rally(out: Path, *, serves: int) -> subprocess.Popen:
             "--out",
             str(out),
             "--router",
-            f"tcp/127.0.0.1:{free_tcp_port()}",
+            router or f"tcp/127.0.0.1:{free_tcp_port()}",
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -145,13 +149,15 @@ def _rally(out: Path) -> str:
 
 @pytest.mark.integration
 @pytest.mark.slow
-def test_a_driver_killed_mid_rally_is_restarted_and_the_rally_goes_on(tmp_path: Path) -> None:
-    """SIGKILL the WAM driver of a lockstep rally mid-run: the launcher restarts it, the rig
-    re-sends the waiting tick so the new driver rejoins, the driver catches the coasting
-    arm and homes without a fault, and the rally plays every serve to the end and returns
-    shuttles after the restart."""
+def test_a_driver_killed_mid_stroke_is_restarted_and_the_rally_goes_on(tmp_path: Path) -> None:
+    """SIGKILL the WAM driver of a lockstep rally in the middle of a stroke: the launcher
+    restarts it, the rig re-sends the waiting tick so the new driver rejoins, the driver
+    catches the coasting arm and homes, the controller gives up the stroke its arm no longer
+    follows and restarts from the measured arm, whose stream the driver then takes — no
+    fault, the rally plays every serve to the end and returns shuttles after the restart."""
     out = tmp_path / "rally"
-    proc = start_fixed_rally(out, serves=3)
+    router = f"tcp/127.0.0.1:{free_tcp_port()}"
+    proc = start_fixed_rally(out, serves=3, router=router)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")))
     reader.start()
@@ -160,7 +166,14 @@ def test_a_driver_killed_mid_rally_is_restarted_and_the_rally_goes_on(tmp_path: 
         while not any("wam: ready after" in line for line in lines):
             assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)[-3000:]
             time.sleep(0.1)
-        time.sleep(20.0)  # into the first serves
+        with open_session(SessionOptions(connect=(router,))) as session:
+            status = Subscriber(session, keys.CONTROLLER_STATUS, DriverStatus, queue_size=16)
+            while True:
+                received = status.recv(timeout=max(0.0, deadline - time.monotonic()))
+                assert received is not None and proc.poll() is None, "".join(lines)[-3000:]
+                if received.message.state == DriverState.DRIVER_STREAMING:
+                    break
+            status.close()
         started = next(line for line in lines if "wam: started pid" in line)
         os.kill(int(started.split("pid ")[1].split(":")[0]), signal.SIGKILL)
         proc.wait(timeout=400)
@@ -173,3 +186,19 @@ def test_a_driver_killed_mid_rally_is_restarted_and_the_rally_goes_on(tmp_path: 
     assert "did not acknowledge" not in log
     result = json.loads((out / "rally.json").read_text())
     assert result["serves"] == 3 and result["returned"] >= 1, result
+    controller = last_status(out / "rally.mcap", keys.CONTROLLER_STATUS)
+    driver = last_status(out / "rally.mcap", keys.WAM_STATUS)
+    assert controller["aborted_strokes"] == 1, controller
+    assert driver.get("faults", 0) == 0, driver
+
+
+def last_status(path: Path, key: str) -> dict[str, int]:
+    """The counters of the last DriverStatus recorded on ``key``."""
+    last = None
+    with path.open("rb") as stream:
+        for _, _, record in make_reader(stream).iter_messages(topics=[key]):
+            last = record.data
+    assert last is not None, f"no status on {key}"
+    status = DriverStatus()
+    status.ParseFromString(last)
+    return {c.name: c.value for c in status.counters}

@@ -222,8 +222,9 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
 
 @pytest.mark.integration
 def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latches() -> None:
-    """Against the rig: wrong-size, non-finite, stale, future, out-of-order, out-of-range,
-    overshooting and keep-out commands are each rejected with their reason in the status
+    """Against the rig: a first command too far from the held arm, then wrong-size,
+    non-finite, stale, future, out-of-order, out-of-range, overshooting and keep-out
+    commands are each rejected with their reason in the status
     (counter and last reason) while every sent setpoint stays at home at rest; a put on the
     e-stop key makes a latched FAULT in which a valid command is rejected ('estop'), and a put
     on the reset key clears it: the driver homes again and is READY."""
@@ -232,7 +233,9 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
         watch = Watch(session)
         commands = Publisher(session, keys.WAM_COMMAND, JointCommand)
         rig = start(endpoint, "simrig", "--no-cameras", params=QUIET_RIG)
-        wam = start(endpoint, "wam", params=WALL)
+        # A start tolerance wide enough that the far targets below reach the filter's own
+        # checks from the held arm (only `far` lies beyond it).
+        wam = start(endpoint, "wam", params={**WALL, "start_tolerance": 3.0})
         seq = iter(range(1000, 10_000))
 
         def put(position, velocity=None, *, stamp_shift_s: float = 0.0, seq_: int | None = None):
@@ -250,6 +253,8 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
         edge, toward = HOME.copy(), np.zeros(7)
         edge[0], toward[0] = LIM.position_max[0] - 0.01, 1.5
         floor = np.array([0.0, 1.8, 0.0, 1.4, 0.0, 0.0, 0.0])
+        far = HOME.copy()
+        far[4] = -4.0  # 4 rad from the held arm, inside the range
         cases = [
             ("wrong_size", lambda: put(HOME[:6])),
             ("non_finite", lambda: put(np.where(np.arange(7) == 2, np.nan, HOME))),
@@ -264,6 +269,10 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
         try:
             watch.wait_state(DriverState.DRIVER_READY, 30.0)
             time.sleep(0.5)  # so that "stale" stamps are after the driver's start
+            put(far)  # READY: a stream must start at the held arm
+            seen["start_too_far"] = watch.wait_for(
+                lambda s: s.last_rejection_reason == "start_too_far", 5.0
+            )
             put(HOME)
             moved_on = (DriverState.DRIVER_STREAMING, DriverState.DRIVER_HOLD)
             watch.wait_for(lambda s: s.state in moved_on, 5.0)  # accepted: READY → ...
