@@ -44,7 +44,7 @@ from birdie.bus.session import RouterHost
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.errors import LaunchError
 from birdie.launch.output import OutputMux
-from birdie.launch.spec import LaunchSpec, load_launch_file
+from birdie.launch.spec import LaunchSpec, NodeSpec, load_launch_file
 from birdie.launch.supervisor import Supervisor
 
 DEFAULT_LAUNCH = Path(__file__).with_name("files") / "rally.toml"
@@ -172,6 +172,17 @@ class RallyMonitor:
         }
 
 
+def normally_scheduled(node: NodeSpec) -> NodeSpec:
+    """``node`` without real-time scheduling, for lockstep: the barrier paces the run, not
+    the clock, so SCHED_FIFO buys nothing there and would only starve the rest of the
+    machine. Drops the launch file's ``realtime_priority`` and the WAM driver's request for
+    its loop thread (the ``realtime_priority`` param)."""
+    params = dict(node.params)
+    if "realtime_priority" in params or node.name == "wam":
+        params["realtime_priority"] = 0
+    return replace(node, realtime_priority=0, params=params)
+
+
 def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchSpec:
     """The launch with the rig's serve options and the recorder of this run."""
     try:
@@ -200,6 +211,8 @@ def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchS
             node = replace(node, argv=(*node.argv, *rig_args), params={**params, **node_params})
         else:
             node = replace(node, params=node_params)
+        if args.lockstep:
+            node = normally_scheduled(node)
         nodes.append(node)
     recorded = (*RECORDED, keys.CAMERA_IMAGES) if args.record_images else RECORDED
     return replace(base, nodes=tuple(nodes)).with_recorder(out / "rally.mcap", recorded)
