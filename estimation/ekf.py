@@ -7,7 +7,10 @@ plane. A UKF would integrate 15 sigma points per update for no gain in accuracy 
 
 filterpy's ExtendedKalmanFilter.predict() is linear (x = F x + B u): the filter below
 overrides predict_x to integrate the drag ODE and sets F to the RK4 step's Jacobian before
-P = F P Fᵀ + Q, so mean and covariance are propagated by the same discrete map.
+P = F P Fᵀ + Q, so mean and covariance are propagated by the same discrete map. The update
+is filterpy's (Joseph form) written out for H = [I 0], so that the gate's S⁻¹ also gives the
+gain: filterpy's update would invert S again (scipy) and copy z, x and P, twice the cost of
+this one on the estimator's per-observation path.
 """
 
 from __future__ import annotations
@@ -23,8 +26,6 @@ from birdie.estimation.errors import ConfigError, StateError
 from birdie.estimation.flight import DRAG, STATE_DIM, FlightModel, as_state
 from birdie.estimation.noise import ProcessNoise
 from birdie.estimation.observation import Observation
-
-_H = np.hstack((np.eye(3), np.zeros((3, STATE_DIM - 3))))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -63,7 +64,11 @@ class Innovation(NamedTuple):
 
 
 class _DragEKF(ExtendedKalmanFilter):
-    """filterpy's EKF with the drag ODE as the (nonlinear) transition."""
+    """filterpy's EKF with the drag ODE as the (nonlinear) transition.
+
+    predict is filterpy's P = F P Fᵀ + Q without its copies of the prior (x_prior, P_prior
+    are not kept: nothing reads them, and the copies were a tenth of the update's cost).
+    """
 
     def __init__(self, model: FlightModel) -> None:
         super().__init__(dim_x=STATE_DIM, dim_z=3)
@@ -75,13 +80,9 @@ class _DragEKF(ExtendedKalmanFilter):
         self.F = flow.stm
         self.x = flow.state.reshape(STATE_DIM, 1)
 
-
-def _measurement_jacobian(_x: np.ndarray) -> np.ndarray:
-    return _H
-
-
-def _measurement(x: np.ndarray) -> np.ndarray:
-    return x[0:3]
+    def predict(self, u: object = 0) -> None:
+        self.predict_x(u)
+        self.P = np.dot(np.dot(self.F, self.P), self.F.T) + self.Q
 
 
 class ShuttleEkf:
@@ -212,10 +213,35 @@ class ShuttleEkf:
     def update(self, observation: Observation) -> None:
         """Predict to the observation's stamp and fuse its position (no gating here)."""
         self.predict_to(observation.stamp_ns)
-        self._filter.update(
-            observation.position.reshape(3, 1),
-            _measurement_jacobian,
-            _measurement,
-            R=observation.covariance,
+        residual = observation.position - self._filter.x[0:3, 0]
+        covariance = self._filter.P[0:3, 0:3] + observation.covariance
+        self._fuse(observation, residual, np.linalg.inv(covariance))
+
+    def gated_update(self, observation: Observation, gate: float) -> bool:
+        """Predict to the observation's stamp and fuse it if its squared Mahalanobis
+        distance is at most gate; whether it did. One S⁻¹ serves gate and gain."""
+        self.predict_to(observation.stamp_ns)
+        residual = observation.position - self._filter.x[0:3, 0]
+        covariance = self._filter.P[0:3, 0:3] + observation.covariance
+        squared = float(residual @ residual)
+        if squared > gate * float(np.trace(covariance)):
+            return False
+        inverse = np.linalg.inv(covariance)
+        if float(residual @ inverse @ residual) > gate:
+            return False
+        self._fuse(observation, residual, inverse)
+        return True
+
+    def _fuse(self, observation: Observation, residual: np.ndarray, inverse: np.ndarray) -> None:
+        """filterpy's EKF update for H = [I 0] (so P Hᵀ = P[:, :3]), Joseph form, given the
+        residual z − Hx (3,) and S⁻¹ (3, 3)."""
+        ekf = self._filter
+        gain = np.dot(ekf.P[:, 0:3], inverse)
+        ekf.x = ekf.x + np.dot(gain, residual).reshape(STATE_DIM, 1)
+        i_kh = np.eye(STATE_DIM)
+        i_kh[:, 0:3] -= gain
+        ekf.P = np.dot(np.dot(i_kh, ekf.P), i_kh.T) + np.dot(
+            np.dot(gain, observation.covariance), gain.T
         )
-        self._filter.x[DRAG, 0] = max(self._filter.x[DRAG, 0], 0.0)
+        ekf.K = gain
+        ekf.x[DRAG, 0] = max(ekf.x[DRAG, 0], 0.0)

@@ -124,15 +124,11 @@ class Estimator:
     def advance(self, stamp_ns: int) -> EstimatorOutput | None:
         """Apply the time rules (lost, dropped) at stamp_ns [ns]; the new state if they
         changed the track (its id or state), else None."""
-        before = self._track_key()
+        before = self.tracker.current_key()
         self.tracker.advance(stamp_ns)
-        if self._track_key() == before:
+        if self.tracker.current_key() == before:
             return None
         return _caused_by(self._output(None, stamp_ns), 0)
-
-    def _track_key(self) -> tuple[int, TrackState]:
-        current = self.tracker.current()
-        return (0, TrackState.NONE) if current is None else (current.track_id, current.state)
 
     def _output(self, association: Association | None, stamp_ns: int) -> EstimatorOutput:
         current = self.tracker.current()

@@ -30,7 +30,6 @@ from birdie.estimation.flight import (
     as_state,
     rk4_mean_step,
     rk4_step,
-    stm_from_blocks,
 )
 from birdie.estimation.noise import ProcessNoise
 
@@ -167,53 +166,102 @@ class InterceptPredictor:
             )
         if v[0] >= 0.0:
             return invalid(f"moving away from the plane: vx = {v[0]:.3f} m/s >= 0")
-        cov = covariance.copy()
+        max_step, fraction, x_hit, floor_z = (
+            cfg.max_step_s,
+            cfg.step_fraction,
+            cfg.x_hit,
+            cfg.floor_z,
+        )
+        noise = cfg.process_noise
+        px, py, pz = p
+        vx, vy, vz = v
+        cov = covariance
+        stm = np.eye(STATE_DIM)
+        stm_blocks, stm_t = stm[0:6, 3:7], stm.T
         t = 0.0
         crossed = False
         while not crossed:
             # The covariance needs ~1 %, the mean 0.1 mm: one transition-matrix step from
             # the interval's start spans covariance_substeps mean steps.
-            start_p, start_v, span = p, v, 0.0
+            start_p, start_v, span = (px, py, pz), (vx, vy, vz), 0.0
             for _ in range(cfg.covariance_substeps):
-                rate = k * math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                h = min(cfg.max_step_s, cfg.step_fraction / rate) if rate > 0.0 else cfg.max_step_s
-                new_p, new_v = rk4_mean_step(p, v, k, gravity, h)
-                if new_p[0] <= cfg.x_hit:
+                # rk4_mean_step written out: its first stage's k |v| also sets the step.
+                ks = k * math.sqrt(vx * vx + vy * vy + vz * vz)
+                h = min(max_step, fraction / ks) if ks > 0.0 else max_step
+                half = 0.5 * h
+                a1x, a1y, a1z = -ks * vx, -ks * vy, -ks * vz - gravity
+                v2x, v2y, v2z = vx + half * a1x, vy + half * a1y, vz + half * a1z
+                ks = k * math.sqrt(v2x * v2x + v2y * v2y + v2z * v2z)
+                a2x, a2y, a2z = -ks * v2x, -ks * v2y, -ks * v2z - gravity
+                v3x, v3y, v3z = vx + half * a2x, vy + half * a2y, vz + half * a2z
+                ks = k * math.sqrt(v3x * v3x + v3y * v3y + v3z * v3z)
+                a3x, a3y, a3z = -ks * v3x, -ks * v3y, -ks * v3z - gravity
+                v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
+                ks = k * math.sqrt(v4x * v4x + v4y * v4y + v4z * v4z)
+                sixth = h / 6.0
+                new_px = px + sixth * (vx + 2.0 * (v2x + v3x) + v4x)
+                new_vx = vx + sixth * (a1x + 2.0 * (a2x + a3x) + -ks * v4x)
+                if new_px <= x_hit:
                     crossed = True
                     break
-                p, v, t, span = new_p, new_v, t + h, span + h
-                if p[2] < cfg.floor_z:
-                    return invalid(
-                        f"lands before the plane (z < {cfg.floor_z} m at x = {p[0]:.3f} m)"
-                    )
+                px, py, pz = (
+                    new_px,
+                    py + sixth * (vy + 2.0 * (v2y + v3y) + v4y),
+                    pz + sixth * (vz + 2.0 * (v2z + v3z) + v4z),
+                )
+                vx, vy, vz = (
+                    new_vx,
+                    vy + sixth * (a1y + 2.0 * (a2y + a3y) + -ks * v4y),
+                    vz + sixth * (a1z + 2.0 * (a2z + a3z) + (-ks * v4z - gravity)),
+                )
+                t, span = t + h, span + h
+                if pz < floor_z:
+                    return invalid(f"lands before the plane (z < {floor_z} m at x = {px:.3f} m)")
                 if t > cfg.max_horizon_s:
                     return invalid(f"does not reach the plane within {cfg.max_horizon_s} s")
             if crossed:
-                part = _hermite_root(p[0], v[0] * h, new_p[0], new_v[0] * h, cfg.x_hit) * h
-                p, v = rk4_mean_step(p, v, k, gravity, part)
+                part = _hermite_root(px, vx * h, new_px, new_vx * h, x_hit) * h
+                (px, py, pz), (vx, vy, vz) = rk4_mean_step(
+                    (px, py, pz), (vx, vy, vz), k, gravity, part
+                )
                 t, span = t + part, span + part
             if span > 0.0:
-                stm = stm_from_blocks(rk4_step(start_p, start_v, k, gravity, span)[2])
-                cov = stm @ cov @ stm.T + cfg.process_noise.discrete(span)
-        state = np.array((*p, *v, k))
-        flow = self.model.derivative(state)
-        correction = (cfg.x_hit - state[0]) / flow[0]
-        state += flow * correction
-        flow = self.model.derivative(state)
-        if state[2] < cfg.floor_z:
-            return invalid(f"lands before the plane (z = {state[2]:.3f} m at the plane)")
+                stm_blocks.flat = rk4_step(start_p, start_v, k, gravity, span)[2]
+                cov = np.dot(np.dot(stm, cov), stm_t)
+                noise.add_discrete(cov, span)
+        # Last Newton correction along the flow f = [v, a, 0], then f there (plain floats).
+        c = -k * math.sqrt(vx * vx + vy * vy + vz * vz)
+        correction = (x_hit - px) / vx
+        px, py, pz = px + vx * correction, py + vy * correction, pz + vz * correction
+        vx, vy, vz = (
+            vx + c * vx * correction,
+            vy + c * vy * correction,
+            vz + (c * vz - gravity) * correction,
+        )
+        if pz < floor_z:
+            return invalid(f"lands before the plane (z = {pz:.3f} m at the plane)")
+        c = -k * math.sqrt(vx * vx + vy * vy + vz * vz)
+        # P_plane = M P Mᵀ, M = I − f e_xᵀ / f_x: column 0 of M is −f / f_x but for its 0.
         projection = np.eye(STATE_DIM)
-        projection[:, 0] -= flow / flow[0]
-        plane_cov = projection @ cov @ projection.T
+        projection[:, 0] = (
+            0.0,
+            -(vy / vx),
+            -(vz / vx),
+            -(c * vx / vx),
+            -(c * vy / vx),
+            -((c * vz - gravity) / vx),
+            0.0,
+        )
+        plane_cov = np.dot(np.dot(projection, cov), projection.T)
         return InterceptPrediction(
             valid=True,
             stamp_ns=stamp_ns,
-            x_hit=cfg.x_hit,
+            x_hit=x_hit,
             time_to_plane_s=t + correction,
-            position=state[0:3],
-            velocity=state[3:6],
+            position=np.array((px, py, pz)),
+            velocity=np.array((vx, vy, vz)),
             covariance=plane_cov[0:6, 0:6],
-            time_variance_s2=float(cov[0, 0] / (flow[0] * flow[0])),
+            time_variance_s2=float(cov[0, 0] / (vx * vx)),
             drag_length=drag_length,
         )
 

@@ -210,11 +210,12 @@ class EstimatorNode(Node):
         self._publish(output)
 
     def _publish(self, output: EstimatorOutput | None) -> None:
-        """Publish estimate and intercept (None: a time step that changed nothing)."""
+        """Publish intercept and estimate (None: a time step that changed nothing). The
+        intercept goes first: it is what the controller waits for."""
         if output is None:
             return
-        self.ball_pub.put(output.estimate, stamp_ns=output.estimate.stamp_ns)
         self.intercept_pub.put(output.intercept, stamp_ns=output.intercept.stamp_ns)
+        self.ball_pub.put(output.estimate, stamp_ns=output.estimate.stamp_ns)
 
     def _acknowledge(self) -> None:
         assert self.participant is not None

@@ -56,6 +56,16 @@ class ProcessNoise:
         weights = np.array((q * dt**3 / 3.0, q * dt**2 / 2.0, q * dt, self.drag_density * dt))
         return (weights @ _Q_BASIS).reshape(STATE_DIM, STATE_DIM)
 
+    def add_discrete(self, covariance: np.ndarray, h: float) -> None:
+        """covariance (7, 7) (C-contiguous, float) += discrete(h), in place: the same sums,
+        without building Q."""
+        dt = abs(h)
+        q = self.acceleration_density
+        position, cross, velocity = q * dt**3 / 3.0, q * dt**2 / 2.0, q * dt
+        covariance.reshape(-1)[_Q_INDEX] += (
+            (position,) * 3 + (cross,) * 6 + (velocity,) * 3 + (self.drag_density * dt,)
+        )
+
 
 def _q_basis() -> np.ndarray:
     """(4, 49): the patterns of Q multiplying dt³/3, dt²/2 and dt (per q_a), and dt (q_k)."""
@@ -69,3 +79,11 @@ def _q_basis() -> np.ndarray:
 
 
 _Q_BASIS = _q_basis()
+#: Flat indices of Q's non-zero entries, in add_discrete's order: pp, pv and vp, vv, kk.
+_Q_INDEX = np.array(
+    [8 * i for i in range(3)]
+    + [i * STATE_DIM + i + 3 for i in range(3)]
+    + [(i + 3) * STATE_DIM + i for i in range(3)]
+    + [8 * (i + 3) for i in range(3)]
+    + [8 * DRAG]
+)

@@ -177,6 +177,15 @@ class Tracker:
             return max(self._candidates, key=_quality).snapshot()
         return None
 
+    def current_key(self) -> tuple[int, TrackState]:
+        """(track_id, state) of what current() would return ((0, NONE) for nothing), without
+        its snapshot's copies."""
+        if self._track is not None:
+            return self._track.track_id, self._track.state
+        if self._candidates:
+            return 0, TrackState.TENTATIVE
+        return 0, TrackState.NONE
+
     def advance(self, stamp_ns: int) -> None:
         """Apply the time-based rules at stamp_ns [ns]: lost, dropped, expired candidates."""
         cfg = self.config
@@ -219,10 +228,8 @@ class Tracker:
         return association
 
     def _try_update(self, track: _Track, observation: Observation) -> bool:
-        track.ekf.predict_to(observation.stamp_ns)
-        if not track.ekf.within_gate(observation, self._gate):
+        if not track.ekf.gated_update(observation, self._gate):
             return False
-        track.ekf.update(observation)
         track.n_updates += 1
         track.last_update_ns = observation.stamp_ns
         track.source_stamp_ns = observation.source_stamp_ns

@@ -163,3 +163,66 @@ def test_predicting_backwards_and_bad_config_are_errors():
         )
     with pytest.raises(StateError, match="integer"):
         Observation(stamp_ns=0.5, position=np.zeros(3), covariance=np.eye(3))
+
+
+def test_gated_update_gates_and_fuses_like_distance2_and_update():
+    """gated_update (one S⁻¹ for gate and gain) accepts exactly the observations whose
+    distance2 is within the gate, and fuses them as update does (to round-off)."""
+    rng = np.random.default_rng(8)
+    gate = 14.16
+    accepted = 0
+    predicted = _filter()
+    predicted.predict_to(5_000_000)
+    for _ in range(200):
+        position = predicted.position + rng.normal(scale=0.02, size=3)
+        obs = _observation(5_000_000, position, std=rng.uniform(0.001, 0.01))
+        reference, gated = _filter(), _filter()
+        reference.predict_to(obs.stamp_ns)
+        inside = reference.distance2(obs) <= gate
+        assert gated.gated_update(obs, gate) == inside
+        if inside:
+            accepted += 1
+            reference.update(obs)
+        np.testing.assert_allclose(gated.mean, reference.mean, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(gated.covariance, reference.covariance, rtol=1e-9, atol=1e-18)
+    assert 20 < accepted < 180
+
+
+def test_add_discrete_adds_exactly_the_discrete_process_noise():
+    """ProcessNoise.add_discrete(P, h) leaves P + discrete(h), bit for bit."""
+    rng = np.random.default_rng(2)
+    noise = ProcessNoise(acceleration_density=0.3, drag_density=1e-3)
+    for h in (0.001, 0.04, -0.02):
+        base = rng.normal(size=(7, 7))
+        added = base.copy()
+        noise.add_discrete(added, h)
+        np.testing.assert_array_equal(added, base + noise.discrete(h))
+
+
+def test_observation_from_message_checks_like_the_constructor():
+    """from_msg's plain-float checks reject what the constructor rejects and keep the
+    symmetric part of an almost symmetric covariance."""
+    from birdie.bus.schemas import birdie_pb2
+
+    def message(covariance, position=(1.0, 2.0, 3.0)):
+        msg = birdie_pb2.BallObservation(stamp_ns=5, covariance=list(np.ravel(covariance)))
+        msg.position.x, msg.position.y, msg.position.z = position
+        return msg
+
+    cov = np.array([[4e-6, 1e-7, 0.0], [1.0000001e-7, 5e-6, 2e-7], [0.0, 2e-7, 6e-6]])
+    obs = Observation.from_msg(message(cov))
+    built = Observation(stamp_ns=5, position=np.array([1.0, 2.0, 3.0]), covariance=cov)
+    np.testing.assert_array_equal(obs.covariance, built.covariance)
+    np.testing.assert_array_equal(obs.position, built.position)
+    for bad, match in (
+        (-np.eye(3), "positive definite"),
+        (np.diag([1.0, -1.0, 1.0]), "positive definite"),
+        (np.eye(3) + np.triu(np.ones((3, 3)), 1), "symmetric"),
+        (np.diag([1.0, np.nan, 1.0]), "finite"),
+    ):
+        with pytest.raises(StateError, match=match):
+            Observation.from_msg(message(bad))
+        with pytest.raises(StateError, match=match):
+            Observation(stamp_ns=0, position=np.zeros(3), covariance=bad)
+    with pytest.raises(StateError, match="finite"):
+        Observation.from_msg(message(np.eye(3), position=(1.0, np.inf, 0.0)))
