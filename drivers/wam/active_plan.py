@@ -46,6 +46,10 @@ class _Segment(enum.Enum):
     STOP = 2
 
 
+# Looked up every cycle: a module name is cheaper than an enum member looked up on its class.
+_HOLD, _PLAN, _STOP = _Segment.HOLD, _Segment.PLAN, _Segment.STOP
+
+
 class ActivePlan:
     """The state last sent and the segment it is on (plan, emergency brake or hold).
 
@@ -72,7 +76,7 @@ class ActivePlan:
         self.position = position
         self.velocity = [0.0] * N_JOINTS
         self.acceleration = [0.0] * N_JOINTS
-        self._segment = _Segment.HOLD
+        self._segment = _HOLD
         self._t = 0.0
         self._approach_duration = 0.0
         self._brake_duration = 0.0
@@ -80,7 +84,7 @@ class ActivePlan:
     @property
     def braking(self) -> bool:
         """True while on an emergency brake (:meth:`stop` or :meth:`brake_from`)."""
-        return self._segment is _Segment.STOP
+        return self._segment is _STOP
 
     def follow(self, approach: Trajectory, brake: Trajectory, end: float | None = None) -> None:
         """Switch to a plan from the state last sent: ``approach`` to its target (or to its
@@ -89,19 +93,17 @@ class ActivePlan:
         self.approach, self.brake = approach, brake
         self._approach_duration = approach.duration if end is None else end
         self._brake_duration = brake.duration
-        self._segment = _Segment.PLAN
+        self._segment = _PLAN
         self._t = 0.0
 
     def stop(self) -> None:
         """Come to a standstill as soon as the limits allow: hold when already at rest, keep
         the plan's own (checked) brake when already in it, else brake from the state last
         sent. Raises ``RuckigError`` when Ruckig finds no brake (the segment is kept)."""
-        if self._segment is _Segment.HOLD or (
-            not any(self.velocity) and not any(self.acceleration)
-        ):
-            self._segment = _Segment.HOLD
+        if self._segment is _HOLD or (not any(self.velocity) and not any(self.acceleration)):
+            self._segment = _HOLD
             return
-        if self._segment is _Segment.PLAN and self._t >= self._approach_duration:
+        if self._segment is _PLAN and self._t >= self._approach_duration:
             return
         self.brake_from(self.velocity)
 
@@ -117,30 +119,31 @@ class ActivePlan:
         )
         self._otg.calculate(inp, self._stop)
         self.velocity = velocity
-        self._segment = _Segment.STOP
+        self._segment = _STOP
         self._t = 0.0
 
     def advance(self) -> bool:
         """Move the state last sent on by one control period. True when the plan or brake
         ended this cycle (the arm now holds still where it ended)."""
-        if self._segment is _Segment.HOLD:
+        segment = self._segment
+        if segment is _HOLD:
             return False
-        self._t += self._dt
-        if self._segment is _Segment.STOP:
-            if self._t < self._stop.duration:
-                self.position, self.velocity, self.acceleration = self._stop.at_time(self._t)
+        t = self._t = self._t + self._dt
+        if segment is _STOP:
+            if t < self._stop.duration:
+                self.position, self.velocity, self.acceleration = self._stop.at_time(t)
                 return False
             end = self._stop.at_time(self._stop.duration)[0]
-        elif self._t <= self._approach_duration:
-            self.position, self.velocity, self.acceleration = self.approach.at_time(self._t)
+        elif t <= self._approach_duration:
+            self.position, self.velocity, self.acceleration = self.approach.at_time(t)
             return False
-        elif self._t - self._approach_duration < self._brake_duration:
+        elif t - self._approach_duration < self._brake_duration:
             self.position, self.velocity, self.acceleration = self.brake.at_time(
-                self._t - self._approach_duration
+                t - self._approach_duration
             )
             return False
         else:
             end = self.brake.at_time(self._brake_duration)[0]
-        self._segment = _Segment.HOLD
+        self._segment = _HOLD
         self.position, self.velocity, self.acceleration = end, [0.0] * N_JOINTS, [0.0] * N_JOINTS
         return True

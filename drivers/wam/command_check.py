@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from birdie.drivers.wam.plan_guard import PlanGuard
     from birdie.drivers.wam.safety import JointTarget
 
-_SEVEN, _FLOAT = (N_JOINTS,), np.dtype(np.float64)
+_SEVEN, _FLOAT, _ARRAY = (N_JOINTS,), np.dtype(np.float64), np.ndarray
 _BOUND_MIN, _BOUND_MAX = operator.attrgetter("min"), operator.attrgetter("max")
 
 
@@ -74,6 +74,21 @@ class CommandCheck:
     ) -> None:
         self.limits = limits
         self._half_inverse_jerk = [0.5 / j for j in limits.jerk]
+        # Bounds on the 21 numbers of a target (position, velocity, acceleration) that imply
+        # every range test of `_within_limits`: |a| <= a_max and |v| <= v_max − a_max²/(2 j),
+        # less 1e-9 v_max so that the exact test's rounding cannot fail what this passed.
+        speed = [
+            v - a * a * h - 1e-9 * v
+            for v, a, h in zip(
+                limits.velocity, limits.acceleration, self._half_inverse_jerk, strict=True
+            )
+        ]
+        self._state_min = [
+            *limits.position_min,
+            *(-s for s in speed),
+            *(-a for a in limits.acceleration),
+        ]
+        self._state_max = [*limits.position_max, *speed, *limits.acceleration]
         self._max_age_ns = round(max_age * 1e9)
         self._future_ns = round(future_tolerance * 1e9)
         self._guard = guard
@@ -94,17 +109,32 @@ class CommandCheck:
         command: the command. now_ns: current time on its clock [ns].
         estop_latched: the filter's e-stop is latched (the command is refused).
         """
-        p = _seven_floats("position", command.position)
-        v = _seven_floats("velocity", command.velocity)
-        a = (
-            [0.0] * N_JOINTS
-            if command.acceleration is None
-            else _seven_floats("acceleration", command.acceleration)
-        )
-        # One sum is finite when every term is (a finite sum that overflowed gets the full test).
-        if not math.isfinite(sum(p) + sum(v) + sum(a)) and not all(
-            map(math.isfinite, (*p, *v, *a))
+        position, velocity, acceleration = command.position, command.velocity, command.acceleration
+        if (  # the common case, float64 arrays (7,), without a call per field
+            type(position) is _ARRAY
+            and type(velocity) is _ARRAY
+            and position.dtype is _FLOAT
+            and velocity.dtype is _FLOAT
+            and position.shape == _SEVEN
+            and velocity.shape == _SEVEN
         ):
+            p, v = position.tolist(), velocity.tolist()
+        else:
+            p = _seven_floats("position", position)
+            v = _seven_floats("velocity", velocity)
+        if acceleration is None:
+            a = [0.0] * N_JOINTS
+        elif (
+            type(acceleration) is _ARRAY
+            and acceleration.dtype is _FLOAT
+            and acceleration.shape == _SEVEN
+        ):
+            a = acceleration.tolist()
+        else:
+            a = _seven_floats("acceleration", acceleration)
+        state = p + v + a
+        # One sum is finite when every term is (a finite sum that overflowed gets the full test).
+        if not math.isfinite(sum(state)) and not all(map(math.isfinite, state)):
             raise CommandRejected(
                 "non_finite", "position, velocity and acceleration must be finite"
             )
@@ -124,8 +154,19 @@ class CommandCheck:
         self._last_seq = command.seq
         if estop_latched:
             raise CommandRejected("estop", "the e-stop is latched; reset it first")
-        # The common case in C-level loops: positions in range and, as a bound of the exact
-        # test below, |v| + a²/(2j) within the velocity limit for every joint.
+        # The common case in two C-level loops over the 21 numbers (see `__init__`).
+        le = operator.le
+        if all(map(le, self._state_min, state)) and all(map(le, state, self._state_max)):
+            return p, v, a
+        self._within_limits(p, v, a)
+        return p, v, a
+
+    def _within_limits(self, p: list[float], v: list[float], a: list[float]) -> None:
+        """CommandRejected("out_of_range") unless every target position is in its range and
+        every target velocity, with the speed its acceleration adds before it can brake, and
+        acceleration are within the limits."""
+        # As a bound of the exact test below, in C-level loops: |v| + a²/(2j) within the
+        # velocity limit for every joint.
         lim = self.limits
         le, mul = operator.le, operator.mul
         if (
@@ -142,7 +183,7 @@ class CommandCheck:
                 )
             )
         ):
-            return p, v, a
+            return
         for j in range(N_JOINTS):
             if not lim.position_min[j] <= p[j] <= lim.position_max[j]:
                 raise CommandRejected(
@@ -161,7 +202,6 @@ class CommandCheck:
                     f"{a[j]:.3f}) or acceleration above the limits {lim.velocity[j]} rad/s, "
                     f"{lim.acceleration[j]} rad/s²",
                 )
-        return p, v, a
 
     def check_plan(self, approach: Trajectory, brake: Trajectory, target: list[float]) -> None:
         """CommandRejected("overshoot") when a joint would leave its range on the approach or

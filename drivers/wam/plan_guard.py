@@ -81,6 +81,7 @@ class PlanGuard:
         self._radii = np.full(certificates, -1.0)
         self._radii_list = self._radii.tolist()
         self._last_hit = 0
+        self._scan_order = [_nearest_first(start, certificates) for start in range(certificates)]
         self._tube_q = np.zeros((0, kin.N_JOINTS))
         self._tube_clear = np.zeros(0)
         self.full_checks = 0
@@ -100,7 +101,7 @@ class PlanGuard:
         """None when the plan stays out of every zone, else the first violation found.
 
         approach: the ``ruckig.Trajectory`` to the target.
-        low, high: its per-joint minimum and maximum [rad], 7 each.
+        low, high: its per-joint minimum and maximum [rad], 7 each (low <= high).
         brake: the ``ruckig.Trajectory`` braking after the approach, checked too when given.
         """
         if self._ball_covers(low, high) and (brake is None or self._tube_covers(brake)):
@@ -110,19 +111,21 @@ class PlanGuard:
 
     def _ball_covers(self, low: list[float], high: list[float]) -> bool:
         # Plain Python on 7 numbers per ball, starting from the ball that covered the last
-        # approach (a streamed approach moves along the balls' path, so it or the next one
-        # nearly always covers): cheaper than any vectorised test at this size.
+        # approach and going outwards from it: a streamed approach moves along the balls'
+        # path, forwards or backwards, so it or a neighbour nearly always covers (scanning
+        # onwards and wrapping round cost a dozen tests when the approach stepped back one
+        # ball). Whether some ball covers does not depend on the order. With low <= high,
+        # max(hi - c, c - lo) is max(|lo - c|, |hi - c|), without four calls per joint.
         lever = self._lever_list
-        count = len(self._radii_list)
-        for i in range(count):
-            k = (self._last_hit + i) % count
-            radius = self._radii_list[k]
+        radii, centres = self._radii_list, self._centre_lists
+        for k in self._scan_order[self._last_hit]:
+            radius = radii[k]
             if radius <= 0.0:
                 continue
-            centre = self._centre_lists[k]
             reach = 0.0
-            for j in range(kin.N_JOINTS):
-                reach += lever[j] * max(abs(low[j] - centre[j]), abs(high[j] - centre[j]))
+            for weight, lo, hi, c in zip(lever, low, high, centres[k], strict=True):
+                ahead, behind = hi - c, c - lo
+                reach += weight * (ahead if ahead > behind else behind)
                 if reach > radius:
                     break
             else:
@@ -192,6 +195,12 @@ class PlanGuard:
             self._tube_q = np.zeros((0, kin.N_JOINTS))
             self._tube_clear = np.zeros(0)
         return None
+
+
+def _nearest_first(start: int, count: int) -> list[int]:
+    """0 .. count − 1 by distance from ``start``, ahead before behind: start, start + 1,
+    start − 1, start + 2, …"""
+    return sorted(range(count), key=lambda k: (abs(k - start), k < start))
 
 
 def _midpoint_samples(trajectory: object, count: int) -> tuple[np.ndarray, np.ndarray, float]:

@@ -73,6 +73,16 @@ class FilterMode(enum.Enum):
     ESTOP = "estop"
 
 
+# Looked up every cycle: a module name is cheaper than an enum member looked up on its class.
+_HOLD, _TRACKING, _STOPPING, _ESTOP = (
+    FilterMode.HOLD,
+    FilterMode.TRACKING,
+    FilterMode.STOPPING,
+    FilterMode.ESTOP,
+)
+_array = np.array
+
+
 class JointTarget(NamedTuple):
     """A command for the filter.
 
@@ -238,7 +248,7 @@ class SafetyFilter:
         self._plan.hold(q.tolist())
         self._check.forget_sequence()
         self._last_fresh_ns = now_ns
-        self._mode = FilterMode.ESTOP if self._estop_latched else FilterMode.HOLD
+        self._mode = _ESTOP if self._estop_latched else _HOLD
         if float(np.max(np.abs(qd))) < MOVING_SPEED:
             return
         try:
@@ -247,7 +257,7 @@ class SafetyFilter:
             self.counters["stop_errors"] += 1  # no brake from this state: hold it
             return
         if not self._estop_latched:
-            self._mode = FilterMode.STOPPING
+            self._mode = _STOPPING
 
     @property
     def position(self) -> np.ndarray:
@@ -277,8 +287,8 @@ class SafetyFilter:
         """Clear the e-stop latch; the brake in progress (if any) finishes, then commands
         are accepted again."""
         self._estop_latched = False
-        if self._mode is FilterMode.ESTOP:
-            self._mode = FilterMode.STOPPING if self._plan.braking else FilterMode.HOLD
+        if self._mode is _ESTOP:
+            self._mode = _STOPPING if self._plan.braking else _HOLD
 
     def step(self, now_ns: int, command: JointTarget | None = None) -> FilterStep:
         """Advance one control cycle.
@@ -297,18 +307,19 @@ class SafetyFilter:
                 self.counters[rejection] += 1
                 self.last_rejection = rejection
                 self.last_rejection_message = str(rejected)
-        if self._estop_latched and self._mode is not FilterMode.ESTOP:
+        mode = self._mode
+        if self._estop_latched and mode is not _ESTOP:
             self.counters["estops"] += 1
-            self._begin_stop(FilterMode.ESTOP)
-        elif self._mode is FilterMode.TRACKING and now_ns - self._last_fresh_ns > self._watchdog_ns:
+            self._begin_stop(_ESTOP)
+        elif mode is _TRACKING and now_ns - self._last_fresh_ns > self._watchdog_ns:
             self.counters["watchdog_stops"] += 1
-            self._begin_stop(FilterMode.STOPPING)
+            self._begin_stop(_STOPPING)
         plan = self._plan
-        if plan.advance() and self._mode in (FilterMode.TRACKING, FilterMode.STOPPING):
-            self._mode = FilterMode.HOLD
+        if plan.advance() and (self._mode is _TRACKING or self._mode is _STOPPING):
+            self._mode = _HOLD
         self.counters["steps"] += 1
         setpoint = ArmSetpoint(
-            np.array(plan.position), np.array(plan.velocity), np.array(plan.acceleration)
+            _array(plan.position), _array(plan.velocity), _array(plan.acceleration)
         )
         self.last_calc_ns = time.perf_counter_ns() - start
         accepted = command is not None and rejection is None
@@ -343,7 +354,7 @@ class SafetyFilter:
         self._check.check_plan(approach, brake_after, p)
         self._candidate, self._candidate_brake = plan.approach, plan.brake
         plan.follow(approach, brake_after, end)
-        self._mode = FilterMode.TRACKING
+        self._mode = _TRACKING
         self._last_fresh_ns = now_ns
         self.counters["accepted"] += 1
 

@@ -179,6 +179,42 @@ def test_guard_samples_cover_the_whole_trajectory() -> None:
     assert violation is not None and violation.zone == "floor"
 
 
+def test_guard_ball_search_answers_the_same_from_every_start() -> None:
+    """Whether some certificate ball covers a joint box does not depend on the ball the
+    search starts from (it goes outwards from the last hit): for boxes around and between
+    the balls, from every start, the answer is that of testing every ball."""
+    limits = JointLimits()
+    inp = InputParameter(7)
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = (
+        limits.velocity,
+        limits.acceleration,
+        limits.jerk,
+    )
+    inp.current_position, inp.target_position = READY.tolist(), (READY + 0.05).tolist()
+    inp.target_velocity = [0.4, -0.4, 0.4, 0.4, -0.4, 0.4, 0.4]  # balls along a 0.4 s path
+    moving = Trajectory(7)
+    Ruckig(7, 0.002).calculate(inp, moving)
+    guard = _guard()
+    assert guard.check(moving, *_box(moving)) is None
+    centres, radii = np.array(guard._centre_lists), np.array(guard._radii_list)
+    lever = guard.keepout.lever
+    rng = np.random.default_rng(3)
+    answers = []
+    for _ in range(400):
+        middle = centres[rng.integers(len(centres))] + rng.normal(0.0, 0.03, 7)
+        half = np.abs(rng.normal(0.0, 0.01, 7))
+        low, high = middle - half, middle + half
+        reach = np.maximum(np.abs(low - centres), np.abs(high - centres)) @ lever
+        if (np.abs(reach - radii) <= 1e-9).any():
+            continue  # too close to a ball's edge for a rounding-free reference
+        covered = bool(((radii > 0.0) & (reach <= radii)).any())
+        answers.append(covered)
+        for start in range(len(centres)):
+            guard._last_hit = start
+            assert guard._ball_covers(low.tolist(), high.tolist()) is covered
+    assert 50 < sum(answers) < len(answers) - 50  # both answers are exercised
+
+
 def test_config_is_validated() -> None:
     """Negative margins, wrong-size radii and a non-positive check interval are refused."""
     with pytest.raises(KeepOutError, match="floor_margin"):
