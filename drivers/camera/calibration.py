@@ -71,6 +71,8 @@ class CameraModel:
     t_cw: np.ndarray
     rvec: np.ndarray = field(init=False, repr=False)
     extrinsic: np.ndarray = field(init=False, repr=False)
+    _pose: tuple = field(init=False, repr=False, compare=False)
+    _intrinsics: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         name = f"camera {self.camera_id!r}"
@@ -105,6 +107,16 @@ class CameraModel:
             "t_cw": t,
             "rvec": rvec.ravel(),
             "extrinsic": extrinsic,
+            # plain floats for project_point: R_cw row-major and t_cw; fx, fy, cx, cy and
+            # k1, k2, p1, p2, k3, k4, k5, k6 (zeros past plumb_bob's five)
+            "_pose": (tuple(R.ravel().tolist()), tuple(t.tolist())),
+            "_intrinsics": (
+                float(K[0, 0]),
+                float(K[1, 1]),
+                float(K[0, 2]),
+                float(K[1, 2]),
+                *(D.tolist() + [0.0] * (8 - D.size)),
+            ),
         }
         for key, value in values.items():
             object.__setattr__(self, key, value)
@@ -240,6 +252,55 @@ class CameraModel:
         # Columns 3:6 are d(pixel)/d(tvec) = d(pixel)/d(p_cam); chain through p_cam = R p + t.
         return pixels.reshape(2), jacobian[:, 3:6] @ self.R_cw
 
+    def project_point(
+        self, x: float, y: float, z: float
+    ) -> tuple[float, float, tuple[float, float, float, float, float, float]]:
+        """Distorted pixel (u, v) of one world point (x, y, z) [m] and its Jacobian
+        d(u, v)/d(point) (2×3 row-major), on plain floats: ``project_with_jacobian``'s
+        model (OpenCV's, fx, fy, cx, cy and plumb_bob or rational distortion) at a third of
+        cv2.projectPoints' cost for one point, for the triangulation's Gauss-Newton steps."""
+        (r00, r01, r02, r10, r11, r12, r20, r21, r22), (t0, t1, t2) = self._pose
+        fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6 = self._intrinsics
+        cam_x = r00 * x + r01 * y + r02 * z + t0
+        cam_y = r10 * x + r11 * y + r12 * z + t1
+        inv_z = 1.0 / (r20 * x + r21 * y + r22 * z + t2)
+        nx, ny = cam_x * inv_z, cam_y * inv_z
+        r2 = nx * nx + ny * ny
+        r4 = r2 * r2
+        numerator = 1.0 + k1 * r2 + k2 * r4 + k3 * r4 * r2
+        inv_den = 1.0 / (1.0 + k4 * r2 + k5 * r4 + k6 * r4 * r2)
+        radial = numerator * inv_den
+        # d radial / d r2, times 2: d radial / d nx = slope nx, d radial / d ny = slope ny
+        slope = (
+            2.0
+            * ((k1 + 2.0 * k2 * r2 + 3.0 * k3 * r4) - radial * (k4 + 2.0 * k5 * r2 + 3.0 * k6 * r4))
+            * inv_den
+        )
+        xy2 = 2.0 * nx * ny
+        xd = nx * radial + p1 * xy2 + p2 * (r2 + 2.0 * nx * nx)
+        yd = ny * radial + p1 * (r2 + 2.0 * ny * ny) + p2 * xy2
+        dxd_dx = radial + slope * nx * nx + 2.0 * p1 * ny + 6.0 * p2 * nx
+        dxd_dy = slope * nx * ny + 2.0 * p1 * nx + 2.0 * p2 * ny
+        dyd_dx = slope * nx * ny + 2.0 * p1 * nx + 2.0 * p2 * ny
+        dyd_dy = radial + slope * ny * ny + 6.0 * p1 * ny + 2.0 * p2 * nx
+        # d(u, v)/d p_cam: d n/d p_cam = [1/z, 0, -nx/z; 0, 1/z, -ny/z]
+        a0, a1 = fx * dxd_dx * inv_z, fx * dxd_dy * inv_z
+        a2 = -(a0 * nx + a1 * ny)
+        b0, b1 = fy * dyd_dx * inv_z, fy * dyd_dy * inv_z
+        b2 = -(b0 * nx + b1 * ny)
+        return (
+            fx * xd + cx,
+            fy * yd + cy,
+            (
+                a0 * r00 + a1 * r10 + a2 * r20,
+                a0 * r01 + a1 * r11 + a2 * r21,
+                a0 * r02 + a1 * r12 + a2 * r22,
+                b0 * r00 + b1 * r10 + b2 * r20,
+                b0 * r01 + b1 * r11 + b2 * r21,
+                b0 * r02 + b1 * r12 + b2 * r22,
+            ),
+        )
+
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
         """Normalized image coordinates (N, 2) (x/z, y/z in the camera) of distorted pixels (N, 2)."""
         points = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
@@ -248,7 +309,16 @@ class CameraModel:
 
     def depth(self, point_world: np.ndarray) -> float:
         """Depth z of a world point (3,) in this camera's frame [m]; > 0 in front."""
-        return float(self.R_cw[2] @ np.asarray(point_world, dtype=np.float64) + self.t_cw[2])
+        return self.camera_point(*np.asarray(point_world, dtype=np.float64).tolist())[2]
+
+    def camera_point(self, x: float, y: float, z: float) -> tuple[float, float, float]:
+        """The world point (x, y, z) [m] in this camera's frame, R_cw p + t_cw, on floats."""
+        (r00, r01, r02, r10, r11, r12, r20, r21, r22), (t0, t1, t2) = self._pose
+        return (
+            r00 * x + r01 * y + r02 * z + t0,
+            r10 * x + r11 * y + r12 * z + t1,
+            r20 * x + r21 * y + r22 * z + t2,
+        )
 
 
 def _readonly(value: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:

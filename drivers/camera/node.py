@@ -5,7 +5,9 @@ Subscribes every camera's ``RawImage`` (``birdie/camera/*/image``), the cameras'
 :class:`~birdie.drivers.camera.pipeline.TrackerPipeline` on each frame and publishes
 ``BallDetections`` per camera frame (``birdie/tracker/{id}/detections``), triangulated
 ``BallObservation`` (``birdie/tracker/ball``) and a ``DriverStatus``
-(``birdie/tracker/status``).
+(``birdie/tracker/status``). A frame's observations go out first; its ``BallDetections``
+wait until no frame is queued (at most ``_MAX_HELD_DETECTIONS`` frames), so that a camera
+pair's second frame is not held up by the first one's diagnostics.
 
 Frames go from Zenoh's thread into a bounded :class:`QueueSource`: when the tracker falls
 behind, the oldest frame is dropped and counted, never queued without bound. Bad input
@@ -56,6 +58,9 @@ from birdie.drivers.camera.node_config import TrackerNodeConfig
 from birdie.drivers.camera.pipeline import FrameOutcome, TrackerPipeline
 from birdie.drivers.camera.source import Frame, QueueSource, frame_from_raw_image
 from birdie.drivers.camera.triangulate import Observation3D
+
+#: Frames whose BallDetections may wait for the queue to empty (bounds the wait to ~10 ms).
+_MAX_HELD_DETECTIONS = 4
 
 
 def detections_message(outcome: FrameOutcome) -> BallDetections:
@@ -126,6 +131,7 @@ class TrackerNode(Node):
             "lockstep_late_acks": 0,
         }
         self._frame_ids = {camera_frame(c): c for c in config.cameras}
+        self._detections: list[FrameOutcome] = []
 
     # --- configure ---
     def configure(self, runtime: NodeRuntime) -> None:
@@ -215,12 +221,17 @@ class TrackerNode(Node):
             if frame is not None:
                 self._process(frame)
                 self._note_frame(frame)
+            if self._detections and (
+                not len(self.queue) or len(self._detections) >= _MAX_HELD_DETECTIONS
+            ):
+                self._publish_detections()
             self._acknowledge()
             now = time.monotonic()
             if now >= next_status:
                 self.status_pub.put(self.status_message())
                 next_status = now + period
             runtime.loop_iterations += 1
+        self._publish_detections()
         self.queue.close()
 
     def _process(self, frame: Frame) -> None:
@@ -240,13 +251,20 @@ class TrackerNode(Node):
             return
         if outcome.status != "ok":
             return
-        self.detections_pub[frame.camera_id].put(
-            detections_message(outcome), stamp_ns=frame.stamp_ns
-        )
         for observation in outcome.observations:
             message = observation_message(observation, source_stamp_ns=frame.received_ns)
             self.ball_pub.put(message, stamp_ns=observation.stamp_ns)
             self.counts["published_observations"] += 1
+        self._detections.append(outcome)
+
+    def _publish_detections(self) -> None:
+        """Publish the BallDetections of the frames processed since the last call. They wait
+        while frames are queued: the estimator waits for the observations, nobody for these."""
+        pending, self._detections = self._detections, []
+        for outcome in pending:
+            self.detections_pub[outcome.camera_id].put(
+                detections_message(outcome), stamp_ns=outcome.stamp_ns
+            )
 
     def _current_pipeline(self) -> TrackerPipeline | None:
         with self._lock:

@@ -292,13 +292,15 @@ class TrackerPipeline:
         age = stamp_ns - last.stamp_ns
         if not 0 <= age <= self.config.track_timeout_ns:
             return None
-        predicted = last.position
+        x, y, z = last.position.tolist()
         if len(self._track) == 2:
             previous = self._track[0]
             span = last.stamp_ns - previous.stamp_ns
             if 0 < span <= self.config.track_timeout_ns:
-                predicted = predicted + (last.position - previous.position) * (age / span)
-        if camera.depth(predicted) < self.config.triangulation.min_depth_m:
+                ratio = age / span
+                x0, y0, z0 = previous.position.tolist()
+                x, y, z = x + (x - x0) * ratio, y + (y - y0) * ratio, z + (z - z0) * ratio
+        if camera.camera_point(x, y, z)[2] < self.config.triangulation.min_depth_m:
             return None
-        u, v = camera.project(predicted)[0]
-        return SearchWindow(float(u), float(v), float(half), float(half))
+        u, v, _ = camera.project_point(x, y, z)
+        return SearchWindow(u, v, float(half), float(half))

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -171,48 +172,85 @@ def triangulate(
         position = dlt(cameras, normalized)
         if position is None:
             return None
-    observed = np.array([(p.u, p.v) for p in pixels]).ravel()
-    scale = np.repeat(1.0 / np.array([p.sigma_px for p in pixels]), 2)
+    # Plain floats: at 2-4 cameras and 3 unknowns, numpy's per-call cost is most of the work.
+    views = [(c, p.u, p.v, 1.0 / p.sigma_px) for c, p in zip(cameras, pixels, strict=True)]
+    x, y, z = (float(value) for value in position)
     for _ in range(iterations):
-        projected, jacobian = _project_all(cameras, position)
-        weighted = jacobian * scale[:, None]
-        normal = weighted.T @ weighted
-        gradient = weighted.T @ ((projected - observed) * scale)
-        try:
-            delta = np.linalg.solve(normal, -gradient)
-        except np.linalg.LinAlgError:
+        normal, gradient, _, _ = _normal_equations(views, x, y, z)
+        delta = _solve_symmetric(normal, gradient)
+        if delta is None:
             return None
-        position = position + delta
-        if delta @ delta < 1e-20:
+        x, y, z = x - delta[0], y - delta[1], z - delta[2]
+        if delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2] < 1e-20:
             break
-    projected, jacobian = _project_all(cameras, position)
-    weighted = jacobian * scale[:, None]
-    try:
-        covariance = np.linalg.inv(weighted.T @ weighted)
-    except np.linalg.LinAlgError:
+    normal, _, residuals, chi2 = _normal_equations(views, x, y, z)
+    covariance = _inverse_symmetric(normal)
+    if covariance is None:
         return None
-    residuals = (projected - observed).reshape(-1, 2)
-    squared = np.sum(residuals**2, axis=1)
+    squared = [du * du + dv * dv for du, dv in residuals]
     return Triangulation(
-        position=position,
-        covariance=0.5 * (covariance + covariance.T),
-        residuals_px=residuals,
-        rms_px=float(np.sqrt(np.mean(squared))),
-        chi2=float(np.sum(((projected - observed) * scale) ** 2)),
+        position=np.array((x, y, z)),
+        covariance=covariance,
+        residuals_px=np.array(residuals),
+        rms_px=math.sqrt(sum(squared) / len(squared)),
+        chi2=chi2,
     )
 
 
-def _project_all(
-    cameras: Sequence[CameraModel], position: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Stacked distorted pixels (2n,) and Jacobians (2n, 3) of one point in n cameras."""
-    projected = np.empty(2 * len(cameras))
-    jacobian = np.empty((2 * len(cameras), 3))
-    for index, camera in enumerate(cameras):
-        pixel, block = camera.project_with_jacobian(position)
-        projected[2 * index : 2 * index + 2] = pixel
-        jacobian[2 * index : 2 * index + 2] = block
-    return projected, jacobian
+def _normal_equations(
+    views: list[tuple[CameraModel, float, float, float]], x: float, y: float, z: float
+) -> tuple[tuple[float, ...], tuple[float, float, float], list[tuple[float, float]], float]:
+    """At the point (x, y, z): JᵀWJ (upper triangle n00 n01 n02 n11 n12 n22), JᵀW r, the
+    residuals projected − observed [px] per view and Σ (r/σ)², for views (camera, u, v, 1/σ)."""
+    n00 = n01 = n02 = n11 = n12 = n22 = g0 = g1 = g2 = chi2 = 0.0
+    residuals = []
+    for camera, u_obs, v_obs, scale in views:
+        u, v, (j0, j1, j2, j3, j4, j5) = camera.project_point(x, y, z)
+        du, dv = u - u_obs, v - v_obs
+        residuals.append((du, dv))
+        w = scale * scale
+        n00 += w * (j0 * j0 + j3 * j3)
+        n01 += w * (j0 * j1 + j3 * j4)
+        n02 += w * (j0 * j2 + j3 * j5)
+        n11 += w * (j1 * j1 + j4 * j4)
+        n12 += w * (j1 * j2 + j4 * j5)
+        n22 += w * (j2 * j2 + j5 * j5)
+        g0 += w * (j0 * du + j3 * dv)
+        g1 += w * (j1 * du + j4 * dv)
+        g2 += w * (j2 * du + j5 * dv)
+        chi2 += w * (du * du + dv * dv)
+    return (n00, n01, n02, n11, n12, n22), (g0, g1, g2), residuals, chi2
+
+
+def _adjugate(m: tuple[float, ...]) -> tuple[float, tuple[float, ...]]:
+    """Determinant and adjugate (upper triangle) of a symmetric 3×3 (upper triangle)."""
+    a, b, c, d, e, f = m
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+    return a * c00 + b * c01 + c * c02, (c00, c01, c02, c11, c12, c22)
+
+
+def _solve_symmetric(
+    m: tuple[float, ...], rhs: tuple[float, float, float]
+) -> tuple[float, float, float] | None:
+    """M⁻¹ rhs for a symmetric 3×3 M (upper triangle); None if M is singular."""
+    det, (c00, c01, c02, c11, c12, c22) = _adjugate(m)
+    if not det > 0.0 and not det < 0.0:
+        return None
+    r0, r1, r2 = rhs
+    return (
+        (c00 * r0 + c01 * r1 + c02 * r2) / det,
+        (c01 * r0 + c11 * r1 + c12 * r2) / det,
+        (c02 * r0 + c12 * r1 + c22 * r2) / det,
+    )
+
+
+def _inverse_symmetric(m: tuple[float, ...]) -> np.ndarray | None:
+    """M⁻¹ (3, 3) of a symmetric 3×3 M (upper triangle); None if M is singular."""
+    det, (c00, c01, c02, c11, c12, c22) = _adjugate(m)
+    if not det > 0.0 and not det < 0.0:
+        return None
+    return np.array(((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))) / det
 
 
 def triangulate_best(
@@ -294,11 +332,12 @@ def _dlt_cost(
     if position is None:
         return None
     worst = 0.0
-    for camera, (x, y) in zip(cameras, points, strict=True):
-        p_cam = camera.R_cw @ position + camera.t_cw
-        if p_cam[2] < config.min_depth_m:
+    px, py, pz = position.tolist()
+    for camera, (x, y) in zip(cameras, points.tolist(), strict=True):
+        cam_x, cam_y, cam_z = camera.camera_point(px, py, pz)
+        if cam_z < config.min_depth_m:
             return None
-        error = np.hypot(p_cam[0] / p_cam[2] - x, p_cam[1] / p_cam[2] - y) * camera.K[0, 0]
+        error = math.hypot(cam_x / cam_z - x, cam_y / cam_z - y) * camera.K[0, 0]
         worst = max(worst, float(error))
     # Undistorted and distorted pixel errors differ by the local distortion scale.
     return (worst, position) if worst <= 2.0 * config.gate_px else None
@@ -307,7 +346,7 @@ def _dlt_cost(
 def _passes(
     cameras: Sequence[CameraModel], solution: Triangulation, config: TriangulationConfig
 ) -> bool:
-    if np.max(np.hypot(solution.residuals_px[:, 0], solution.residuals_px[:, 1])) > config.gate_px:
+    if max(math.hypot(du, dv) for du, dv in solution.residuals_px.tolist()) > config.gate_px:
         return False
     if solution.chi2 > config.gate_chi2:
         return False

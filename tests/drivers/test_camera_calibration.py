@@ -81,6 +81,23 @@ def test_jacobian_matches_finite_differences() -> None:
         assert np.allclose(jacobian, numeric, rtol=1e-5, atol=1e-4)
 
 
+@pytest.mark.parametrize(
+    "distortion", [D, np.array([-0.2, 0.05, 0.001, -0.002, 0.01, 0.1, -0.02, 0.005])]
+)
+def test_project_point_on_floats_matches_opencv(distortion: np.ndarray) -> None:
+    """project_point (plain floats) gives cv2.projectPoints' pixel and project_with_jacobian's
+    Jacobian, for plumb_bob and rational_polynomial distortion."""
+    camera = model(D=distortion)
+    for point in points_in_view(camera, np.random.default_rng(3), 40):
+        pixel, jacobian = camera.project_with_jacobian(point)
+        u, v, floats = camera.project_point(*point.tolist())
+        np.testing.assert_allclose((u, v), pixel, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.reshape(floats, (2, 3)), jacobian, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(
+            camera.camera_point(*point.tolist()), camera.R_cw @ point + camera.t_cw, atol=1e-12
+        )
+
+
 def test_undistort_inverts_projection() -> None:
     """undistort(project(p)) equals the pinhole coordinates x/z, y/z of p to 1e-10."""
     camera = model()
