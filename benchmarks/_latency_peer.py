@@ -6,7 +6,9 @@ variant pings on its own keys (:func:`keys_for`), so all can run side by side.
 
 variants: bus and bus-poll (typed helpers, callback; "poll" is the ping side's receive
 path), bus-direct (callbacks on Zenoh's network thread), zenoh (raw bytes, callback),
-zmq (pyzmq PAIR).
+zenoh-attachment (raw bytes plus the 16-byte stamp/seq attachment), zenoh-by-hand (raw
+zenoh-python doing by hand what the typed helpers must do per message: the encoding, BLOCK,
+RELIABLE, the attachment, the encoding check, protobuf decode and encode), zmq (pyzmq PAIR).
 """
 
 from __future__ import annotations
@@ -72,6 +74,81 @@ def echo_zenoh(variant: str, endpoint: str) -> None:
         done.wait()
 
 
+def echo_zenoh_attachment(variant: str, endpoint: str) -> None:
+    """Publish each raw ping payload back with a stamp/seq attachment: the ping's stamp and
+    this key's own sequence number, as a typed echo would."""
+    import zenoh
+
+    from birdie.bus.codec import ATTACHMENT
+
+    ping_key, pong_key = keys_for(variant)
+    done = threading.Event()
+    seq = 0
+    with _zenoh_session(endpoint) as session:
+        pub = session.declare_publisher(pong_key, express=True, priority=zenoh.Priority.REAL_TIME)
+
+        def on_ping(sample) -> None:
+            nonlocal seq
+            payload = sample.payload.to_bytes()
+            if not payload:
+                done.set()
+                return
+            stamp_ns, _ = ATTACHMENT.unpack(sample.attachment.to_bytes())
+            pub.put(payload, attachment=ATTACHMENT.pack(stamp_ns, seq))
+            seq += 1
+
+        session.declare_subscriber(ping_key, on_ping)
+        print("ready", flush=True)
+        done.wait()
+
+
+def echo_zenoh_by_hand(variant: str, endpoint: str) -> None:
+    """Check the encoding, decode the JointStates ping and publish it back re-encoded, with
+    the typed publisher's encoding, QoS and attachment, in plain zenoh-python."""
+    import zenoh
+    from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+
+    from birdie.bus.codec import ATTACHMENT, encoding_for
+
+    ping_key, pong_key = keys_for(variant)
+    done = threading.Event()
+    encoding = zenoh.Encoding(encoding_for(JointStates))
+    seq = 0
+    with _zenoh_session(endpoint) as session:
+        pub = session.declare_publisher(pong_key, **by_hand_qos(encoding))
+
+        def on_ping(sample) -> None:
+            nonlocal seq
+            if sample.encoding != encoding:
+                return
+            message = JointStates()
+            message.ParseFromString(sample.payload.to_bytes())
+            if not message.joints:
+                done.set()
+                return
+            stamp_ns, _ = ATTACHMENT.unpack(sample.attachment.to_bytes())
+            pub.put(message.SerializeToString(), attachment=ATTACHMENT.pack(stamp_ns, seq))
+            seq += 1
+
+        session.declare_subscriber(ping_key, on_ping)
+        print("ready", flush=True)
+        done.wait()
+
+
+def by_hand_qos(encoding) -> dict:
+    """The declare_publisher arguments of a typed control-path Publisher (express, real
+    time, BLOCK, RELIABLE, its encoding), spelled out in zenoh-python."""
+    import zenoh
+
+    return {
+        "encoding": encoding,
+        "congestion_control": zenoh.CongestionControl.BLOCK,
+        "reliability": zenoh.Reliability.RELIABLE,
+        "express": True,
+        "priority": zenoh.Priority.REAL_TIME,
+    }
+
+
 def echo_zmq(endpoint: str) -> None:
     """Send each ping back over a PAIR socket."""
     import zmq
@@ -95,6 +172,10 @@ def main() -> int:
         echo_bus(variant, endpoint, direct=variant == "bus-direct")
     elif variant == "zenoh":
         echo_zenoh(variant, endpoint)
+    elif variant == "zenoh-attachment":
+        echo_zenoh_attachment(variant, endpoint)
+    elif variant == "zenoh-by-hand":
+        echo_zenoh_by_hand(variant, endpoint)
     elif variant == "zmq":
         echo_zmq(endpoint)
     else:

@@ -2,7 +2,10 @@
 
 Side by side in one run: birdie's typed helpers (callback receive; callbacks on Zenoh's
 network thread; and, on the measuring side, a busy-polled queue: the path of a loop that is
-awake anyway), raw zenoh-python bytes, and pyzmq PAIR. One ping is in flight at a time,
+awake anyway), raw zenoh-python bytes, raw bytes with the 16-byte stamp/seq attachment
+(what the attachment costs in zenoh itself), raw zenoh-python doing by hand what the typed
+helpers must do per message (encoding, BLOCK, RELIABLE, attachment, encoding check,
+protobuf decode and encode: bus / by-hand is the helpers' own overhead), and pyzmq PAIR. One ping is in flight at a time,
 paced by the rate loop; each variant's echo runs in its own process, all started together,
 and the variants take turns in blocks of 100 pings so that load from other processes falls
 on all of them alike.
@@ -110,26 +113,53 @@ class _Pinger(abc.ABC):
 
 
 class _ZenohPinger(_Pinger):
-    """Raw zenoh-python bytes (``variant`` "zenoh") or birdie's typed helpers: "bus"
-    (callback), "bus-direct" (callbacks on Zenoh's network thread), "bus-poll" (the reply
-    busy-polled from a ring channel)."""
+    """Raw zenoh-python: plain bytes (``variant`` "zenoh"), bytes with the stamp/seq
+    attachment ("zenoh-attachment"), or by hand what the typed helpers do per message
+    ("zenoh-by-hand": encoding, BLOCK, RELIABLE, attachment, encoding check, protobuf
+    decode and encode); or birdie's typed helpers: "bus" (callback), "bus-direct"
+    (callbacks on Zenoh's network thread), "bus-poll" (the reply busy-polled from a ring
+    channel)."""
 
     def __init__(self, variant: str, session, endpoint: str) -> None:
         import zenoh
         from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 
-        from birdie.benchmarks._latency_peer import keys_for
+        from birdie.benchmarks._latency_peer import by_hand_qos, keys_for
+        from birdie.bus.codec import ATTACHMENT, encoding_for
         from birdie.bus.pubsub import Publisher, Subscriber
 
         super().__init__(variant, _start_peer(variant, endpoint))
         ping_key, pong_key = keys_for(variant)
         self._msg = _message()
+        self._payload = self._msg.SerializeToString()
+        self._seq = 0
+        self._pack = ATTACHMENT.pack
         fast = {"express": True, "priority": zenoh.Priority.REAL_TIME}
         self._sub = None
+        self._typed = None
         if variant == "zenoh":
             self._raw = session.declare_publisher(ping_key, **fast)
-            self._payload = self._msg.SerializeToString()
             session.declare_subscriber(pong_key, self._on_reply)
+        elif variant == "zenoh-attachment":
+            self._raw = session.declare_publisher(ping_key, **fast)
+
+            def on_reply(sample) -> None:
+                ATTACHMENT.unpack(sample.attachment.to_bytes())
+                self._on_reply(sample)
+
+            session.declare_subscriber(pong_key, on_reply)
+        elif variant == "zenoh-by-hand":
+            encoding = zenoh.Encoding(encoding_for(JointStates))
+            self._raw = session.declare_publisher(ping_key, **by_hand_qos(encoding))
+
+            def on_reply(sample) -> None:
+                if sample.encoding != encoding:
+                    return
+                JointStates().ParseFromString(sample.payload.to_bytes())
+                ATTACHMENT.unpack(sample.attachment.to_bytes())
+                self._on_reply(sample)
+
+            session.declare_subscriber(pong_key, on_reply)
         else:
             self._typed = Publisher(session, ping_key, JointStates, **fast)
             if variant == "bus-poll":
@@ -146,6 +176,13 @@ class _ZenohPinger(_Pinger):
     def _send(self) -> None:
         if self.variant == "zenoh":
             self._raw.put(self._payload)
+        elif self.variant == "zenoh-attachment":
+            self._raw.put(self._payload, attachment=self._pack(time.time_ns(), self._seq))
+            self._seq += 1
+        elif self.variant == "zenoh-by-hand":
+            payload = self._msg.SerializeToString()
+            self._raw.put(payload, attachment=self._pack(time.time_ns(), self._seq))
+            self._seq += 1
         else:
             self._typed.put(self._msg)
 
@@ -162,10 +199,10 @@ class _ZenohPinger(_Pinger):
     def finish(self) -> None:
         from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 
-        if self.variant == "zenoh":
-            self._raw.put(b"")
-        else:
+        if self._typed is not None:
             self._typed.put(JointStates())
+        else:
+            self._raw.put(b"", attachment=self._pack(0, self._seq))
         super().finish()
 
 
@@ -204,6 +241,8 @@ VARIANTS = {
     "bus_poll": "bus-poll",
     "bus_direct": "bus-direct",
     "zenoh_raw": "zenoh",
+    "zenoh_raw_attachment": "zenoh-attachment",
+    "zenoh_by_hand": "zenoh-by-hand",
     "pyzmq_pair": "zmq",
 }
 BLOCK = 100
@@ -249,6 +288,7 @@ def run(*, quick: bool = False) -> dict:
     n = 500 if quick else 5000
     results: dict = _measure(n)
     bus, raw, zmq_ = results["bus"], results["zenoh_raw"], results["pyzmq_pair"]
+    attached, by_hand = results["zenoh_raw_attachment"], results["zenoh_by_hand"]
     best = min(
         results["bus"], results["bus_poll"], results["bus_direct"], key=lambda r: r["p50_us"]
     )
@@ -259,6 +299,10 @@ def run(*, quick: bool = False) -> dict:
         "bus_direct_vs_zenoh_p50": round(results["bus_direct"]["p50_us"] / raw["p50_us"], 2),
         "bus_direct_vs_zenoh_p99": round(results["bus_direct"]["p99_us"] / raw["p99_us"], 2),
         "best_bus_path_vs_pyzmq_p50": round(best["p50_us"] / zmq_["p50_us"], 2),
+        "attachment_vs_zenoh_p50": round(attached["p50_us"] / raw["p50_us"], 2),
+        "by_hand_vs_zenoh_p50": round(by_hand["p50_us"] / raw["p50_us"], 2),
+        "bus_vs_by_hand_p50": round(bus["p50_us"] / by_hand["p50_us"], 2),
+        "bus_vs_by_hand_p99": round(bus["p99_us"] / by_hand["p99_us"], 2),
     }
     results["message"] = (
         "foxglove.JointStates, 7 joints, ~240 B; rtt/2; 500 Hz; one in flight; variants "

@@ -32,6 +32,10 @@ from birdie.bus.errors import BusError, DecodeError
 M = TypeVar("M", bound=Message)
 log = logging.getLogger("birdie.bus")
 _new_tuple = tuple.__new__
+_pack_attachment = codec.ATTACHMENT.pack
+_unpack_attachment = codec.ATTACHMENT.unpack
+_ATTACHMENT_SIZE = codec.ATTACHMENT.size
+_time_ns = time.time_ns
 
 
 @dataclass
@@ -107,6 +111,7 @@ class Publisher(Generic[M]):
             express=express,
             reliability=zenoh.Reliability.RELIABLE,
         )
+        self._put = self._publisher.put
 
     @property
     def next_seq(self) -> int:
@@ -125,14 +130,21 @@ class Publisher(Generic[M]):
                 f"{self.key} publishes {codec.type_name(self.message_type)}, "
                 f"not {type(message).__name__}"
             )
-        return self.put_bytes(message.SerializeToString(), stamp_ns=stamp_ns)
+        # Flat on purpose (no put_bytes / pack_attachment calls): a put at 500 Hz runs on a
+        # cold cache, where each Python-level call costs microseconds.
+        seq = self._seq
+        self._seq = seq + 1
+        stamp = self._clock() if stamp_ns is None else stamp_ns
+        self._put(message.SerializeToString(), attachment=_pack_attachment(stamp, seq))
+        self.sent += 1
+        return seq
 
     def put_bytes(self, payload: bytes, *, stamp_ns: int | None = None) -> int:
         """Publish an already-serialized message of this publisher's type."""
         seq = self._seq
-        self._seq += 1
+        self._seq = seq + 1
         stamp = self._clock() if stamp_ns is None else stamp_ns
-        self._publisher.put(payload, attachment=codec.pack_attachment(stamp, seq))
+        self._put(payload, attachment=_pack_attachment(stamp, seq))
         self.sent += 1
         return seq
 
@@ -212,37 +224,41 @@ class Subscriber(Generic[M]):
         (when it was queued), else it is counted here, under the same lock.
 
         This runs once per message, often on a cold cache between a loop's cycles, where
-        each Python-level call costs microseconds: the common path stays flat."""
-        recv_ns = time.time_ns()
+        each Python-level call costs microseconds: the common path stays flat (the
+        attachment and the sequence check are inlined, not codec/KeyCounters calls)."""
+        recv_ns = _time_ns()
         key = self._key or str(sample.key_expr)
-        attachment = sample.attachment
-        stamp = codec.unpack_attachment(attachment.to_bytes() if attachment is not None else None)
         payload = sample.payload.to_bytes()
-        try:
-            if sample.encoding != self._zenoh_encoding:
-                raise codec.wrong_type(key, str(sample.encoding), self.encoding)
-            message = self.message_type()
-            try:
-                message.ParseFromString(payload)
-            except ProtobufDecodeError as err:
-                raise codec.malformed(key, payload, self.encoding, err) from err
-        except DecodeError as exc:
-            self._reject(key, exc, counted=counted)
+        if sample.encoding != self._zenoh_encoding:
+            self._reject(key, codec.wrong_type(key, str(sample.encoding), self.encoding), counted)
             return None
+        message = self.message_type()
+        try:
+            message.ParseFromString(payload)
+        except ProtobufDecodeError as err:
+            self._reject(key, codec.malformed(key, payload, self.encoding, err), counted)
+            return None
+        attachment = sample.attachment
+        data = attachment.to_bytes() if attachment is not None else None
         with self._lock:
             counters = self._counters.get(key) or self._count(key)
             if not counted:
                 counters.received += 1
             counters.delivered += 1
-            if stamp is None:
+            if data is None or len(data) != _ATTACHMENT_SIZE:
                 counters.no_attachment += 1
-            else:
-                counters.note_seq(stamp.seq)
-        if stamp is None:
-            return _new_tuple(Received, (key, message, recv_ns, -1, recv_ns))
-        return _new_tuple(Received, (key, message, stamp.stamp_ns, stamp.seq, recv_ns))
+                return _new_tuple(Received, (key, message, recv_ns, -1, recv_ns))
+            stamp_ns, seq = _unpack_attachment(data)
+            last = counters.last_seq
+            if last >= 0:
+                if seq > last + 1:
+                    counters.seq_gaps += seq - last - 1
+                elif seq <= last:
+                    counters.seq_regressions += 1
+            counters.last_seq = seq
+        return _new_tuple(Received, (key, message, stamp_ns, seq, recv_ns))
 
-    def _reject(self, key: str, exc: DecodeError, *, counted: bool) -> None:
+    def _reject(self, key: str, exc: DecodeError, counted: bool) -> None:
         with self._lock:
             counters = self._count(key)
             if not counted:

@@ -138,6 +138,40 @@ def test_sequence_gaps_are_counted() -> None:
     assert counters.seq_regressions == 1
 
 
+def test_subscriber_counts_gaps_restarts_and_bad_attachments_like_note_seq(sessions) -> None:
+    """The subscriber's own sequence accounting agrees with KeyCounters.note_seq, and an
+    attachment that is absent or not 16 bytes is delivered with seq -1 and counted."""
+    from birdie.bus.pubsub import KeyCounters
+
+    a, b = sessions
+    key = "birdie/test/seq"
+    sub = Subscriber(b, key, JointStates, queue_size=64)
+    time.sleep(0.3)
+    payload = to_joint_states(1, [0.0] * 7, [0.0] * 7).SerializeToString()
+    encoding = zenoh.Encoding(codec.encoding_for(JointStates))
+    seqs = (0, 1, 4, 5, 9, 0, 3, 2**64 - 1)
+    for i, seq in enumerate(seqs):
+        a.put(key, payload, encoding=encoding, attachment=codec.pack_attachment(-i, seq))
+    a.put(key, payload, encoding=encoding, attachment=b"short")
+    a.put(key, payload, encoding=encoding)
+    assert _wait(lambda: sub.total("received") == len(seqs) + 2)
+    got = sub.drain()
+    assert [r.seq for r in got] == [*seqs, -1, -1]
+    assert [r.stamp_ns for r in got[: len(seqs)]] == [-i for i in range(len(seqs))]
+    assert all(r.stamp_ns == r.recv_ns for r in got[len(seqs) :])
+    expected = KeyCounters()
+    for seq in seqs:
+        expected.note_seq(seq)
+    counters = sub.counters()[key]
+    assert (counters.seq_gaps, counters.seq_regressions, counters.last_seq) == (
+        expected.seq_gaps,
+        expected.seq_regressions,
+        expected.last_seq,
+    )
+    assert counters.no_attachment == 2 and counters.delivered == len(seqs) + 2
+    sub.close()
+
+
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
