@@ -315,8 +315,8 @@ class StrokePlanner:
         """The setpoint for the cycle starting at ``now_ns`` (the state one cycle ahead).
 
         measured: the arm's state now. Further than ``resync_rad`` (idle) or ``abort_rad``
-        (stroke, retract) from the last setpoint, the smoother restarts from it and a stroke
-        is abandoned for a retract (see :class:`StrokeConfig`).
+        (stroke, retract) from the last setpoint, the smoother restarts at rest at its
+        position and a stroke is abandoned for a retract (see :class:`StrokeConfig`).
         """
         if measured is not None:
             self._resync(measured)
@@ -345,7 +345,11 @@ class StrokePlanner:
         if not idle:
             self.phase = Phase.RETRACT
         self.resyncs += 1
-        self.smoother.reset(MotionState(measured.position, measured.velocity, np.zeros(N_JOINTS)))
+        # At rest: the driver's filter holds a stopped arm still, so a stream that starts at
+        # the measured position at rest continues the filter's own state (a measured velocity
+        # would be a jump against it that the filter then chases).
+        zero = np.zeros(N_JOINTS)
+        self.smoother.reset(MotionState(measured.position, zero, zero))
         self._last_state = self.smoother.state
         self._last_setpoint = measured.position
 

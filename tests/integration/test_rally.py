@@ -166,6 +166,7 @@ def test_a_driver_killed_mid_stroke_is_restarted_and_the_rally_goes_on(tmp_path:
         while not any("wam: ready after" in line for line in lines):
             assert time.monotonic() < deadline and proc.poll() is None, "".join(lines)[-3000:]
             time.sleep(0.1)
+        deadline = time.monotonic() + 300  # the first stroke: ≈ 4.5 s of sim, however slow
         with open_session(SessionOptions(connect=(router,))) as session:
             status = Subscriber(session, keys.CONTROLLER_STATUS, DriverStatus, queue_size=16)
             while True:
