@@ -6,10 +6,10 @@ full-frame threshold + ``cv2.connectedComponentsWithStats``):
 1. Foreground = I − B, saturating (``cv2.subtract``), against a background B: the
    per-pixel median of the first ``background_frames`` frames, then a running average
    updated every ``background_update_interval`` frames (time constant interval / rate
-   frames, 2.5 s by default at 200 Hz). The marker is brighter than what it covers, so
-   the signed difference ignores dark occluders (arm, racket), and a textured background
-   costs nothing: one SIMD subtraction, ~10 µs at 640×480 here, and an amortised ~10 µs
-   for the update. With ``background_frames=0`` the detector thresholds plain brightness
+   frames, 2.5 s by default at 200 Hz), one band of 1/interval of the rows per frame.
+   The marker is brighter than what it covers, so the signed difference ignores dark
+   occluders (arm, racket), and a textured background costs nothing: one SIMD
+   subtraction, ~10 µs at 640×480 here, and ~5 µs per frame for the update. With ``background_frames=0`` the detector thresholds plain brightness
    instead (fastest, but any bright background texture becomes a candidate).
 2. Threshold at ``max(threshold, noise_sigmas · σ)`` (σ: pixel noise estimated while
    learning the background) and count foreground pixels; an empty mask ends the search.
@@ -277,15 +277,21 @@ class MarkerDetector:
         interval = self.config.background_update_interval
         if self._background is None or interval == 0:
             return
-        self._frames_since_update += 1
-        if self._frames_since_update < interval:
+        # One band of rows per frame, each row once per `interval` frames: the same update
+        # per pixel as a full-frame pass every interval-th frame, whose ~120 us (640×480)
+        # would land on the latency of one frame in `interval`.
+        band = self._frames_since_update % interval
+        self._frames_since_update = band + 1
+        rows = -(-self.height // interval)
+        y0, y1 = band * rows, min(self.height, (band + 1) * rows)
+        if y0 >= y1:
             return
-        self._frames_since_update = 0
         # Every pixel, the marker's too: a passing marker adds rate × contrast once and
         # fades, while things that stay (a lamp switched on, an arm parked, a ghost left
         # by either) join or leave the background within interval / rate frames.
-        cv2.accumulateWeighted(image, self._background_f32, self.config.background_update_rate)
-        self._background = cv2.convertScaleAbs(self._background_f32)
+        average = self._background_f32[y0:y1]
+        cv2.accumulateWeighted(image[y0:y1], average, self.config.background_update_rate)
+        cv2.convertScaleAbs(average, dst=self._background[y0:y1])
 
     def _window_rect(self, window: SearchWindow) -> tuple[int, int, int, int] | None:
         x0 = max(0, int(np.floor(window.u - window.half_width)))
