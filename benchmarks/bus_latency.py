@@ -304,6 +304,11 @@ def run(*, quick: bool = False) -> dict:
         "bus_vs_by_hand_p50": round(bus["p50_us"] / by_hand["p50_us"], 2),
         "bus_vs_by_hand_p99": round(bus["p99_us"] / by_hand["p99_us"], 2),
     }
+    results["breakdown_p50_us"] = {
+        "attachment": round(attached["p50_us"] - raw["p50_us"], 1),
+        "qos_encoding_protobuf_by_hand": round(by_hand["p50_us"] - attached["p50_us"], 1),
+        "typed_helpers": round(bus["p50_us"] - by_hand["p50_us"], 1),
+    }
     results["message"] = (
         "foxglove.JointStates, 7 joints, ~240 B; rtt/2; 500 Hz; one in flight; variants "
         f"interleaved in blocks of {BLOCK}"
