@@ -157,8 +157,9 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
     a commander process's sway, stamped with the rig's clock (the driver's default clock),
     is followed (STREAMING, sent and measured amplitude match);
     SIGKILL of the commander: the driver is in HOLD within the watchdog timeout + 2 cycles
-    (+ 5 ms for wake-up and delivery) of the last command's arrival (here), and the arm
-    stays still; when
+    of the last command's arrival here, + 20 ms for two processes' wake-up and delivery on
+    a shared machine (the 2-cycle bound itself is checked exactly, in simulated time, in
+    tests/drivers/test_wam_states.py), and the arm stays still; when
     the rig is killed, the driver faults naming the backend."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     home = HOME.copy()
@@ -213,7 +214,7 @@ def test_homes_follows_a_stream_and_a_killed_commander_leaves_it_held() -> None:
     assert abs(max(measured) - q[:, 0].max()) < 0.02 and abs(min(measured) - q[:, 0].min()) < 0.02
     assert held_status, "no HOLD after the commander was killed"
     delay_s = (held_status[0].stamp_ns - last_command_ns) * 1e-9
-    assert delay_s <= WATCHDOG_S + 2 * PERIOD_S + 0.005, delay_s
+    assert delay_s <= WATCHDOG_S + 2 * PERIOD_S + 0.02, delay_s
     q_after, v_after, _ = sent_arrays(after[-200:])
     assert not v_after.any() and np.ptp(q_after, axis=0).max() == 0.0
     assert max(abs(j.velocity) for j in final_state.joints) < 0.01
