@@ -79,11 +79,13 @@ class StrokeConfig:
     resync_rad: while idle, a measured position further than this [rad] from the last
         setpoint (the arm was held or moved by someone else) restarts the smoother from the
         measurement, > 0.
-    abort_rad: during a stroke or its retract, a measured position further than this [rad]
-        from the last setpoint — the arm is not following: the driver restarted and homed,
-        holds, refused the stream or faulted — abandons the stroke and retracts from the
-        measurement instead of streaming a plan made for an arm that is elsewhere, > 0. It
-        lies well above the lag of an arm that follows (a few hundredths of a radian).
+    abort_rad, abort_cycles: during a stroke or its retract, a measured position further
+        than ``abort_rad`` [rad] (> 0) from the last setpoint for ``abort_cycles`` (>= 1)
+        cycles in a row — the arm is not following: the driver restarted and homed, holds,
+        refused the stream or faulted — abandons the stroke and retracts from the
+        measurement instead of streaming a plan made for an arm that is elsewhere. An arm
+        that follows lags by a few hundredths of a radian; the driver's filter can put a
+        single cycle of a fast stroke 0.2 rad behind the stream (once in 200 serves).
     lookahead_s: horizon of the stroke follower [s], > 0 (see the module docstring).
     """
 
@@ -102,6 +104,7 @@ class StrokeConfig:
     rest_position: tuple[float, ...] | None = None
     resync_rad: float = 0.05
     abort_rad: float = 0.2
+    abort_cycles: int = 5
     lookahead_s: float = 0.06
 
     def __post_init__(self) -> None:
@@ -118,6 +121,9 @@ class StrokeConfig:
             raise StrokeConfigError(
                 f"`max_hit_height_m` must be None or > 0 [m], got {self.max_hit_height_m!r}"
             )
+        cycles = self.abort_cycles
+        if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
+            raise StrokeConfigError(f"`abort_cycles` must be an integer >= 1, got {cycles!r}")
         if not (math.isfinite(self.x_hit)):
             raise StrokeConfigError(f"`x_hit` must be finite [m], got {self.x_hit!r}")
         if not (0.0 <= self.t_min_s < self.t_max_s and math.isfinite(self.t_max_s)):
@@ -241,6 +247,7 @@ class StrokePlanner:
         self.clipped_cycles = 0
         self.aborted_strokes = 0
         self.resyncs = 0
+        self._lost_cycles = 0
 
     # --- decisions ---
     def offer(
@@ -338,7 +345,13 @@ class StrokePlanner:
         gap = float(np.max(np.abs(measured.position - self._last_setpoint)))
         idle = self.phase is Phase.IDLE
         if not gap > (self.config.resync_rad if idle else self.config.abort_rad):
+            self._lost_cycles = 0
             return
+        if not idle:
+            self._lost_cycles += 1
+            if self._lost_cycles < self.config.abort_cycles:
+                return
+        self._lost_cycles = 0
         if self.phase is Phase.STROKE:
             self._done_tracks.add(self.record.track_id)
             self.aborted_strokes += 1

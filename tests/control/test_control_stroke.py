@@ -138,11 +138,12 @@ def test_streamed_stroke_hits_the_via_point_within_limits_then_rests(promp) -> N
 
 
 def test_an_arm_that_stops_following_aborts_the_stroke_and_retracts_from_it(promp) -> None:
-    """Mid-stroke the arm stays put (its driver restarted and homed, or holds): once it lies
-    more than abort_rad from the last setpoint the planner abandons the stroke — that serve's
-    track is done — and the next setpoint starts at the measured arm, not on the old plan;
-    an arm that follows (measured = last setpoint) never aborts."""
-    planner = _planner(promp, t_max_s=1.5, abort_rad=0.2)
+    """Mid-stroke the arm stays put (its driver restarted and homed, or holds): once it has
+    lain more than abort_rad from the last setpoint for abort_cycles cycles the planner
+    abandons the stroke — that serve's track is done — and the next setpoint starts at the
+    measured arm, not on the old plan; an arm that follows (measured = last setpoint), even
+    with single cycles beyond abort_rad, never aborts."""
+    planner = _planner(promp, t_max_s=1.5, abort_rad=0.2, abort_cycles=5)
     theta = _mean_theta(planner)
     assert planner.offer(_view(1.3), theta, 0) is Decision.COMMITTED
     dt_ns, now, zero = 2_000_000, 0, np.zeros(7)
@@ -150,17 +151,22 @@ def test_an_arm_that_stops_following_aborts_the_stroke_and_retracts_from_it(prom
     while now < round(0.8 * NS):
         now += dt_ns
         following = MotionState(setpoint.position, setpoint.velocity, zero)
+        if now % (50 * dt_ns) == 0:  # one cycle far behind, now and then
+            following = MotionState(setpoint.position - 0.25, setpoint.velocity, zero)
         setpoint = planner.step(now, following)
     assert planner.phase is Phase.STROKE and planner.aborted_strokes == 0
     stuck = setpoint.position.copy()
+    gaps = []
     for _ in range(500):
         now += dt_ns
+        gaps.append(float(np.max(np.abs(stuck - setpoint.position))))
         last = setpoint
         setpoint = planner.step(now, MotionState(stuck, zero, zero))
         if planner.phase is not Phase.STROKE:
             break
     assert planner.phase is Phase.RETRACT and planner.aborted_strokes == 1
     assert np.max(np.abs(stuck - last.position)) > 0.2
+    assert sum(g > 0.2 for g in gaps) == 5
     # The setpoint after the abort is one smoother step from the measured arm at rest.
     limits = planner.smoother.limits.arrays()
     step_bound = 0.5 * limits.acceleration * (planner.dt**2) + 1e-9
