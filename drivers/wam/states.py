@@ -253,9 +253,7 @@ class DriverStateMachine:
         elif command is not None:
             if command.stamp_ns < self.start_ns:
                 self.counters["before_start"] += 1
-            elif self._starts_too_far(command):
-                pass
-            else:
+            elif not self._starts_too_far(command):
                 forwarded = command
         step = self.filter.step(now_ns, forwarded)
         if step.rejection is not None:
@@ -274,16 +272,18 @@ class DriverStateMachine:
             position = np.asarray(command.position, dtype=float)
         except (TypeError, ValueError):
             return False  # malformed: the filter rejects it with its reason
-        limits = self.filter.config.limits
-        if position.shape != (N_JOINTS,) or not (
-            np.all(position >= limits.position_min) and np.all(position <= limits.position_max)
-        ):
-            return False  # wrong size, not finite, out of range: the filter names it
+        if position.shape != (N_JOINTS,):
+            return False  # wrong size: the filter names it
         distance = np.abs(position - self.filter.position)
         joint = int(np.argmax(distance))
         gap = float(distance[joint])
         if not gap > self.config.start_tolerance:
-            return False
+            return False  # the common case (and NaN, which the filter names)
+        limits = self.filter.config.limits
+        if not (
+            np.all(position >= limits.position_min) and np.all(position <= limits.position_max)
+        ):
+            return False  # not finite or out of range: the filter names it
         self.counters["start_too_far"] += 1
         self.last_rejection = "start_too_far"
         self.last_rejection_message = (
