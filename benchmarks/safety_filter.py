@@ -11,6 +11,15 @@ disabled, the young generations collected between blocks (every 0.5 s of cycles,
 timed part; the driver collects every ``gc_collect_period_s`` = 1 s). Without that, a
 collector pass lands inside some cycles and sets the p99 (``gc_enabled`` in the output:
 the default filter with the collector on, for comparison).
+
+Two more figures say how much of the p99 is the filter's work and how much the machine's.
+The default filter runs the stream three times over (``filter_step`` and two more passes,
+each a new filter, interleaved with the rest); the filter is deterministic, so each
+cycle's work is the same in every pass, while an interrupt or a preemption rarely hits the
+same cycle in all three: ``work`` is the percentile of the per-cycle minimum over the
+passes. ``busy_python_same_median`` is a pure-Python loop (a sum of squares) whose length
+is tuned, block by block, to take the filter's median time; its p99 is what this machine
+makes of Python work of the same length that has no tail of its own.
 Goal: default filter step ≤ 60 µs p99.
 """
 
@@ -94,6 +103,58 @@ class _FilterRun:
         }
 
 
+def _busy(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i * i
+    return total
+
+
+class _BusyRun:
+    """A fixed amount of pure-Python work per cycle (a sum of squares over ``n`` integers)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.times: list[int] = []
+        self.cpu: list[int] = []
+
+    def block(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, start: int, stop: int) -> None:
+        n = self.n
+        for _ in range(start, stop):
+            begin, begin_cpu = time.perf_counter_ns(), time.thread_time_ns()
+            _busy(n)
+            self.cpu.append(time.thread_time_ns() - begin_cpu)
+            self.times.append(time.perf_counter_ns() - begin)
+
+    def result(self) -> dict:
+        return {**_summary(self.times, self.cpu), "iterations_at_end": self.n}
+
+
+def _calibrate_busy(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> int:
+    """A first guess at the busy-loop length whose median time matches the default filter's
+    median step, both measured here on the first 500 cycles of the stream (the run then
+    keeps the two medians together, block by block)."""
+    probe = _FilterRun(check_brake=False)
+    probe.block(q, qd, qdd, 0, min(500, len(q)))
+    target = float(np.median(probe.times))
+    n = 200
+    for _ in range(4):
+        times = []
+        for _ in range(300):
+            begin = time.perf_counter_ns()
+            _busy(n)
+            times.append(time.perf_counter_ns() - begin)
+        n = max(1, round(n * target / float(np.median(times))))
+    return n
+
+
+def _retune(busy: _BusyRun, reference: list[int], size: int) -> None:
+    """Scale the busy loop by the ratio of the last block's medians (at most ×/÷ 1.25 per
+    block), so that its median follows the filter's through the run."""
+    ratio = float(np.median(reference[-size:])) / float(np.median(busy.times[-size:]))
+    busy.n = max(1, round(busy.n * min(1.25, max(0.8, ratio))))
+
+
 class _RuckigRun:
     """Bare Ruckig streaming (update + pass_to_input) on the same targets."""
 
@@ -134,24 +195,50 @@ def run(*, quick: bool) -> dict:
     """Per-cycle times of the filter (default, and with the brake check) and of bare Ruckig."""
     n = 1500 if quick else 15000
     q, qd, qdd = reference(n)
+    apply_realtime_hygiene(priority=0, lock_memory=False)
+    try:
+        busy_n = _calibrate_busy(q, qd, qdd)
+    except BaseException:
+        release_gc()
+        raise
+    gc.collect(1)
     runs = {
         "filter_step": _FilterRun(check_brake=False),
+        "filter_step_pass_2": _FilterRun(check_brake=False),
+        "filter_step_pass_3": _FilterRun(check_brake=False),
+        "busy_python_same_median": _BusyRun(busy_n),
         "filter_step_check_brake": _FilterRun(check_brake=True),
         "ruckig_update": _RuckigRun(),
         "gc_enabled": _FilterRun(check_brake=False, collector=True),
     }
     block = 250
-    apply_realtime_hygiene(priority=0, lock_memory=False)
     try:
         for start in range(0, n, block):
+            stop = min(n, start + block)
             for bench in runs.values():
-                bench.block(q, qd, qdd, start, min(n, start + block))
+                bench.block(q, qd, qdd, start, stop)
+            _retune(runs["busy_python_same_median"], runs["filter_step"].times, stop - start)
             gc.collect(1)
     finally:
         release_gc()
+    passes = [runs.pop(name) for name in ("filter_step_pass_2", "filter_step_pass_3")]
+    first = runs["filter_step"]
+    work = np.minimum.reduce([np.array(r.times) for r in (first, *passes)]) / 1000.0
+    work_cpu = np.minimum.reduce([np.array(r.cpu) for r in (first, *passes)]) / 1000.0
+    results = {name: bench.result() for name, bench in runs.items()}
     return {
         "cycles": n,
         "load_average_1min": round(os.getloadavg()[0], 2),
-        **{name: bench.result() for name, bench in runs.items()},
+        **results,
+        "work": {
+            "passes": 1 + len(passes),
+            "p50_us": round(float(np.percentile(work, 50)), 1),
+            "p99_us": round(float(np.percentile(work, 99)), 1),
+            "max_us": round(float(work.max()), 1),
+            "cpu_p99_us": round(float(np.percentile(work_cpu, 99)), 1),
+        },
+        "p99_ratio_to_busy_python": round(
+            results["filter_step"]["p99_us"] / results["busy_python_same_median"]["p99_us"], 2
+        ),
         "goal_p99_us": 60.0,
     }

@@ -43,4 +43,9 @@ def test_quick_run_prints_and_writes_measured_figures(tmp_path: Path) -> None:
     step = results["safety_filter"]["filter_step"]
     assert step["accepted"] == results["safety_filter"]["cycles"] and step["rejected"] == 0
     assert 0 < step["p50_us"] <= step["p99_us"]
+    # The per-cycle minimum over three passes can only be at or below the first pass.
+    work = results["safety_filter"]["work"]
+    assert work["passes"] == 3
+    assert 0 < work["p50_us"] <= step["p50_us"] and work["p99_us"] <= step["p99_us"]
+    assert results["safety_filter"]["busy_python_same_median"]["p50_us"] > 0
     assert results["simrig_physics"]["rig_step_rtf"] > 1.0
