@@ -6,7 +6,9 @@ variant pings on its own keys (:func:`keys_for`), so all can run side by side.
 
 variants: bus and bus-poll (typed helpers, callback; "poll" is the ping side's receive
 path), bus-direct (callbacks on Zenoh's network thread), zenoh (raw bytes, callback),
-zenoh-attachment (raw bytes plus the 16-byte stamp/seq attachment), zenoh-by-hand (raw
+zenoh-attachment (raw bytes plus the 16-byte stamp/seq attachment), zenoh-lowlatency and
+bus-lowlatency (raw bytes and the typed helpers over Zenoh's low-latency transport,
+:data:`LOW_LATENCY`), zenoh-by-hand (raw
 zenoh-python doing by hand what the typed helpers must do per message: the encoding, BLOCK,
 RELIABLE, the attachment, the encoding check, protobuf decode and encode), zmq (pyzmq PAIR).
 """
@@ -16,16 +18,21 @@ from __future__ import annotations
 import sys
 import threading
 
+#: Session overrides for Zenoh's low-latency unicast transport (no batching; it requires QoS,
+#: and so priorities, to be off). Used only when both ends of a link ask for it.
+LOW_LATENCY = {"transport/unicast/lowlatency": True, "transport/unicast/qos/enabled": False}
+
 
 def keys_for(variant: str) -> tuple[str, str]:
     """The ping and pong keys of a variant."""
     return f"birdie/bench/{variant}/ping", f"birdie/bench/{variant}/pong"
 
 
-def _zenoh_session(endpoint: str):
+def _zenoh_session(endpoint: str, variant: str = ""):
     from birdie.bus.session import SessionOptions, open_session
 
-    return open_session(SessionOptions(connect=(endpoint,)))
+    overrides = LOW_LATENCY if variant.endswith("-lowlatency") else {}
+    return open_session(SessionOptions(connect=(endpoint,), overrides=overrides))
 
 
 def echo_bus(variant: str, endpoint: str, direct: bool) -> None:
@@ -37,7 +44,7 @@ def echo_bus(variant: str, endpoint: str, direct: bool) -> None:
 
     ping_key, pong_key = keys_for(variant)
     done = threading.Event()
-    with _zenoh_session(endpoint) as session:
+    with _zenoh_session(endpoint, variant) as session:
         pub = Publisher(
             session, pong_key, JointStates, express=True, priority=zenoh.Priority.REAL_TIME
         )
@@ -59,7 +66,7 @@ def echo_zenoh(variant: str, endpoint: str) -> None:
 
     ping_key, pong_key = keys_for(variant)
     done = threading.Event()
-    with _zenoh_session(endpoint) as session:
+    with _zenoh_session(endpoint, variant) as session:
         pub = session.declare_publisher(pong_key, express=True, priority=zenoh.Priority.REAL_TIME)
 
         def on_ping(sample) -> None:
@@ -168,9 +175,9 @@ def echo_zmq(endpoint: str) -> None:
 
 def main() -> int:
     variant, endpoint = sys.argv[1], sys.argv[2]
-    if variant in ("bus", "bus-poll", "bus-direct"):
+    if variant in ("bus", "bus-poll", "bus-direct", "bus-lowlatency"):
         echo_bus(variant, endpoint, direct=variant == "bus-direct")
-    elif variant == "zenoh":
+    elif variant in ("zenoh", "zenoh-lowlatency"):
         echo_zenoh(variant, endpoint)
     elif variant == "zenoh-attachment":
         echo_zenoh_attachment(variant, endpoint)

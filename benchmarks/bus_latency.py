@@ -5,10 +5,17 @@ network thread; and, on the measuring side, a busy-polled queue: the path of a l
 awake anyway), raw zenoh-python bytes, raw bytes with the 16-byte stamp/seq attachment
 (what the attachment costs in zenoh itself), raw zenoh-python doing by hand what the typed
 helpers must do per message (encoding, BLOCK, RELIABLE, attachment, encoding check,
-protobuf decode and encode: bus / by-hand is the helpers' own overhead), and pyzmq PAIR. One ping is in flight at a time,
+protobuf decode and encode: bus / by-hand is the helpers' own overhead), raw bytes and
+the typed helpers over Zenoh's low-latency transport (``transport/unicast/lowlatency``, QoS
+off), and pyzmq PAIR. One ping is in flight at a time,
 paced by the rate loop; each variant's echo runs in its own process, all started together,
 and the variants take turns in blocks of 100 pings so that load from other processes falls
 on all of them alike.
+
+``delivery`` then counts, for the default and the low-latency transport, how many reliable
+puts of mixed sizes (100 B – 300 kB) arrive: the low-latency transport is Zenoh's option
+that brings the absolute latency down, and the check says what it costs (birdie keeps the
+default transport, which must lose nothing).
 """
 
 from __future__ import annotations
@@ -137,7 +144,7 @@ class _ZenohPinger(_Pinger):
         fast = {"express": True, "priority": zenoh.Priority.REAL_TIME}
         self._sub = None
         self._typed = None
-        if variant == "zenoh":
+        if variant in ("zenoh", "zenoh-lowlatency"):
             self._raw = session.declare_publisher(ping_key, **fast)
             session.declare_subscriber(pong_key, self._on_reply)
         elif variant == "zenoh-attachment":
@@ -174,7 +181,7 @@ class _ZenohPinger(_Pinger):
                 )
 
     def _send(self) -> None:
-        if self.variant == "zenoh":
+        if self.variant in ("zenoh", "zenoh-lowlatency"):
             self._raw.put(self._payload)
         elif self.variant == "zenoh-attachment":
             self._raw.put(self._payload, attachment=self._pack(time.time_ns(), self._seq))
@@ -243,6 +250,8 @@ VARIANTS = {
     "zenoh_raw": "zenoh",
     "zenoh_raw_attachment": "zenoh-attachment",
     "zenoh_by_hand": "zenoh-by-hand",
+    "zenoh_raw_lowlatency": "zenoh-lowlatency",
+    "bus_lowlatency": "bus-lowlatency",
     "pyzmq_pair": "zmq",
 }
 BLOCK = 100
@@ -251,17 +260,26 @@ BLOCK = 100
 def _measure(n: int) -> dict[str, dict[str, float]]:
     """Every variant, interleaved in blocks of ``BLOCK`` pings at 500 Hz, so that load from
     other processes falls on all of them alike."""
+    from birdie.benchmarks._latency_peer import LOW_LATENCY
     from birdie.bus.rate import Rate
     from birdie.bus.session import SessionOptions, open_session
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    low_endpoint = f"tcp/127.0.0.1:{_free_port()}"
     session = open_session(SessionOptions(listen=(endpoint,), connect=()))
     pingers: dict[str, _Pinger] = {}
+    low_session = None
     try:
+        low_session = open_session(
+            SessionOptions(listen=(low_endpoint,), connect=(), overrides=LOW_LATENCY)
+        )
         for name, variant in VARIANTS.items():
-            pingers[name] = (
-                _ZmqPinger() if variant == "zmq" else _ZenohPinger(variant, session, endpoint)
-            )
+            if variant == "zmq":
+                pingers[name] = _ZmqPinger()
+            elif variant.endswith("-lowlatency"):
+                pingers[name] = _ZenohPinger(variant, low_session, low_endpoint)
+            else:
+                pingers[name] = _ZenohPinger(variant, session, endpoint)
         time.sleep(1.0)
         warmup = 50
         rate = Rate(RATE_HZ)
@@ -279,8 +297,45 @@ def _measure(n: int) -> dict[str, dict[str, float]]:
     finally:
         for pinger in pingers.values():
             pinger.finish()
+        if low_session is not None:
+            low_session.close()
         session.close()
     return {name: _summary(pinger.rtts) for name, pinger in pingers.items()}
+
+
+#: Payload sizes [B] of the delivery check, sent in this order, ``DELIVERY_ROUNDS`` times.
+DELIVERY_SIZES = (100, 60_000, 70_000, 300_000, 100)
+DELIVERY_ROUNDS = 20
+
+
+def _delivery(overrides: dict) -> dict:
+    """Reliable (BLOCK) puts of mixed sizes, 10 ms apart, between two sessions of this
+    process: how many of each size arrive. Loopback TCP; nothing is allowed to be lost."""
+    from birdie.bus.session import SessionOptions, open_session
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    received: list[int] = []
+    sent = {size: 0 for size in DELIVERY_SIZES}
+    listener = SessionOptions(listen=(endpoint,), connect=(), overrides=overrides)
+    connector = SessionOptions(connect=(endpoint,), overrides=overrides)
+    with open_session(listener) as a, open_session(connector) as b:
+        b.declare_subscriber(
+            "birdie/bench/delivery",
+            lambda sample: received.append(len(sample.payload.to_bytes())),
+        )
+        pub = a.declare_publisher("birdie/bench/delivery")
+        time.sleep(1.0)
+        for _ in range(DELIVERY_ROUNDS):
+            for size in DELIVERY_SIZES:
+                pub.put(bytes(size))
+                sent[size] += 1
+                time.sleep(0.01)
+        time.sleep(1.0)
+    return {
+        "sent": sum(sent.values()),
+        "received": len(received),
+        "lost_by_size": {str(s): n - received.count(s) for s, n in sent.items()},
+    }
 
 
 def run(*, quick: bool = False) -> dict:
@@ -308,6 +363,22 @@ def run(*, quick: bool = False) -> dict:
         "attachment": round(attached["p50_us"] - raw["p50_us"], 1),
         "qos_encoding_protobuf_by_hand": round(by_hand["p50_us"] - attached["p50_us"], 1),
         "typed_helpers": round(bus["p50_us"] - by_hand["p50_us"], 1),
+    }
+    low, low_bus = results["zenoh_raw_lowlatency"], results["bus_lowlatency"]
+    results["ratios"].update(
+        {
+            "zenoh_lowlatency_vs_zenoh_p50": round(low["p50_us"] / raw["p50_us"], 2),
+            "bus_lowlatency_vs_zenoh_lowlatency_p50": round(low_bus["p50_us"] / low["p50_us"], 2),
+            "bus_lowlatency_vs_pyzmq_p50": round(low_bus["p50_us"] / zmq_["p50_us"], 2),
+        }
+    )
+    from birdie.benchmarks._latency_peer import LOW_LATENCY
+
+    results["delivery"] = {
+        "default_transport": _delivery({}),
+        "lowlatency_transport": _delivery(LOW_LATENCY),
+        "sizes_b": list(DELIVERY_SIZES),
+        "rounds": DELIVERY_ROUNDS,
     }
     results["message"] = (
         "foxglove.JointStates, 7 joints, ~240 B; rtt/2; 500 Hz; one in flight; variants "
