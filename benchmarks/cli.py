@@ -3,6 +3,8 @@
 Every module in ``birdie.benchmarks`` that defines ``NAME`` and
 ``run(*, quick: bool) -> dict`` is a benchmark; each result holds the measured figures
 next to the peer it is compared with in the same run (medians, percentiles, ratios).
+The report also says which revision ran (``git_revision``, "+dirty" when modified) and,
+per benchmark, the 1-minute load average before and after it.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import pkgutil
 import platform
 import sys
@@ -18,6 +21,7 @@ from types import ModuleType
 
 import birdie.benchmarks as package
 from birdie import BirdieError, __version__
+from birdie.bus.provenance import git_revision
 
 
 class BenchmarkError(BirdieError):
@@ -61,14 +65,20 @@ def run(args: argparse.Namespace) -> int:
         "birdie": __version__,
         "python": platform.python_version(),
         "machine": platform.machine(),
+        "git_revision": git_revision(),
+        "cpus": os.cpu_count(),
         "quick": bool(args.quick),
         "results": {},
     }
     for name in names:
         start = time.perf_counter()
+        load_before = os.getloadavg()[0]
         print(f"bench: {name} ...", file=sys.stderr, flush=True)
         result = modules[name].run(quick=bool(args.quick))
         result["wall_s"] = round(time.perf_counter() - start, 2)
+        # The 1-minute load average before and after: on a shared machine a figure says
+        # little without it.
+        result["load_average_1min_around"] = [round(load_before, 2), round(os.getloadavg()[0], 2)]
         report["results"][name] = result
     text = json.dumps(report, indent=2)
     print(text)

@@ -35,8 +35,12 @@ def test_quick_run_prints_and_writes_measured_figures(tmp_path: Path) -> None:
     printed = json.loads(stdout)
     assert printed == json.loads(out.read_text())
     assert printed["quick"] is True
+    assert printed["git_revision"] != "" and printed["cpus"] >= 1
     results = printed["results"]
     assert set(results) == {"promp", "safety_filter", "simrig_physics"}
+    for result in results.values():
+        before, after = result["load_average_1min_around"]
+        assert before >= 0 and after >= 0
     promp = results["promp"]
     assert promp["speedup_p50"] > 0 and promp["max_abs_diff_rad"] < 1e-9
     assert promp["ours"]["p50_us"] > 0 and promp["theirs"]["p50_us"] > 0
