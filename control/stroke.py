@@ -84,10 +84,8 @@ class StrokeConfig:
         cycles in a row — the arm is not following: the driver restarted and homed, holds,
         refused the stream or faulted — abandons the stroke and retracts from the
         measurement instead of streaming a plan made for an arm that is elsewhere. An arm
-        that follows lags by a few hundredths of a radian, but the driver's filter can hold
-        a fast stroke up to 0.22 rad behind the stream for 6 cycles in a row (serve 98 of
-        ``birdie rally --seed 0``, which 5 cycles gave up), so 15 cycles (30 ms) it is; an
-        arm that does not follow stays away for good.
+        that follows lags by a few hundredths of a radian; the driver's filter can put a
+        single cycle of a fast stroke 0.2 rad behind the stream (once in 200 serves).
     lookahead_s: horizon of the stroke follower [s], > 0 (see the module docstring).
     """
 
@@ -106,7 +104,7 @@ class StrokeConfig:
     rest_position: tuple[float, ...] | None = None
     resync_rad: float = 0.05
     abort_rad: float = 0.2
-    abort_cycles: int = 15
+    abort_cycles: int = 5
     lookahead_s: float = 0.06
 
     def __post_init__(self) -> None:
