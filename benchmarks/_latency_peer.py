@@ -21,6 +21,8 @@ import threading
 #: Session overrides for Zenoh's low-latency unicast transport (no batching; it requires QoS,
 #: and so priorities, to be off). Used only when both ends of a link ask for it.
 LOW_LATENCY = {"transport/unicast/lowlatency": True, "transport/unicast/qos/enabled": False}
+#: A variant named with this suffix runs over :data:`LOW_LATENCY` sessions at both ends.
+LOW_LATENCY_SUFFIX = "-lowlatency"
 
 
 def keys_for(variant: str) -> tuple[str, str]:
@@ -31,7 +33,7 @@ def keys_for(variant: str) -> tuple[str, str]:
 def _zenoh_session(endpoint: str, variant: str = ""):
     from birdie.bus.session import SessionOptions, open_session
 
-    overrides = LOW_LATENCY if variant.endswith("-lowlatency") else {}
+    overrides = LOW_LATENCY if variant.endswith(LOW_LATENCY_SUFFIX) else {}
     return open_session(SessionOptions(connect=(endpoint,), overrides=overrides))
 
 
@@ -175,9 +177,10 @@ def echo_zmq(endpoint: str) -> None:
 
 def main() -> int:
     variant, endpoint = sys.argv[1], sys.argv[2]
-    if variant in ("bus", "bus-poll", "bus-direct", "bus-lowlatency"):
+    base = variant.removesuffix(LOW_LATENCY_SUFFIX)
+    if base in ("bus", "bus-poll", "bus-direct"):
         echo_bus(variant, endpoint, direct=variant == "bus-direct")
-    elif variant in ("zenoh", "zenoh-lowlatency"):
+    elif base == "zenoh":
         echo_zenoh(variant, endpoint)
     elif variant == "zenoh-attachment":
         echo_zenoh_attachment(variant, endpoint)

@@ -131,11 +131,12 @@ class _ZenohPinger(_Pinger):
         import zenoh
         from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 
-        from birdie.benchmarks._latency_peer import by_hand_qos, keys_for
+        from birdie.benchmarks._latency_peer import LOW_LATENCY_SUFFIX, by_hand_qos, keys_for
         from birdie.bus.codec import ATTACHMENT, encoding_for
         from birdie.bus.pubsub import Publisher, Subscriber
 
         super().__init__(variant, _start_peer(variant, endpoint))
+        self._base = variant.removesuffix(LOW_LATENCY_SUFFIX)
         ping_key, pong_key = keys_for(variant)
         self._msg = _message()
         self._payload = self._msg.SerializeToString()
@@ -144,7 +145,7 @@ class _ZenohPinger(_Pinger):
         fast = {"express": True, "priority": zenoh.Priority.REAL_TIME}
         self._sub = None
         self._typed = None
-        if variant in ("zenoh", "zenoh-lowlatency"):
+        if self._base == "zenoh":
             self._raw = session.declare_publisher(ping_key, **fast)
             session.declare_subscriber(pong_key, self._on_reply)
         elif variant == "zenoh-attachment":
@@ -181,7 +182,7 @@ class _ZenohPinger(_Pinger):
                 )
 
     def _send(self) -> None:
-        if self.variant in ("zenoh", "zenoh-lowlatency"):
+        if self._base == "zenoh":
             self._raw.put(self._payload)
         elif self.variant == "zenoh-attachment":
             self._raw.put(self._payload, attachment=self._pack(time.time_ns(), self._seq))
@@ -260,7 +261,7 @@ BLOCK = 100
 def _measure(n: int) -> dict[str, dict[str, float]]:
     """Every variant, interleaved in blocks of ``BLOCK`` pings at 500 Hz, so that load from
     other processes falls on all of them alike."""
-    from birdie.benchmarks._latency_peer import LOW_LATENCY
+    from birdie.benchmarks._latency_peer import LOW_LATENCY, LOW_LATENCY_SUFFIX
     from birdie.bus.rate import Rate
     from birdie.bus.session import SessionOptions, open_session
 
@@ -276,7 +277,7 @@ def _measure(n: int) -> dict[str, dict[str, float]]:
         for name, variant in VARIANTS.items():
             if variant == "zmq":
                 pingers[name] = _ZmqPinger()
-            elif variant.endswith("-lowlatency"):
+            elif variant.endswith(LOW_LATENCY_SUFFIX):
                 pingers[name] = _ZenohPinger(variant, low_session, low_endpoint)
             else:
                 pingers[name] = _ZenohPinger(variant, session, endpoint)

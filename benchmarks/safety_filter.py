@@ -26,7 +26,6 @@ Goal: default filter step ≤ 60 µs p99.
 from __future__ import annotations
 
 import gc
-import os
 import time
 
 import numpy as np
@@ -195,24 +194,20 @@ def run(*, quick: bool) -> dict:
     """Per-cycle times of the filter (default, and with the brake check) and of bare Ruckig."""
     n = 1500 if quick else 15000
     q, qd, qdd = reference(n)
+    block = 250
     apply_realtime_hygiene(priority=0, lock_memory=False)
     try:
         busy_n = _calibrate_busy(q, qd, qdd)
-    except BaseException:
-        release_gc()
-        raise
-    gc.collect(1)
-    runs = {
-        "filter_step": _FilterRun(check_brake=False),
-        "filter_step_pass_2": _FilterRun(check_brake=False),
-        "filter_step_pass_3": _FilterRun(check_brake=False),
-        "busy_python_same_median": _BusyRun(busy_n),
-        "filter_step_check_brake": _FilterRun(check_brake=True),
-        "ruckig_update": _RuckigRun(),
-        "gc_enabled": _FilterRun(check_brake=False, collector=True),
-    }
-    block = 250
-    try:
+        gc.collect(1)
+        runs = {
+            "filter_step": _FilterRun(check_brake=False),
+            "filter_step_pass_2": _FilterRun(check_brake=False),
+            "filter_step_pass_3": _FilterRun(check_brake=False),
+            "busy_python_same_median": _BusyRun(busy_n),
+            "filter_step_check_brake": _FilterRun(check_brake=True),
+            "ruckig_update": _RuckigRun(),
+            "gc_enabled": _FilterRun(check_brake=False, collector=True),
+        }
         for start in range(0, n, block):
             stop = min(n, start + block)
             for bench in runs.values():
@@ -228,7 +223,6 @@ def run(*, quick: bool) -> dict:
     results = {name: bench.result() for name, bench in runs.items()}
     return {
         "cycles": n,
-        "load_average_1min": round(os.getloadavg()[0], 2),
         **results,
         "work": {
             "passes": 1 + len(passes),

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import replace
 
@@ -78,7 +77,6 @@ def run(*, quick: bool) -> dict:
     result: dict[str, object] = {
         "frames_per_case": frames,
         "target_p50_ms_640x480": 1.0,
-        "load_average_1min": round(os.getloadavg()[0], 2),
         "note": "p50/p99 wall clock per frame; cpu_* is this thread's CPU time (excludes preemption by other processes)",
     }
     for width, height in ((640, 480), (1280, 1024)):

@@ -19,8 +19,7 @@ file (``launch/files/rally.toml``: tracker and estimator under SCHED_FIFO, this 
 process at the controller's priority; the rig normally scheduled), and
 ``normal_scheduling`` with every process normally scheduled. Each run reports what the OS
 granted. (Session 2 also ran the nodes with a 0.5 ms thread switch interval instead of
-Python's 5 ms: no better, so the nodes keep 5 ms.) The 1-minute load average before and
-after goes with the figures: on a shared machine they say little without it.
+Python's 5 ms: no better, so the nodes keep 5 ms.)
 """
 
 from __future__ import annotations
@@ -191,12 +190,9 @@ def run(*, quick: bool = False) -> dict:
     asks and normally scheduled; what the OS granted; the rig's real-time reports."""
     serves = 2 if quick else 5
     normal = {name: NORMAL for name in ("tracker", "estimator", "controller")}
-    before = os.getloadavg()
     return {
         "serves": serves,
         "normal_scheduling": _measure(serves, normal),
         "birdie": _measure(serves, _launch_scheduling()),
         "goal": "camera frame -> intercept update p99 <= 3 ms (rig, tracker, estimator only)",
-        # The machine is shared: its 1-minute load average before and after the two runs.
-        "load_average_1min": [round(before[0], 2), round(os.getloadavg()[0], 2)],
     }

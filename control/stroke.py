@@ -84,8 +84,9 @@ class StrokeConfig:
         cycles in a row — the arm is not following: the driver restarted and homed, holds,
         refused the stream or faulted — abandons the stroke and retracts from the
         measurement instead of streaming a plan made for an arm that is elsewhere. An arm
-        that follows lags by a few hundredths of a radian; the driver's filter can put a
-        single cycle of a fast stroke 0.2 rad behind the stream (once in 200 serves).
+        that follows lags by a few hundredths of a radian, but the driver's filter can fall
+        further behind a stream held near the velocity limit (serve 98 of ``birdie rally
+        --seed 0``: more than 0.2 rad for 16 cycles in a row; see the README).
     lookahead_s: horizon of the stroke follower [s], > 0 (see the module docstring).
     """
 
