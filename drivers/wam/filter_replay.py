@@ -89,12 +89,13 @@ def replay(recorded: Recorded, config: SafetyConfig | None = None) -> dict:
     sent = recorded.sent
     first = sent[0]
     filt = SafetyFilter(np.array(first.position), config or SafetyConfig())
-    # Continue exactly from the state the driver had sent (the filter plans every cycle
-    # from the state last sent); a public reset() would hold or brake instead.
-    plan = filt._plan
-    plan.position = list(first.position)
-    plan.velocity = list(first.velocity)
-    plan.acceleration = list(first.acceleration)
+    # The driver plans each cycle from the state it last sent: start from that one exactly.
+    filt.reset(
+        np.array(first.position),
+        now_ns=first.stamp_ns,
+        velocity=np.array(first.velocity),
+        acceleration=np.array(first.acceleration) if len(first.acceleration) else None,
+    )
     commands = recorded.commands
     next_command = 0
     while next_command < len(commands) and commands[next_command].stamp_ns <= first.stamp_ns:

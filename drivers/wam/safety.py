@@ -226,18 +226,26 @@ class SafetyFilter:
         self.reset(initial_position, now_ns=0)
 
     def reset(
-        self, position: np.ndarray, *, now_ns: int, velocity: np.ndarray | None = None
+        self,
+        position: np.ndarray,
+        *,
+        now_ns: int,
+        velocity: np.ndarray | None = None,
+        acceleration: np.ndarray | None = None,
     ) -> None:
         """Start from a measured state (start-up, re-homing); forgets sequence numbers.
 
         An arm at rest is held where it is. An arm still moving (a driver restarted while
         the arm coasts on its last setpoint) is caught: braked from its measured velocity
         to a standstill within the limits, then held — starting it at rest instead would
-        leave the arm running past the setpoint into a tracking-error fault.
+        leave the arm running past the setpoint into a tracking-error fault. Either way the
+        next accepted command is planned from exactly this state.
 
         position: joint positions [rad], (7,), finite.
         now_ns: current time [ns].
         velocity: measured joint velocities [rad/s], (7,), finite; None: at rest.
+        acceleration: joint accelerations [rad/s²], (7,), finite; None: zero. A measured
+            arm gives none; an offline replay gives the state a recording says was sent.
         """
         q = np.asarray(position, dtype=float)
         if q.shape != (N_JOINTS,) or not np.isfinite(q).all():
@@ -245,16 +253,23 @@ class SafetyFilter:
         qd = np.zeros(N_JOINTS) if velocity is None else np.asarray(velocity, dtype=float)
         if qd.shape != (N_JOINTS,) or not np.isfinite(qd).all():
             raise SafetyConfigError(f"velocity must be 7 finite numbers [rad/s], got {velocity!r}")
+        qdd = np.zeros(N_JOINTS) if acceleration is None else np.asarray(acceleration, dtype=float)
+        if qdd.shape != (N_JOINTS,) or not np.isfinite(qdd).all():
+            raise SafetyConfigError(
+                f"acceleration must be 7 finite numbers [rad/s²], got {acceleration!r}"
+            )
         self._plan.hold(q.tolist())
         self._check.forget_sequence()
         self._last_fresh_ns = now_ns
         self._mode = _ESTOP if self._estop_latched else _HOLD
-        if float(np.max(np.abs(qd))) < MOVING_SPEED:
+        if float(np.max(np.abs(qd))) < MOVING_SPEED and not qdd.any():
             return
+        self._plan.acceleration = qdd.tolist()
         try:
             self._plan.brake_from(qd.tolist())
         except RuckigError:
             self.counters["stop_errors"] += 1  # no brake from this state: hold it
+            self._plan.hold(q.tolist())
             return
         if not self._estop_latched:
             self._mode = _STOPPING

@@ -474,6 +474,34 @@ def test_reset_catches_a_moving_arm_and_brakes_it_within_the_limits() -> None:
         filt.reset(READY, now_ns=0, velocity=np.full(7, np.nan))
 
 
+def test_reset_with_an_acceleration_plans_the_next_command_from_that_exact_state() -> None:
+    """reset() with a velocity and an acceleration (the state a recording says was sent) plans
+    the next accepted command from exactly that state, as a filter that had sent it would;
+    with no command it brakes from it within the jerk limit; a non-finite one is refused."""
+    qd = np.array([0.9, -0.4, 0.3, 0.6, -0.8, 0.5, 0.7])
+    qdd = np.array([2.0, -1.0, 0.5, 1.5, -2.0, 1.0, 0.5])
+    target = _target(READY + qd * DT, velocity=qd, k=1, seq=1_000)
+    reset = _fresh()
+    reset.reset(READY, now_ns=_now(0), velocity=qd, acceleration=qdd)
+    direct = _fresh()
+    direct._plan.position, direct._plan.velocity, direct._plan.acceleration = (
+        READY.tolist(),
+        qd.tolist(),
+        qdd.tolist(),
+    )
+    a, b = reset.step(_now(1), target), direct.step(_now(1), target)
+    assert a.accepted and b.accepted
+    np.testing.assert_array_equal(a.setpoint.position, b.setpoint.position)
+    np.testing.assert_array_equal(a.setpoint.acceleration, b.setpoint.acceleration)
+    braking = _fresh()
+    braking.reset(READY, now_ns=_now(0), velocity=qd, acceleration=qdd)
+    first = braking.step(_now(1))
+    assert first.mode is FilterMode.STOPPING
+    assert np.all(np.abs(first.setpoint.acceleration - qdd) <= np.asarray(LIMITS.jerk) * DT + 1e-9)
+    with pytest.raises(SafetyConfigError, match="acceleration must be 7 finite"):
+        braking.reset(READY, now_ns=0, acceleration=np.full(7, np.inf))
+
+
 def test_a_plan_that_synchronisation_makes_long_is_replanned_per_joint() -> None:
     """From a state near the acceleration limits, the time-synchronised plan to a target one
     cycle ahead takes 0.62 s while no joint needs more than 0.07 s on its own; the filter
