@@ -16,9 +16,9 @@ each intercept two latencies are taken on the wall clock, which every process sh
 
 It runs twice, side by side: ``birdie`` with the scheduling of the full graph's launch
 file (``launch/files/rally.toml``: tracker and estimator under SCHED_FIFO, this receiving
-process at the controller's priority; the rig normally scheduled), and
-``normal_scheduling`` with every process normally scheduled. Each run reports what the OS
-granted. (Session 2 also ran the nodes with a 0.5 ms thread switch interval instead of
+process at the controller's priority, the rig normally scheduled; and its CPU wake-up
+latency request, see :mod:`birdie.launch.cpu_latency`), and ``normal_scheduling`` with
+every process normally scheduled and no request. Each run reports what the OS granted. (Session 2 also ran the nodes with a 0.5 ms thread switch interval instead of
 Python's 5 ms: no better, so the nodes keep 5 ms.)
 """
 
@@ -43,6 +43,7 @@ from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import BallObservation, Intercept
 from birdie.bus.session import RouterHost
 from birdie.launch import files as launch_files
+from birdie.launch.cpu_latency import cpu_latency_request
 from birdie.launch.process import NORMAL, Scheduling, set_scheduling
 from birdie.launch.spec import load_launch_file
 
@@ -78,10 +79,12 @@ def _spawn(
     return proc, f"{granted or 'normal'}" + (f" (refused {refused})" if refused else "")
 
 
-def _launch_scheduling() -> dict[str, Scheduling]:
-    """The scheduling of tracker, estimator and controller in the full graph's launch file."""
+def _launch_scheduling() -> tuple[dict[str, Scheduling], int | None]:
+    """The scheduling of tracker, estimator and controller in the full graph's launch file,
+    and its CPU wake-up latency request."""
     spec = load_launch_file(Path(launch_files.__file__).parent / "rally.toml")
-    return {name: spec.node(name).scheduling for name in ("tracker", "estimator", "controller")}
+    nodes = {name: spec.node(name).scheduling for name in ("tracker", "estimator", "controller")}
+    return nodes, spec.cpu_dma_latency_us
 
 
 def _stop(proc: subprocess.Popen) -> str:
@@ -126,8 +129,11 @@ def _receiver_scheduling(scheduling: Scheduling) -> Iterator[str]:
                 os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
 
 
-def _measure(serves: int, scheduling: dict[str, Scheduling]) -> dict:
-    """One real-time run of rig, tracker and estimator, scheduled as given."""
+def _measure(
+    serves: int, scheduling: dict[str, Scheduling], cpu_dma_latency_us: int | None = None
+) -> dict:
+    """One real-time run of rig, tracker and estimator, scheduled as given, holding the CPU
+    wake-up latency request if one is given."""
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     arrival: list[float] = []
     exposure: list[float] = []
@@ -149,6 +155,7 @@ def _measure(serves: int, scheduling: dict[str, Scheduling]) -> dict:
 
     granted = {}
     with (
+        cpu_latency_request(cpu_dma_latency_us) as granted["cpu_dma_latency"],
         _receiver_scheduling(scheduling["controller"]) as granted["receiver"],
         RouterHost(endpoint) as host,
     ):
@@ -193,6 +200,6 @@ def run(*, quick: bool = False) -> dict:
     return {
         "serves": serves,
         "normal_scheduling": _measure(serves, normal),
-        "birdie": _measure(serves, _launch_scheduling()),
+        "birdie": _measure(serves, *_launch_scheduling()),
         "goal": "camera frame -> intercept update p99 <= 3 ms (rig, tracker, estimator only)",
     }

@@ -60,9 +60,11 @@ def _as_table(status: RunStatus) -> str:
     exit_code = state.get("exit_code")
     if not status.running and exit_code is not None:
         supervisor += f", exit {exit_code}"
+    latency = state.get("cpu_dma_latency", "not requested")
     lines = [
         f"launch {state.get('launch')}: {state.get('phase')} (supervisor pid "
-        f"{status.supervisor_pid}, {supervisor}); router {state.get('router')}",
+        f"{status.supervisor_pid}, {supervisor}); router {state.get('router')}"
+        + (f"; cpu wake-up latency {latency}" if latency != "not requested" else ""),
         f"run dir {status.run_dir.path}",
         f"{'NODE':<16} {'STATE':<9} {'PID':>7} {'RESTARTS':>8} {'EXIT':>5} {'LIVE':<4} "
         f"{'UP':>8}  NOTE",

@@ -6,14 +6,16 @@ progress, stops the graph after the last serve's outcome, and writes
 
 - ``DIR/rally.json``: ``serves``, ``returned``, ``return_rate``, ``in_target``,
   ``outcomes`` (count per outcome), ``racket_speed_at_hit`` {mean, std} over hits,
-  ``latency_ms`` {camera_to_command {p50, p99, n}}, ``mode`` and the run's settings;
+  ``latency_ms`` {camera_to_intercept, camera_to_command: {p50, p99, n}}, ``mode``,
+  ``cpu_dma_latency`` (the launch's wake-up latency request) and the run's settings;
 - ``DIR/rally.mcap``: every key but the camera images (``--record-images`` adds them).
 
 Outcomes come from the rig's truth (``birdie/simrig/truth/outcome``): this command is an
 evaluation, one of the consumers truth exists for. ``camera_to_command`` is the wall time
 from a camera frame's arrival at the tracker (``source_stamp_ns``, carried through the
 observation, intercept and command) to the arrival of the first command planned from it
-here, so it is an upper bound on the in-graph latency.
+here, so it is an upper bound on the in-graph latency; ``camera_to_intercept`` the same to
+each intercept's arrival here (the estimator's output, as the controller receives it).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import (
     DriverState,
     DriverStatus,
+    Intercept,
     JointCommand,
     Outcome,
     ServeOutcome,
@@ -82,6 +85,7 @@ class RallyMonitor:
         self.serves = serves
         self.outcomes: dict[int, ServeOutcome] = {}
         self.latencies_ms: list[float] = []
+        self.intercept_latencies_ms: list[float] = []
         self.done = threading.Event()
         self.driver_faults: list[str] = []
         self._reset = reset
@@ -121,6 +125,11 @@ class RallyMonitor:
             self._last_source = source
             self.latencies_ms.append((received.recv_ns - source) / 1e6)
 
+    def on_intercept(self, received: Received[Intercept]) -> None:
+        source = received.message.source_stamp_ns
+        if source > 0:
+            self.intercept_latencies_ms.append((received.recv_ns - source) / 1e6)
+
     def returned(self) -> int:
         with self._lock:
             return sum(o.outcome in RETURNED for o in self.outcomes.values())
@@ -131,7 +140,6 @@ class RallyMonitor:
             outcomes = list(self.outcomes.values())
         names = Counter(Outcome.Name(o.outcome).removeprefix("OUTCOME_").lower() for o in outcomes)
         speeds = np.array([o.racket_speed_at_hit for o in outcomes if o.racket_speed_at_hit > 0])
-        lat = np.array(self.latencies_ms)
         returned = sum(o.outcome in RETURNED for o in outcomes)
         return {
             "serves": len(outcomes),
@@ -145,11 +153,8 @@ class RallyMonitor:
                 "n": int(speeds.size),
             },
             "latency_ms": {
-                "camera_to_command": {
-                    "p50": float(np.percentile(lat, 50)) if lat.size else 0.0,
-                    "p99": float(np.percentile(lat, 99)) if lat.size else 0.0,
-                    "n": int(lat.size),
-                }
+                "camera_to_intercept": _percentiles(self.intercept_latencies_ms),
+                "camera_to_command": _percentiles(self.latencies_ms),
             },
             "driver_faults": list(self.driver_faults),
             "driver_loop": self.driver_loop(),
@@ -170,6 +175,15 @@ class RallyMonitor:
             "missed_deadlines": loop.get("missed_deadlines", 0),
             "cycles": loop.get("cycles", 0),
         }
+
+
+def _percentiles(values_ms: list[float]) -> dict[str, float | int]:
+    values = np.array(values_ms)
+    return {
+        "p50": float(np.percentile(values, 50)) if values.size else 0.0,
+        "p99": float(np.percentile(values, 99)) if values.size else 0.0,
+        "n": int(values.size),
+    }
 
 
 def normally_scheduled(node: NodeSpec) -> NodeSpec:
@@ -215,7 +229,11 @@ def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchS
             node = normally_scheduled(node)
         nodes.append(node)
     recorded = (*RECORDED, keys.CAMERA_IMAGES) if args.record_images else RECORDED
-    return replace(base, nodes=tuple(nodes)).with_recorder(out / "rally.mcap", recorded)
+    # The wake-up latency request, like SCHED_FIFO, is for real time (it costs power).
+    latency = None if args.lockstep else base.cpu_dma_latency_us
+    return replace(base, nodes=tuple(nodes), cpu_dma_latency_us=latency).with_recorder(
+        out / "rally.mcap", recorded
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -256,6 +274,7 @@ def run(args: argparse.Namespace) -> int:
         Subscriber(session, keys.SIMRIG_TRUTH_OUTCOME, ServeOutcome, monitor.on_outcome)
         Subscriber(session, keys.WAM_STATUS, DriverStatus, monitor.on_driver_status)
         Subscriber(session, keys.WAM_COMMAND, JointCommand, monitor.on_command)
+        Subscriber(session, keys.ESTIMATOR_INTERCEPT, Intercept, monitor.on_intercept, direct=True)
         supervisor = Supervisor(spec, session=session, router=args.router, output=output)
         watcher = threading.Thread(
             target=_watch, args=(monitor, supervisor, timeout, output), daemon=True
@@ -271,6 +290,7 @@ def run(args: argparse.Namespace) -> int:
         serves_requested=args.serves,
         launch_exit_code=result.exit_code,
         stop_reason=result.stop_reason,
+        cpu_dma_latency=supervisor.cpu_latency,
     )
     (out / "rally.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(

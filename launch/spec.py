@@ -8,6 +8,8 @@ A launch file is TOML with one ``[launch]`` table and one ``[[node]]`` table per
     host_router = true                 # the launcher hosts the router there (default true)
     readiness_timeout_s = 10.0         # default for every node
     stop_signal_timeout_s = 3.0        # default for every node
+    cpu_dma_latency_us = 0             # hold a PM QoS CPU wake-up latency request [µs]
+                                       # while the launch runs (default: none; needs root)
 
     [[node]]
     name = "talker"                    # letters, digits, '_' or '-' (it is a Zenoh key part)
@@ -63,6 +65,7 @@ from birdie.bus import keys
 from birdie.bus.node import NAME_ENV, PARAMS_ENV
 from birdie.bus.session import ROUTER_ENV, router_endpoint
 from birdie.launch import order
+from birdie.launch.cpu_latency import check_latency_us
 from birdie.launch.errors import LaunchError, LaunchFileError
 from birdie.launch.fields import TomlTable
 from birdie.launch.process import Scheduling
@@ -71,7 +74,14 @@ READY_MODES = ("liveliness", "started")
 RESTART_POLICIES = ("never", "on-failure", "always")
 RESERVED_ENV = (NAME_ENV, PARAMS_ENV, ROUTER_ENV)
 RECORDER_NODE = "record"
-LAUNCH_FIELDS = ("name", "router", "host_router", "readiness_timeout_s", "stop_signal_timeout_s")
+LAUNCH_FIELDS = (
+    "name",
+    "router",
+    "host_router",
+    "readiness_timeout_s",
+    "stop_signal_timeout_s",
+    "cpu_dma_latency_us",
+)
 PROGRAM_FIELDS = ("birdie", "module", "command")
 NODE_FIELDS = (
     *PROGRAM_FIELDS,
@@ -199,6 +209,8 @@ class LaunchSpec:
     router: the Zenoh router endpoint the nodes connect to.
     host_router: whether the launcher hosts that router itself.
     nodes: the nodes, in start order.
+    cpu_dma_latency_us: the CPU wake-up latency [µs] the launcher asks the kernel for while
+        the graph runs (:mod:`birdie.launch.cpu_latency`); None asks for nothing.
     """
 
     name: str
@@ -206,6 +218,7 @@ class LaunchSpec:
     router: str
     host_router: bool = True
     nodes: tuple[NodeSpec, ...] = ()
+    cpu_dma_latency_us: int | None = None
 
     def node(self, name: str) -> NodeSpec:
         """The node called ``name``."""
@@ -294,8 +307,20 @@ def parse_launch(
         top.fail("node", "the launch file has no [[node]] tables")
     ordered = order.start_order(nodes, source)
     host_router = launch.boolean("host_router", True)
+    latency = None
+    if "cpu_dma_latency_us" in launch.raw:
+        latency = launch.integer("cpu_dma_latency_us", 0)
+        try:
+            check_latency_us(latency)
+        except ValueError as exc:
+            launch.fail("cpu_dma_latency_us", str(exc))
     return LaunchSpec(
-        name=name, source=source, router=router, host_router=host_router, nodes=ordered
+        name=name,
+        source=source,
+        router=router,
+        host_router=host_router,
+        nodes=ordered,
+        cpu_dma_latency_us=latency,
     )
 
 

@@ -35,6 +35,7 @@ import zenoh
 
 from birdie.bus.node import NAME_ENV, PARAMS_ENV
 from birdie.bus.session import ROUTER_ENV
+from birdie.launch.cpu_latency import cpu_latency_request
 from birdie.launch.liveliness import LivelinessWatch
 from birdie.launch.output import OutputMux
 from birdie.launch.process import NORMAL, NodeProcess, describe_exit, granted_scheduling
@@ -112,6 +113,7 @@ class Supervisor:
         self._watch: LivelinessWatch | None = None
         self._last_state_write = 0.0
         self._dirty = False
+        self.cpu_latency = "not requested"
 
     def request_stop(self, reason: str = "stop requested") -> None:
         """Ask the graph to stop in order; a request while it is stopping hurries to SIGKILL.
@@ -125,7 +127,12 @@ class Supervisor:
         began = time.monotonic()
         if self.run_dir is not None:
             self.run_dir.write_pid(os.getpid())
-        with LivelinessWatch(self.session) as watch:
+        with (
+            cpu_latency_request(self.spec.cpu_dma_latency_us) as self.cpu_latency,
+            LivelinessWatch(self.session) as watch,
+        ):
+            if self.spec.cpu_dma_latency_us is not None:
+                self.output.launcher(f"cpu wake-up latency request: {self.cpu_latency}")
             self._watch = watch
             self._write_state(force=True)
             try:
@@ -418,6 +425,7 @@ class Supervisor:
                 "launch": self.spec.name,
                 "file": self.spec.source,
                 "router": self.router,
+                "cpu_dma_latency": self.cpu_latency,
                 "supervisor_pid": os.getpid(),
                 "phase": self._phase,
                 "exit_code": exit_code,

@@ -3,11 +3,15 @@ and reported."""
 
 from __future__ import annotations
 
+import pytest
+
 from birdie.bus.pubsub import Received
 from birdie.bus.schemas.birdie_pb2 import (
     Counter,
     DriverState,
     DriverStatus,
+    Intercept,
+    JointCommand,
     Outcome,
     ServeOutcome,
 )
@@ -73,3 +77,19 @@ def test_driver_loop_figures_cover_the_whole_run() -> None:
         "missed_deadlines": 3,
         "cycles": 15000,
     }
+
+
+def test_intercept_and_command_latencies_are_reported_from_the_frame_arrival() -> None:
+    """latency_ms holds camera_to_intercept from every intercept caused by a frame (a time
+    step's has source_stamp_ns 0 and is left out) and camera_to_command from each command's
+    first planning from a new frame."""
+    monitor = RallyMonitor(1)
+    for source, arrival in ((1_000_000, 3_000_000), (2_000_000, 6_000_000), (0, 9_000_000)):
+        intercept = Intercept(source_stamp_ns=source)
+        monitor.on_intercept(Received("birdie/estimator/intercept", intercept, 0, 0, arrival))
+    for arrival in (11_000_000, 12_000_000):
+        command = JointCommand(source_stamp_ns=1_000_000)
+        monitor.on_command(Received("birdie/wam/command", command, 0, 0, arrival))
+    latency = monitor.summary()["latency_ms"]
+    assert latency["camera_to_intercept"] == {"p50": 3.0, "p99": pytest.approx(3.98), "n": 2}
+    assert latency["camera_to_command"] == {"p50": 10.0, "p99": 10.0, "n": 1}

@@ -26,6 +26,7 @@ def test_real_time_keeps_the_launch_files_scheduling(tmp_path: Path) -> None:
     rig = spec.node("simrig")
     assert rig.argv[-6:] == ("--serves", "3", "--seed", "4", "--serve-mode", "random")
     assert all(not node.params.get("lockstep", False) for node in spec.nodes)
+    assert spec.cpu_dma_latency_us == 0
 
 
 def test_lockstep_drops_real_time_scheduling_everywhere(tmp_path: Path) -> None:
@@ -37,3 +38,4 @@ def test_lockstep_drops_real_time_scheduling_everywhere(tmp_path: Path) -> None:
     assert "--lockstep" in spec.node("simrig").argv
     participants = [node for node in spec.nodes if "lockstep" in node.params]
     assert len(participants) == 4 and all(node.params["lockstep"] for node in participants)
+    assert spec.cpu_dma_latency_us is None

@@ -167,6 +167,16 @@ def test_recorder_starts_first_and_everyone_waits_for_it(tmp_path: Path) -> None
         ([{"name": "a", "command": ["no-such-program-x"]}], {}, r"'a': `command` program"),
         ([_node("a")], {"rooter": "x"}, r"\[launch\]: `rooter` is not a known field"),
         ([_node("a")], {"router": "localhost"}, r"\[launch\]: `router` must be an endpoint"),
+        (
+            [_node("a")],
+            {"cpu_dma_latency_us": -1},
+            r"\[launch\]: `cpu_dma_latency_us` must be an integer number of µs in \[0, ",
+        ),
+        (
+            [_node("a")],
+            {"cpu_dma_latency_us": 1.5},
+            r"\[launch\]: `cpu_dma_latency_us` must be an integer",
+        ),
         ([], {}, r"top level: `node` the launch file has no \[\[node\]\] tables"),
     ],
 )

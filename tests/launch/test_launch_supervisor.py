@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from birdie.launch.cpu_latency import current_limit_us
 from tests.conftest import kill_group
 from tests.launch.launch_testkit import (
     birdie_argv,
@@ -314,3 +315,32 @@ def test_realtime_priority_and_nice_apply_to_the_whole_process(tmp_path: Path) -
     else:
         assert "[launch] rt: the OS refused SCHED_FIFO:3 (granted: nice:4)" in text, text
         assert f"[rt] sched {os.SCHED_OTHER} 0 4 {os.SCHED_OTHER}" in text, text
+
+
+_LATENCY_PROBE = """
+import struct
+try:
+    with open("/dev/cpu_dma_latency", "rb") as device:
+        print("limit", struct.unpack("i", device.read(4))[0], flush=True)
+except OSError as exc:
+    print("unreadable", exc.strerror, flush=True)
+"""
+
+
+def test_cpu_wake_up_latency_request_is_held_while_the_graph_runs(tmp_path: Path) -> None:
+    """`cpu_dma_latency_us` is requested before the first node starts and withdrawn when
+    the launch ends; the launcher says what was granted, or that the kernel refused."""
+    node = {"name": "probe", "command": ["${PYTHON}", "-c", _LATENCY_PROBE], "ready": "started"}
+    path = _write(tmp_path, [node], cpu_dma_latency_us=3)
+    before = current_limit_us()
+    with running_launcher(path, "--duration", "20") as proc:
+        assert proc.wait(timeout=20) == 0, output_of(path)
+    text = output_of(path)
+    if before is None:
+        assert "[launch] cpu wake-up latency request: refused (" in text, text
+        return
+    match = re.search(r"\[launch\] cpu wake-up latency request: 3 us \(limit (\d+) us\)", text)
+    assert match is not None and int(match.group(1)) <= 3, text
+    seen = re.search(r"\[probe\] limit (\d+)", text)
+    assert seen is not None and int(seen.group(1)) <= 3, text
+    assert current_limit_us() == before
