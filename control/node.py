@@ -63,6 +63,7 @@ from birdie.control.reward import RefereeConfig
 from birdie.control.rig_referee import RigReferee
 from birdie.control.smoothing import MotionState
 from birdie.control.stroke import Phase, StrokePlanner
+from birdie.estimation import compiled
 
 #: Lockstep: the longest wait for the joint state of a tick [s] before going on without it.
 LOCKSTEP_STATE_WAIT_S = 1.0
@@ -99,6 +100,7 @@ class ControllerNode(Node):
     def configure(self, runtime: NodeRuntime) -> None:
         """Publishers, subscriptions, clock, referee and (in lockstep) the barrier's hooks."""
         self.name = runtime.name
+        compiled.warm_up()  # the flight model's steps, before the first intercept needs them
         session = runtime.session
         fast = {"express": True, "priority": zenoh.Priority.REAL_TIME}
         if self.config.clock == "sim":

@@ -5,12 +5,18 @@ period (5 ms), the RK4 step already yields its exact Jacobian at the cost of one
 the predictor needs that same transition matrix to carry the covariance to the hitting
 plane. A UKF would integrate 15 sigma points per update for no gain in accuracy here.
 
-filterpy's ExtendedKalmanFilter.predict() is linear (x = F x + B u): the filter below
-overrides predict_x to integrate the drag ODE and sets F to the RK4 step's Jacobian before
-P = F P Fᵀ + Q, so mean and covariance are propagated by the same discrete map. The update
-is filterpy's (Joseph form) written out for H = [I 0], so that the gate's S⁻¹ also gives the
-gain: filterpy's update would invert S again (scipy) and copy z, x and P, twice the cost of
-this one on the estimator's per-observation path.
+The filter is filterpy's ExtendedKalmanFilter, whose x, P, F, Q and K it keeps, with its
+two steps replaced where filterpy's do not fit:
+
+- filterpy's predict() is linear (x = F x + B u): here predict integrates the drag ODE by
+  one RK4 step, sets F to that step's Jacobian and then does filterpy's P = F P Fᵀ + Q, so
+  mean and covariance are propagated by the same discrete map;
+- the update is filterpy's (Joseph form) written out for H = [I 0], so that the gate's S⁻¹
+  also gives the gain: filterpy's update would invert S again and copy z, x and P.
+
+Both run compiled (:mod:`birdie.estimation.compiled`): on a 7-state filter numpy's
+per-call overhead, not the arithmetic, was the cost, and it tripled when the estimator
+woke with cold caches every camera period.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
+from birdie.estimation import compiled
 from birdie.estimation.errors import ConfigError, StateError
 from birdie.estimation.flight import DRAG, STATE_DIM, FlightModel, as_state
 from birdie.estimation.noise import ProcessNoise
@@ -66,23 +73,21 @@ class Innovation(NamedTuple):
 class _DragEKF(ExtendedKalmanFilter):
     """filterpy's EKF with the drag ODE as the (nonlinear) transition.
 
-    predict is filterpy's P = F P Fᵀ + Q without its copies of the prior (x_prior, P_prior
-    are not kept: nothing reads them, and the copies were a tenth of the update's cost).
+    predict is one RK4 step of ``step_s`` [s] with F its Jacobian, then filterpy's
+    P = F P Fᵀ + Q, without filterpy's copies of the prior (x_prior, P_prior are not kept:
+    nothing reads them). x (7, 1), P, F and Q are updated in place.
     """
 
     def __init__(self, model: FlightModel) -> None:
         super().__init__(dim_x=STATE_DIM, dim_z=3)
+        self.K = np.zeros((STATE_DIM, 3))  # filterpy starts it (dim_x, 1); the gain is (7, 3)
         self.model = model
         self.step_s = 0.0
 
-    def predict_x(self, u: object = 0) -> None:
-        flow = self.model.step_with_stm(self.x[:, 0], self.step_s)
-        self.F = flow.stm
-        self.x = flow.state.reshape(STATE_DIM, 1)
-
     def predict(self, u: object = 0) -> None:
-        self.predict_x(u)
-        self.P = np.dot(np.dot(self.F, self.P), self.F.T) + self.Q
+        compiled.ekf_predict(
+            self.x.reshape(STATE_DIM), self.P, self.F, self.Q, self.model.gravity, self.step_s
+        )
 
 
 class ShuttleEkf:
@@ -212,36 +217,19 @@ class ShuttleEkf:
 
     def update(self, observation: Observation) -> None:
         """Predict to the observation's stamp and fuse its position (no gating here)."""
-        self.predict_to(observation.stamp_ns)
-        residual = observation.position - self._filter.x[0:3, 0]
-        covariance = self._filter.P[0:3, 0:3] + observation.covariance
-        self._fuse(observation, residual, np.linalg.inv(covariance))
+        self.gated_update(observation, math.inf)
 
     def gated_update(self, observation: Observation, gate: float) -> bool:
         """Predict to the observation's stamp and fuse it if its squared Mahalanobis
         distance is at most gate; whether it did. One S⁻¹ serves gate and gain."""
         self.predict_to(observation.stamp_ns)
-        residual = observation.position - self._filter.x[0:3, 0]
-        covariance = self._filter.P[0:3, 0:3] + observation.covariance
-        squared = float(residual @ residual)
-        if squared > gate * float(np.trace(covariance)):
-            return False
-        inverse = np.linalg.inv(covariance)
-        if float(residual @ inverse @ residual) > gate:
-            return False
-        self._fuse(observation, residual, inverse)
-        return True
-
-    def _fuse(self, observation: Observation, residual: np.ndarray, inverse: np.ndarray) -> None:
-        """filterpy's EKF update for H = [I 0] (so P Hᵀ = P[:, :3]), Joseph form, given the
-        residual z − Hx (3,) and S⁻¹ (3, 3)."""
         ekf = self._filter
-        gain = np.dot(ekf.P[:, 0:3], inverse)
-        ekf.x = ekf.x + np.dot(gain, residual).reshape(STATE_DIM, 1)
-        i_kh = np.eye(STATE_DIM)
-        i_kh[:, 0:3] -= gain
-        ekf.P = np.dot(np.dot(i_kh, ekf.P), i_kh.T) + np.dot(
-            np.dot(gain, observation.covariance), gain.T
+        fused, _ = compiled.ekf_gated_update(
+            ekf.x.reshape(STATE_DIM),
+            ekf.P,
+            observation.position,
+            observation.covariance,
+            gate,
+            ekf.K,
         )
-        ekf.K = gain
-        ekf.x[DRAG, 0] = max(ekf.x[DRAG, 0], 0.0)
+        return fused

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from birdie.bus.schemas import birdie_pb2
+from birdie.estimation import compiled
 from birdie.estimation.ekf import EkfConfig
 from birdie.estimation.errors import ConfigError, EstimationError
 from birdie.estimation.flight import FlightModel
@@ -98,6 +99,7 @@ class Estimator:
     """Tracker + interception predictor on protobuf messages (see the module docstring)."""
 
     def __init__(self, config: EstimatorConfig) -> None:
+        compiled.warm_up()
         self.config = config
         self.tracker = Tracker(model=config.flight, ekf=config.ekf, config=config.track)
         self.predictor = InterceptPredictor(config.flight, config.intercept)

@@ -12,6 +12,15 @@ import time
 
 import pytest
 
+from birdie.estimation import compiled
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the estimator's numba kernels into their cache before any test starts a
+    node: on a fresh clone the first process would compile them (seconds on 2 cores)
+    inside some test's readiness timeout."""
+    compiled.warm_up()
+
 
 def free_tcp_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago."""
