@@ -22,7 +22,19 @@ import numba
 import numpy as np
 
 #: plane_crossing's outcomes.
-CROSSED, LANDED, HORIZON, LANDS_AT_PLANE = 0, 1, 2, 3
+CROSSED, LANDED, HORIZON, LANDS_AT_PLANE, BAD_INPUT, PAST, AWAY = 0, 1, 2, 3, 4, 5, 6
+#: plane_crossing's settings, in this order.
+CROSSING_SETTINGS = (
+    "gravity",
+    "x_hit",
+    "max_step_s",
+    "step_fraction",
+    "covariance_substeps",
+    "floor_z",
+    "max_horizon_s",
+    "acceleration_density",
+    "drag_density",
+)
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
@@ -195,29 +207,32 @@ def _mean_step(px, py, pz, vx, vy, vz, k, gravity, h):
 
 
 @numba.njit(**_JIT)
-def plane_crossing(
-    mean,
-    covariance,
-    gravity,
-    x_hit,
-    max_step,
-    fraction,
-    substeps,
-    floor_z,
-    max_horizon,
-    acceleration_density,
-    drag_density,
-    plane_covariance,
-):
-    """The crossing of x = x_hit from mean (7,) with covariance (7, 7), which it leaves as
-    is; InterceptPredictor.predict's loop (see there), for a state ahead of the plane and
-    moving towards it.
+def plane_crossing(mean, covariance, settings, plane_covariance):
+    """The crossing of x = x_hit from mean (7,) [p, v, k] with covariance (7, 7), which it
+    leaves as is: InterceptPredictor.predict's loop (see there). settings (9,): the values
+    named by CROSSING_SETTINGS.
 
     Returns (outcome, time, px, py, pz, vx, vy, vz, time_variance) and fills
-    plane_covariance (6, 6) when the outcome is CROSSED. LANDED: z < floor_z on the way
-    (px is where); HORIZON: no crossing within max_horizon; LANDS_AT_PLANE: z < floor_z at
-    the plane (pz is the height).
+    plane_covariance (6, 6) when the outcome is CROSSED. BAD_INPUT: a non-finite mean or
+    covariance or k < 0; PAST: already at or past the plane; AWAY: vx >= 0; LANDED:
+    z < floor_z on the way (px is where); HORIZON: no crossing within max_horizon;
+    LANDS_AT_PLANE: z < floor_z at the plane (pz is the height).
     """
+    gravity, x_hit, max_step, fraction = settings[0], settings[1], settings[2], settings[3]
+    substeps, floor_z, max_horizon = int(settings[4]), settings[5], settings[6]
+    acceleration_density, drag_density = settings[7], settings[8]
+    for i in range(7):
+        if not math.isfinite(mean[i]):
+            return BAD_INPUT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for j in range(7):
+            if not math.isfinite(covariance[i, j]):
+                return BAD_INPUT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if mean[6] < 0.0:
+        return BAD_INPUT, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if mean[0] <= x_hit:
+        return PAST, 0.0, mean[0], mean[1], mean[2], mean[3], mean[4], mean[5], 0.0
+    if mean[3] >= 0.0:
+        return AWAY, 0.0, mean[0], mean[1], mean[2], mean[3], mean[4], mean[5], 0.0
     k = mean[6]
     px, py, pz, vx, vy, vz = mean[0], mean[1], mean[2], mean[3], mean[4], mean[5]
     cov = covariance.copy()
@@ -414,6 +429,5 @@ def warm_up() -> None:
         state.copy(), covariance.copy(), state[0:3].copy(), np.eye(3) * 1e-6, 16.0, np.empty((7, 3))
     )
     rk4_step(state.copy(), 0.2, 9.81, 0.005, np.empty(24))
-    plane_crossing(
-        state, covariance, 9.81, 1.0, 0.04, 0.1, 3, 0.0, 3.0, 1e-5, 1e-7, np.empty((6, 6))
-    )
+    settings = np.array((9.81, 1.0, 0.04, 0.1, 3.0, 0.0, 3.0, 1e-5, 1e-7))
+    plane_crossing(state, covariance, settings, np.empty((6, 6)))

@@ -175,8 +175,10 @@ class ShuttleEkf:
             )
         if duration > 0.0:
             n_steps = math.ceil(duration / self.config.max_step_s)
-            self._filter.step_s = duration / n_steps
-            self._filter.Q = self.config.process_noise.discrete(self._filter.step_s)
+            step = duration / n_steps
+            if step != self._filter.step_s:  # a camera's period repeats: Q is the same
+                self._filter.step_s = step
+                self._filter.Q = self.config.process_noise.discrete(step)
             for _ in range(n_steps):
                 self._filter.predict()
         self._stamp_ns = int(stamp_ns)

@@ -132,19 +132,36 @@ class InterceptPredictor:
     def __init__(self, model: FlightModel, config: InterceptConfig) -> None:
         self.model = model
         self.config = config
+        noise = config.process_noise
+        values = {
+            **{name: getattr(config, name) for name in compiled.CROSSING_SETTINGS[1:7]},
+            "gravity": model.gravity,
+            "acceleration_density": noise.acceleration_density,
+            "drag_density": noise.drag_density,
+        }
+        self._settings = np.array([float(values[name]) for name in compiled.CROSSING_SETTINGS])
 
     def predict(
         self, mean: np.ndarray, covariance: np.ndarray, *, stamp_ns: int = 0
     ) -> InterceptPrediction:
         """Crossing of x = x_hit from the state mean (7,) with covariance (7, 7) at stamp_ns."""
-        mean = as_state("mean", mean)
-        covariance = np.asarray(covariance, dtype=float)
-        if covariance.shape != (STATE_DIM, STATE_DIM) or not np.all(np.isfinite(covariance)):
+        mean = np.ascontiguousarray(mean, dtype=float)
+        covariance = np.ascontiguousarray(covariance, dtype=float)
+        if mean.shape != (STATE_DIM,):
+            as_state("mean", mean)  # raises, naming the problem
+        if covariance.shape != (STATE_DIM, STATE_DIM):
             raise StateError(
                 f"covariance must be a finite ({STATE_DIM}, {STATE_DIM}) matrix, got shape {covariance.shape}"
             )
         cfg = self.config
-        p, v, k = mean[0:3], mean[3:6], float(mean[6])
+        plane_cov = np.empty((6, 6))
+        outcome, t, px, py, pz, vx, vy, vz, time_variance = compiled.plane_crossing(
+            mean, covariance, self._settings, plane_cov
+        )
+        if outcome == compiled.BAD_INPUT:
+            as_state("mean", mean)  # raises for a non-finite mean or k < 0
+            raise StateError(f"covariance must be a finite ({STATE_DIM}, {STATE_DIM}) matrix")
+        k = float(mean[6])
         drag_length = 1.0 / k if k > 0.0 else math.inf
 
         def invalid(reason: str) -> InterceptPrediction:
@@ -156,27 +173,10 @@ class InterceptPredictor:
                 reason=reason,
             )
 
-        if p[0] <= cfg.x_hit:
-            return invalid(
-                f"already at or past the plane: x = {p[0]:.3f} m <= x_hit = {cfg.x_hit} m"
-            )
-        if v[0] >= 0.0:
-            return invalid(f"moving away from the plane: vx = {v[0]:.3f} m/s >= 0")
-        plane_cov = np.empty((6, 6))
-        outcome, t, px, py, pz, vx, vy, vz, time_variance = compiled.plane_crossing(
-            np.ascontiguousarray(mean),
-            np.ascontiguousarray(covariance),
-            self.model.gravity,
-            cfg.x_hit,
-            cfg.max_step_s,
-            cfg.step_fraction,
-            cfg.covariance_substeps,
-            cfg.floor_z,
-            cfg.max_horizon_s,
-            cfg.process_noise.acceleration_density,
-            cfg.process_noise.drag_density,
-            plane_cov,
-        )
+        if outcome == compiled.PAST:
+            return invalid(f"already at or past the plane: x = {px:.3f} m <= x_hit = {cfg.x_hit} m")
+        if outcome == compiled.AWAY:
+            return invalid(f"moving away from the plane: vx = {vx:.3f} m/s >= 0")
         if outcome == compiled.LANDED:
             return invalid(f"lands before the plane (z < {cfg.floor_z} m at x = {px:.3f} m)")
         if outcome == compiled.HORIZON:
