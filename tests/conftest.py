@@ -12,14 +12,16 @@ import time
 
 import pytest
 
-from birdie.estimation import compiled
+from birdie.drivers.camera import compiled as camera_kernels
+from birdie.estimation import compiled as estimation_kernels
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
-    """Compile the estimator's numba kernels into their cache before any test starts a
-    node: on a fresh clone the first process would compile them (seconds on 2 cores)
-    inside some test's readiness timeout."""
-    compiled.warm_up()
+    """Compile the numba kernels (estimator, detector) into their cache before any test
+    starts a node: on a fresh clone the first process would compile them (seconds on 2
+    cores) inside some test's readiness timeout."""
+    estimation_kernels.warm_up()
+    camera_kernels.warm_up()
 
 
 def free_tcp_port() -> int:

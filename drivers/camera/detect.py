@@ -28,12 +28,14 @@ full-frame threshold + ``cv2.connectedComponentsWithStats``):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import cv2
 import numpy as np
 
+from birdie.drivers.camera import compiled
 from birdie.drivers.camera.errors import CameraConfigError, FrameFormatError
 
 _KERNEL_3X3 = np.ones((3, 3), dtype=np.uint8)
@@ -183,6 +185,7 @@ class MarkerDetector:
     def __init__(self, *, width: int, height: int, config: DetectorConfig | None = None) -> None:
         if width <= 0 or height <= 0:
             raise CameraConfigError(f"detector image size must be > 0, got {width}x{height}")
+        compiled.warm_up()
         self.width, self.height = width, height
         self.config = config or DetectorConfig()
         self._learning: list[np.ndarray] = []
@@ -346,47 +349,42 @@ class MarkerDetector:
         x1, y1 = min(width, bx + bw + 2), min(height, by + bh + 2)
         support = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
         cv2.drawContours(support, [contour], -1, 255, thickness=cv2.FILLED, offset=(-x0, -y0))
-        cv2.bitwise_and(support, mask[y0:y1, x0:x1], dst=support)
-        shape = cv2.moments(support, binaryImage=True)
-        area = shape["m00"]
-        if not config.min_area_px <= area <= config.max_area_px:
-            return None
-        mu20 = shape["mu20"] / area + _PIXEL_VARIANCE
-        mu02 = shape["mu02"] / area + _PIXEL_VARIANCE
-        mu11 = shape["mu11"] / area
-        circularity = area / (2 * np.pi * (mu20 + mu02))
-        spread = np.sqrt(((mu20 - mu02) / 2) ** 2 + mu11**2)
-        major, minor = (mu20 + mu02) / 2 + spread, (mu20 + mu02) / 2 - spread
-        aspect = float(np.sqrt(major / max(minor, 1e-9)))
-        if circularity < config.min_circularity or aspect > config.max_aspect:
-            return None
-
         pixels = region[y0:y1, x0:x1]
-        halo = cv2.dilate(support, _KERNEL_3X3)
-        intensity = pixels.astype(np.float32)
         if background is None:
+            cv2.bitwise_and(support, mask[y0:y1, x0:x1], dst=support)
+            halo = cv2.dilate(support, _KERNEL_3X3)
             outside = pixels[halo == 0]
             level = np.full(pixels.shape, np.median(outside) if outside.size else 0, np.float32)
         else:
             level = background[y0:y1, x0:x1].astype(np.float32)
-        peak = np.float32(cv2.minMaxLoc(pixels, support)[1])
-        span = np.maximum(peak - level, np.float32(self._threshold))
-        coverage = np.minimum(np.maximum((intensity - level) / span, 0), 1)
-        coverage[halo == 0] = 0
-        weights = cv2.moments(coverage)
-        total = weights["m00"]
+        # In one compiled pass: the support ∩ foreground, its area and central moments; the
+        # coverage (intensity − level) / max(peak − level, threshold) in [0, 1] on the halo
+        # (the support dilated by 3×3), its moments and the halo's.
+        (area, mu20, mu02, mu11, peak, total, m10, m01, n_halo, sx, sy, sxx, syy, mean_span,
+         mean_level) = compiled.blob_moments(
+            pixels, level, support, mask[y0:y1, x0:x1], self._threshold
+        )  # fmt: skip
+        if not config.min_area_px <= area <= config.max_area_px:
+            return None
+        mu20 = mu20 / area + _PIXEL_VARIANCE
+        mu02 = mu02 / area + _PIXEL_VARIANCE
+        mu11 = mu11 / area
+        circularity = area / (2 * math.pi * (mu20 + mu02))
+        spread = math.sqrt(((mu20 - mu02) / 2) ** 2 + mu11**2)
+        major, minor = (mu20 + mu02) / 2 + spread, (mu20 + mu02) / 2 - spread
+        aspect = math.sqrt(major / max(minor, 1e-9))
+        if circularity < config.min_circularity or aspect > config.max_aspect:
+            return None
         if total <= 0:
             return None
-        cu, cv = weights["m10"] / total, weights["m01"] / total
-        # Noise of coverage is σ/span per pixel: var(cu) = Σ (σ/span)² (x − cu)² / total².
-        halo_moments = cv2.moments(halo, binaryImage=True)
-        n_halo = halo_moments["m00"]
-        hu, hv = halo_moments["m10"] / n_halo, halo_moments["m01"] / n_halo
-        spread_u = halo_moments["mu20"] + n_halo * (hu - cu) ** 2
-        spread_v = halo_moments["mu02"] + n_halo * (hv - cv) ** 2
-        mean_span = cv2.mean(span, support)[0]
-        sigma = self._noise_sigma / mean_span * np.sqrt((spread_u + spread_v) / 2) / total
-        contrast = float(peak) - cv2.mean(level, support)[0]
+        cu, cv = m10 / total, m01 / total
+        # Noise of coverage is σ/span per pixel: var(cu) = Σ (σ/span)² (x − cu)² / total²,
+        # with Σ over the halo (x − cu)² = Σ (x − hu)² + n (hu − cu)².
+        hu, hv = sx / n_halo, sy / n_halo
+        spread_u = (sxx - n_halo * hu * hu) + n_halo * (hu - cu) ** 2
+        spread_v = (syy - n_halo * hv * hv) + n_halo * (hv - cv) ** 2
+        sigma = self._noise_sigma / mean_span * math.sqrt((spread_u + spread_v) / 2) / total
+        contrast = peak - mean_level
         score = min(1.0, circularity) * min(1.0, contrast / (2.0 * self._threshold))
         return Candidate(
             u=float(cu + x0 + x_offset),

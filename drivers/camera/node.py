@@ -52,6 +52,7 @@ from birdie.bus.schemas.birdie_pb2 import (
     DriverState,
     DriverStatus,
 )
+from birdie.drivers.camera import compiled
 from birdie.drivers.camera.calibration import CameraModel
 from birdie.drivers.camera.errors import CameraError
 from birdie.drivers.camera.node_config import TrackerNodeConfig
@@ -137,6 +138,7 @@ class TrackerNode(Node):
     def configure(self, runtime: NodeRuntime) -> None:
         """Declare subscriptions and publishers; open the frame queue."""
         self.name = runtime.name
+        compiled.warm_up()  # the detector's kernel, before the first frame needs it
         self.queue.open()
         self.detections_pub: dict[str, Publisher[BallDetections]] = {
             c: runtime.publisher(keys.tracker_detections(c), BallDetections)
