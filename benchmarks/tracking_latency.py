@@ -18,13 +18,17 @@ It runs twice, side by side: ``birdie`` with the scheduling of the full graph's 
 file (``launch/files/rally.toml``: tracker and estimator under SCHED_FIFO, this receiving
 process at the controller's priority, the rig normally scheduled; and its CPU wake-up
 latency request, see :mod:`birdie.launch.cpu_latency`), and ``normal_scheduling`` with
-every process normally scheduled and no request. Each run reports what the OS granted. (Session 2 also ran the nodes with a 0.5 ms thread switch interval instead of
+every process normally scheduled and no request. Each run reports what the OS granted.
+Every child gets its class between fork and exec, the normally scheduled ones explicitly
+SCHED_OTHER: a child inherits the class of the thread that forks it, here the receiver's
+SCHED_FIFO (until session 7 the rig ran that way, above tracker and estimator). (Session 2 also ran the nodes with a 0.5 ms thread switch interval instead of
 Python's 5 ms: no better, so the nodes keep 5 ms.)
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import signal
@@ -44,7 +48,7 @@ from birdie.bus.schemas.birdie_pb2 import BallObservation, Intercept
 from birdie.bus.session import RouterHost
 from birdie.launch import files as launch_files
 from birdie.launch.cpu_latency import cpu_latency_request
-from birdie.launch.process import NORMAL, Scheduling, set_scheduling
+from birdie.launch.process import NORMAL, Scheduling, granted_scheduling, set_scheduling
 from birdie.launch.spec import load_launch_file
 
 NAME = "tracking_latency"
@@ -54,6 +58,16 @@ def _free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return sock.getsockname()[1]
+
+
+def _set_own_scheduling(scheduling: Scheduling) -> None:
+    """In the child, between fork and exec: exactly ``scheduling`` — not the class of the
+    forking thread, which is this process's receiver priority in the ``birdie`` run."""
+    with contextlib.suppress(OSError):
+        if scheduling.realtime_priority:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(scheduling.realtime_priority))
+        else:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def _spawn(
@@ -74,8 +88,11 @@ def _spawn(
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=functools.partial(_set_own_scheduling, scheduling),
     )
-    granted, refused = set_scheduling(proc.pid, scheduling) if scheduling != NORMAL else ("", "")
+    granted, refused = (
+        granted_scheduling(proc.pid, scheduling) if scheduling != NORMAL else ("", "")
+    )
     return proc, f"{granted or 'normal'}" + (f" (refused {refused})" if refused else "")
 
 
