@@ -119,6 +119,28 @@ def rk4_step(state, k, gravity, h, blocks):
 
 
 @numba.njit(**_JIT)
+def _product(a, b, out):
+    """out ← a b (the sums in index order)."""
+    for i in range(a.shape[0]):
+        for j in range(b.shape[1]):
+            total = 0.0
+            for m in range(a.shape[1]):
+                total += a[i, m] * b[m, j]
+            out[i, j] = total
+
+
+@numba.njit(**_JIT)
+def _product_transposed(a, b, out):
+    """out ← a bᵀ (the sums in index order)."""
+    for i in range(a.shape[0]):
+        for j in range(b.shape[0]):
+            total = 0.0
+            for m in range(a.shape[1]):
+                total += a[i, m] * b[j, m]
+            out[i, j] = total
+
+
+@numba.njit(**_JIT)
 def propagate_covariance(cov, blocks, scratch):
     """cov (7, 7) ← Φ cov Φᵀ in place, Φ the identity but for rows 0–5 of columns 3–6,
     which are blocks (24,) row-major (as flight.stm_from_blocks)."""
@@ -126,18 +148,8 @@ def propagate_covariance(cov, blocks, scratch):
     for i in range(6):
         for j in range(4):
             stm[i, 3 + j] = blocks[4 * i + j]
-    for i in range(7):
-        for j in range(7):
-            total = 0.0
-            for m in range(7):
-                total += stm[i, m] * cov[m, j]
-            scratch[i, j] = total
-    for i in range(7):
-        for j in range(7):
-            total = 0.0
-            for m in range(7):
-                total += scratch[i, m] * stm[j, m]
-            cov[i, j] = total
+    _product(stm, cov, scratch)
+    _product_transposed(scratch, stm, cov)
 
 
 @numba.njit(**_JIT)
@@ -292,18 +304,10 @@ def plane_crossing(mean, covariance, settings, plane_covariance):
     projection = np.eye(7)
     for i in range(7):
         projection[i, 0] = column[i]
-    for i in range(7):
-        for j in range(7):
-            total = 0.0
-            for m in range(7):
-                total += projection[i, m] * cov[m, j]
-            scratch[i, j] = total
-    for i in range(6):
-        for j in range(6):
-            total = 0.0
-            for m in range(7):
-                total += scratch[i, m] * projection[j, m]
-            plane_covariance[i, j] = total
+    _product(projection, cov, scratch)
+    full = np.empty((7, 7))
+    _product_transposed(scratch, projection, full)
+    plane_covariance[:, :] = full[0:6, 0:6]
     return CROSSED, t + correction, px, py, pz, vx, vy, vz, cov[0, 0] / (vx * vx)
 
 
@@ -369,12 +373,7 @@ def ekf_gated_update(x, covariance, z, z_covariance, gate, gain):
             distance2 += residual[i] * inverse[i, j] * residual[j]
     if distance2 > gate:
         return False, distance2
-    for i in range(7):
-        for j in range(3):
-            total = 0.0
-            for m in range(3):
-                total += covariance[i, m] * inverse[m, j]
-            gain[i, j] = total
+    _product(covariance[:, 0:3], inverse, gain)
     for i in range(7):
         x[i] += gain[i, 0] * r0 + gain[i, 1] * r1 + gain[i, 2] * r2
     # (I − K H) P (I − K H)ᵀ + K R Kᵀ, with (I − K H) = I but for columns 0–2, I − K there.
@@ -382,29 +381,14 @@ def ekf_gated_update(x, covariance, z, z_covariance, gate, gain):
     for i in range(7):
         for j in range(3):
             i_kh[i, j] -= gain[i, j]
-    left = np.empty((7, 7))
+    left, kr, noise = np.empty((7, 7)), np.empty((7, 3)), np.empty((7, 7))
+    _product(i_kh, covariance, left)
+    _product(gain, z_covariance, kr)
+    _product_transposed(kr, gain, noise)
+    _product_transposed(left, i_kh, covariance)
     for i in range(7):
         for j in range(7):
-            total = 0.0
-            for m in range(7):
-                total += i_kh[i, m] * covariance[m, j]
-            left[i, j] = total
-    kr = np.empty((7, 3))
-    for i in range(7):
-        for j in range(3):
-            total = 0.0
-            for m in range(3):
-                total += gain[i, m] * z_covariance[m, j]
-            kr[i, j] = total
-    for i in range(7):
-        for j in range(7):
-            total = 0.0
-            for m in range(7):
-                total += left[i, m] * i_kh[j, m]
-            noise = 0.0
-            for m in range(3):
-                noise += kr[i, m] * gain[j, m]
-            covariance[i, j] = total + noise
+            covariance[i, j] += noise[i, j]
     x[6] = max(x[6], 0.0)
     return True, distance2
 
