@@ -298,6 +298,7 @@ class TrackerNode(Node):
         if self.participant is None:
             return
         latest = None
+        late: list[tuple[int, dict[str, int]]] = []
         now = time.monotonic()
         with self._lock:
             while self._ticks:
@@ -306,8 +307,16 @@ class TrackerNode(Node):
                     if now - arrived <= self.config.lockstep_frame_wait_s:
                         break
                     self.counts["lockstep_late_acks"] += 1
+                    late.append((tick, self._frames_done.missing(frames)))
                 self._ticks.popleft()
                 latest = tick
+        for tick, missing in late:
+            frames = ", ".join(f"{n} on {key}" for key, n in sorted(missing.items()))
+            self._fault(
+                "lockstep",
+                f"tick {tick} acknowledged after {self.config.lockstep_frame_wait_s} s "
+                f"without {frames}: frames lost on the way or dropped by a full queue",
+            )
         if latest is not None:
             self.participant.ack(latest)
 

@@ -304,3 +304,37 @@ def test_node_parameters_are_validated() -> None:
     assert config.cameras == ("a", "b", "c")
     assert config.pipeline.triangulation.gate_px == 3.0
     assert config.pipeline.sync_tolerance_ns == 500_000
+
+
+def test_a_tick_acknowledged_without_its_frames_is_a_fault_naming_them() -> None:
+    """A tick whose frames never come is acknowledged after lockstep_frame_wait_s, counted,
+    and reported in the status: which tick, how many frames on which key are missing."""
+    from birdie.drivers.camera.node import TrackerNode
+
+    class Participant:
+        def __init__(self) -> None:
+            self.acked: list[int] = []
+
+        def ack(self, tick: int) -> None:
+            self.acked.append(tick)
+
+    config = TrackerNodeConfig.from_params(
+        {"cameras": ["0", "1"], "lockstep": True, "lockstep_frame_wait_s": 0.05}
+    )
+    node = TrackerNode(config)
+    node.participant = participant = Participant()
+    published = {keys.camera_image("0"): 3, keys.camera_image("1"): 3}
+    for seq in range(3):
+        node._frames_done.note(keys.camera_image("0"), seq)
+    node._frames_done.note(keys.camera_image("1"), 0)
+    node._ticks.append((7, published, time.monotonic()))
+    node._acknowledge()
+    assert participant.acked == [] and node.counts["lockstep_late_acks"] == 0
+    time.sleep(0.06)
+    node._acknowledge()
+    assert participant.acked == [7] and node.counts["lockstep_late_acks"] == 1
+    status = node.status_message()
+    assert any(
+        "tick 7 acknowledged after 0.05 s without 2 on birdie/camera/1/image" in fault
+        for fault in status.faults
+    ), status.faults
