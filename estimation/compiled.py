@@ -141,13 +141,20 @@ def _product_transposed(a, b, out):
 
 
 @numba.njit(**_JIT)
-def propagate_covariance(cov, blocks, scratch):
-    """cov (7, 7) ← Φ cov Φᵀ in place, Φ the identity but for rows 0–5 of columns 3–6,
-    which are blocks (24,) row-major (as flight.stm_from_blocks)."""
-    stm = np.eye(7)
+def transition_matrix(blocks, stm):
+    """stm (7, 7) ← the step's Φ: the identity but for rows 0–5 of columns 3–6, which are
+    blocks (24,) row-major (as rk4_step gives them)."""
+    stm[:, :] = 0.0
+    for i in range(7):
+        stm[i, i] = 1.0
     for i in range(6):
         for j in range(4):
             stm[i, 3 + j] = blocks[4 * i + j]
+
+
+@numba.njit(**_JIT)
+def propagate_covariance(cov, stm, scratch):
+    """cov (7, 7) ← Φ cov Φᵀ in place, Φ = stm (7, 7)."""
     _product(stm, cov, scratch)
     _product_transposed(scratch, stm, cov)
 
@@ -248,7 +255,7 @@ def plane_crossing(mean, covariance, settings, plane_covariance):
     k = mean[6]
     px, py, pz, vx, vy, vz = mean[0], mean[1], mean[2], mean[3], mean[4], mean[5]
     cov = covariance.copy()
-    scratch = np.empty((7, 7))
+    scratch, stm = np.empty((7, 7)), np.empty((7, 7))
     blocks = np.empty(24)
     span_state = np.empty(6)
     t = 0.0
@@ -278,7 +285,8 @@ def plane_crossing(mean, covariance, settings, plane_covariance):
             t, span = t + part, span + part
         if span > 0.0:
             rk4_step(span_state, k, gravity, span, blocks)
-            propagate_covariance(cov, blocks, scratch)
+            transition_matrix(blocks, stm)
+            propagate_covariance(cov, stm, scratch)
             add_process_noise(cov, acceleration_density, drag_density, span)
     # Last Newton correction along the flow f = [v, a, 0], then f there.
     c = -k * math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -317,13 +325,8 @@ def ekf_predict(x, covariance, transition, process_noise, gravity, h):
     ← the step's Φ, covariance (7, 7) ← Φ P Φᵀ + Q with Q = process_noise (7, 7); in place."""
     blocks = np.empty(24)
     rk4_step(x, x[6], gravity, h, blocks)
-    transition[:, :] = 0.0
-    for i in range(7):
-        transition[i, i] = 1.0
-    for i in range(6):
-        for j in range(4):
-            transition[i, 3 + j] = blocks[4 * i + j]
-    propagate_covariance(covariance, blocks, np.empty((7, 7)))
+    transition_matrix(blocks, transition)
+    propagate_covariance(covariance, transition, np.empty((7, 7)))
     for i in range(7):
         for j in range(7):
             covariance[i, j] += process_noise[i, j]
@@ -413,5 +416,6 @@ def warm_up() -> None:
         state.copy(), covariance.copy(), state[0:3].copy(), np.eye(3) * 1e-6, 16.0, np.empty((7, 3))
     )
     rk4_step(state.copy(), 0.2, 9.81, 0.005, np.empty(24))
+    transition_matrix(np.zeros(24), np.empty((7, 7)))
     settings = np.array((9.81, 1.0, 0.04, 0.1, 3.0, 0.0, 3.0, 1e-5, 1e-7))
     plane_crossing(state, covariance, settings, np.empty((6, 6)))

@@ -87,8 +87,8 @@ class FlightModel:
         new_state = np.array(state, dtype=float)
         blocks = np.empty(24)
         compiled.rk4_step(new_state, new_state[DRAG], self.gravity, h, blocks)
-        stm = np.eye(STATE_DIM)
-        stm[0:6, 3:7].flat = blocks
+        stm = np.empty((STATE_DIM, STATE_DIM))
+        compiled.transition_matrix(blocks, stm)
         return FlowResult(new_state, stm)
 
     def propagate(self, state: np.ndarray, duration: float, *, max_step: float) -> FlowResult:

@@ -56,8 +56,8 @@ def test_blob_moments_match_opencv(seed: int) -> None:
     support = np.where(disc | (rng.random((h, w)) < 0.1), 255, 0).astype(np.uint8)
     level = background.astype(np.float32)
     expected_support = cv2.bitwise_and(support, mask)
-    if not expected_support.any():
-        pytest.skip("no foreground in this draw")
+    # The disc (radius >= 1) always holds the pixel nearest its centre, 40+ grey levels up.
+    assert expected_support.any()
     expected = _reference(pixels, level, expected_support, 30)
     got = blob_moments(pixels, level, support, mask, 30)
     np.testing.assert_array_equal(support, expected_support)
