@@ -1,7 +1,7 @@
 """The default hitting policy shipped with birdie, and the stroke ProMP it was made for.
 
 Both files sit in ``control/demos`` (package data) and are written by
-``python -m birdie.control.make_default_policy`` (see that module for how and the figures).
+``python -m birdie.harness.make_ik_policy`` (see that module for how and the figures).
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from birdie.control.errors import ControlError
 from birdie.learning.errors import LearningError
 from birdie.learning.policy import ContextualGaussianPolicy
 
-#: The policy shipped with the project (written by ``birdie.control.make_default_policy``).
+#: The policy shipped with the project (written by ``birdie.harness.make_ik_policy``).
 DEFAULT_POLICY_PATH = STROKES_PATH.with_name("default_policy.json")
 CONTEXT_DIM = 6
 THETA_DIM = 14

@@ -5,5 +5,5 @@ flight.py (drag ODE, RK4 with the state-transition matrix), noise.py (process no
 observation.py, ekf.py (EKF over [p, v, 1/L] on filterpy), seeds.py and track_config.py /
 track.py (gating, tentative → confirmed → lost), intercept.py (plane crossing with
 covariance), estimator.py (protobuf in and out), node.py (``birdie estimator``),
-scoring.py and evaluate.py (``birdie eval tracking``).
+scoring.py (the scores of ``birdie eval tracking``, which lives in ``birdie.harness``).
 """

@@ -75,7 +75,9 @@ COMMANDS: tuple[Command, ...] = (
         "birdie.launch.rally",
     ),
     Command(
-        "eval", "evaluations against rig ground truth (eval tracking)", "birdie.estimation.evaluate"
+        "eval",
+        "evaluations against rig ground truth (eval tracking)",
+        "birdie.harness.evaluate_tracking",
     ),
     Command(
         "experiment",

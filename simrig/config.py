@@ -128,7 +128,7 @@ class ShuttleConfig:
     an incoming shuttle leaves faster still; racket sports report a shuttle leaving at about
     1.5× the racket-head speed, the top of the 1.1–1.5 V the issue asks for. (0.35, the
     first choice, gave 1.25 V, and the arm's derated speed could then not send a steeply
-    falling shuttle over the net: see ``birdie.control.make_default_policy``.)
+    falling shuttle over the net: see ``birdie.harness.make_ik_policy``.)
     Friction 0.3 lets the strings grip the feathers: a descending shuttle's sliding is
     mostly stopped, so it leaves close to the bed normal. Both values were chosen to land in
     that range; they are not fitted to a measurement of shuttle–string impacts.

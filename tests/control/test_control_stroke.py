@@ -7,7 +7,6 @@ import pytest
 
 from birdie.control.demos import load_strokes
 from birdie.control.demos.make_demos import stroke
-from birdie.control.nominal_stroke import STROKE_BASIS
 from birdie.control.prediction import InterceptView, hit_target
 from birdie.control.promp import learn_promp
 from birdie.control.smoothing import MotionState
@@ -18,6 +17,7 @@ from birdie.control.stroke import (
     StrokeConfigError,
     StrokePlanner,
 )
+from birdie.harness.nominal_stroke import STROKE_BASIS
 from birdie.simrig.shuttle import flight_step
 
 NS = 1_000_000_000

@@ -9,7 +9,7 @@ import pytest
 
 from birdie.bus.schemas.birdie_pb2 import Outcome
 from birdie.control.default_policy import default_policy, default_stroke
-from birdie.control.rollout import Rollout, RolloutConfig, truth_intercept
+from birdie.harness.rollout import Rollout, RolloutConfig, truth_intercept
 from birdie.simrig.config import RigConfig, ServeConfig
 from birdie.simrig.rig import JointCommand, Rig
 

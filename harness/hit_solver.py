@@ -10,14 +10,14 @@ crossings above ``max_hit_height_m``). On the DH model:
   ``SEED_POSTURE``, warm-started from the nearest solved context (:func:`solve_thetas`).
 - q̇_hit (:meth:`HitSolver.fastest`): a linear programme, the largest racket speed along
   the normal with every |q̇_i| ≤ ``speed_fraction`` of the smoother's velocity limit and the
-  backswing and follow-through (:mod:`birdie.control.nominal_stroke`) inside the joint
+  backswing and follow-through (:mod:`birdie.harness.nominal_stroke`) inside the joint
   ranges, then scaled down (bisection, :func:`hit_theta`) until the whole stroke stays
   ``keepout_margin_m`` clear of the driver's keep-out zones. With the driver's default
   velocity limits (2–3 rad/s) the programme's bed speed is 2.2–4.2 m/s; a stroke that fast
   swings its backswing into the keep-out zones (the stand under the base, the shoulder),
   which caps it at 1.9–3.8 m/s (median 3.2; both along a normal ≈ 45° up).
 
-Why the posture pull (fit figures in :mod:`birdie.control.make_default_policy`): without
+Why the posture pull (fit figures in :mod:`birdie.harness.make_ik_policy`): without
 it the fit's residual (0.21 rad; held out 0.23, q 0.13 rad, q̇ 0.30 rad/s) came from the
 map itself. The IK's two redundant degrees of freedom followed the warm start's path
 through the contexts, and the linear programme's optimum, a vertex of the velocity box,
@@ -38,13 +38,13 @@ from scipy.optimize import least_squares, linprog
 
 from birdie.control.demos.make_demos import SEED_POSTURE
 from birdie.control.errors import ControlError
-from birdie.control.nominal_stroke import clear_of_keepout, ramp_time
-from birdie.control.policy_maker_config import MakerConfig
 from birdie.control.prediction import hit_target
 from birdie.control.stroke import StrokeConfig
 from birdie.drivers.wam.keepout import KeepOut
 from birdie.drivers.wam.kinematics import joint_frames, racket_pose
 from birdie.drivers.wam.limits import JointLimits
+from birdie.harness.ik_policy_config import MakerConfig
+from birdie.harness.nominal_stroke import clear_of_keepout, ramp_time
 
 #: Distance kept from each end of the smoother's joint range by a whole stroke [rad].
 RANGE_MARGIN = 0.05

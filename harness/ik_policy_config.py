@@ -1,8 +1,8 @@
-"""Settings of the default-policy maker (:mod:`birdie.control.make_default_policy`).
+"""Settings of the default-policy maker (:mod:`birdie.harness.make_ik_policy`).
 
 One frozen dataclass shared by the maker's parts: the hit's IK and hitting velocity
-(:mod:`birdie.control.hit_solver`), the nominal stroke through θ
-(:mod:`birdie.control.nominal_stroke`), and the fit. The measurements behind the defaults
+(:mod:`birdie.harness.hit_solver`), the nominal stroke through θ
+(:mod:`birdie.harness.nominal_stroke`), and the fit. The measurements behind the defaults
 are in those modules' docstrings (ramp fractions; IK posture pull, hitting velocity) and
 in the maker's (elevation, posture-pull weight, features, bandwidth, ridge, context seed).
 """
@@ -29,7 +29,7 @@ class MakerConfig:
     duration_s, hit_phase: the stroke's duration [s] and hit phase.
     normal_weight: weight of the normal error against the position error [m per unit].
     accel_fraction, jerk_fraction, min_ramp_s: the stroke's speed-up
-        (:func:`birdie.control.nominal_stroke.ramp_time`).
+        (:func:`birdie.harness.nominal_stroke.ramp_time`).
     n_seeds: IK starts per context (the neighbour's posture and perturbations of it).
     keepout_margin_m: clearance every stroke keeps from the driver's keep-out zones [m].
     bandwidth_factor: RFF bandwidth as a share of the contexts' average pairwise distance

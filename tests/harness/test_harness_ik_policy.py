@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from birdie.control.default_policy import default_policy, default_stroke
-from birdie.control.nominal_stroke import ramp_time, stroke_of
-from birdie.control.policy_maker_config import MakerConfig
-from birdie.control.rollout import Rollout, RolloutConfig
 from birdie.drivers.wam.limits import JointLimits
+from birdie.harness.ik_policy_config import MakerConfig
+from birdie.harness.nominal_stroke import ramp_time, stroke_of
+from birdie.harness.rollout import Rollout, RolloutConfig
 from birdie.simrig.config import RigConfig, ServeConfig
 
 

@@ -3,7 +3,7 @@
 Why new strokes: the demonstrations of ``control/demos`` hit at 1–2.5 m/s along a nearly
 horizontal normal, too slowly to clear the net, conditioning their ProMP on θ this far from
 them asks ≈ 3× the velocity limits, and their 0.36 s follow-through exceeds the jerk limit
-2–4×. So the maker (:mod:`birdie.control.make_default_policy`) makes its own
+2–4×. So the maker (:mod:`birdie.harness.make_ik_policy`) makes its own
 (:func:`stroke_of`): at rest in the backswing q_hit − q̇_hit·t_a/2, the velocity rising as
 q̇_hit (3u² − 2u³) over t_a (:func:`ramp_time`) to the hit at phase 0.5 of 1.4 s, then
 falling as its mirror image (acceleration and jerk continuous at the hit), and learns the
@@ -32,9 +32,9 @@ from __future__ import annotations
 import numpy as np
 
 from birdie.control.basis import RbfBasis
-from birdie.control.policy_maker_config import MakerConfig
 from birdie.drivers.wam.keepout import KeepOut
 from birdie.drivers.wam.limits import LimitArrays
+from birdie.harness.ik_policy_config import MakerConfig
 
 #: Basis of the default stroke ProMP: wide Gaussians (overlap 0.9, centres 0.1 beyond each
 #: end) fit these strokes exactly and keep their jerk (≈ 13 rad/s³ on the fitted mean).

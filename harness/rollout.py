@@ -262,7 +262,7 @@ def _rest_state(rig: Rig) -> MotionState:
 
 
 def main() -> None:
-    """``python -m birdie.control.rollout``: the shipped policy over N in-process serves."""
+    """``python -m birdie.harness.rollout``: the shipped policy over N in-process serves."""
     import argparse
 
     from birdie.control.default_policy import default_policy, default_stroke

@@ -1,20 +1,20 @@
-"""Make the default hitting policy and its stroke ProMP (``python -m birdie.control.make_default_policy``).
+"""Make the default hitting policy and its stroke ProMP (``python -m birdie.harness.make_ik_policy``).
 
 How (an IK-derived mapping fit as a linear-Gaussian policy over random Fourier features, no
-reinforcement learning), with settings :class:`~birdie.control.policy_maker_config.MakerConfig`:
+reinforcement learning), with settings :class:`~birdie.harness.ik_policy_config.MakerConfig`:
 
 1. Contexts (:func:`sample_contexts`): ``n_contexts`` serves of the default serve
    distribution, each flown to the hitting plane with the rig's drag model (the exact
    crossing [p, v]).
-2. θ = [q_hit, q̇_hit] per context (:mod:`birdie.control.hit_solver`): inverse kinematics
+2. θ = [q_hit, q̇_hit] per context (:mod:`birdie.harness.hit_solver`): inverse kinematics
    of the hit with the string-bed normal ``elevation_deg`` up towards the target centre and
    a weak pull, ``posture_weight``, towards ``SEED_POSTURE``; q̇_hit by a linear programme
    (the fastest racket speed along the normal within ``speed_fraction`` of the velocity
    limits), scaled down until the stroke keeps clear of the driver's keep-out zones.
-3. The stroke (:mod:`birdie.control.nominal_stroke`): a nominal stroke through each θ (a
+3. The stroke (:mod:`birdie.harness.nominal_stroke`): a nominal stroke through each θ (a
    cubic-velocity ramp within ``accel_fraction`` / ``jerk_fraction`` of the limits to the
    hit at phase 0.5 of 1.4 s, and its mirror image), and the stroke ProMP learned from
-   them on :data:`~birdie.control.nominal_stroke.STROKE_BASIS`.
+   them on :data:`~birdie.harness.nominal_stroke.STROKE_BASIS`.
 4. Policy (:func:`make`): ridge regression of θ − θ₀ on φ(s)
    (``ContextualGaussianPolicy.fit``), θ₀ the mean θ, exploration covariance the residual
    covariance plus ``exploration_std``². The features depend on the crossing's (y, z) only
@@ -23,8 +23,8 @@ reinforcement learning), with settings :class:`~birdie.control.policy_maker_conf
    parametrized by (y, z) (x = x_hit, v a function of them), and the estimator's velocity
    noise does not reach θ.
 
-Figures (``python -m birdie.control.make_default_policy`` ≈ 1 min, then
-``python -m birdie.control.rollout --serves 200`` and ``--mode fixed --serves 20``:
+Figures (``python -m birdie.harness.make_ik_policy`` ≈ 1 min, then
+``python -m birdie.harness.rollout --serves 200`` and ``--mode fixed --serves 20``:
 in-process, truth context, rig seed 0, through the driver's safety filter, rig restitution
 0.6, fit contexts from rig seed 100, so seed 0's serves are held out): 200 random serves:
 85.5 % returned (all 200 touched), none in the target; 20 fixed serves: 100 % returned.
@@ -35,7 +35,7 @@ for 95 % of the contexts; racket speed at the hit 2.3–4.6 m/s (median 3.1).
 
 What made the IK map smooth enough to fit (random 200 / fixed 20 / held-out θ rms as
 above; the previous recipe had no posture pull and 250 features over all six dimensions
-at bandwidth 0.2: 68.5 % / 20 / 0.23; why the pull works: :mod:`birdie.control.hit_solver`):
+at bandwidth 0.2: 68.5 % / 20 / 0.23; why the pull works: :mod:`birdie.harness.hit_solver`):
 
 - The posture pull (0.03) alone: 85.5 % / 20 / 0.028 (q 0.002 rad, q̇ 0.039 rad/s).
 - Features over (y, z) (500, bandwidth 0.17 of their average distance) with the pull: the
@@ -54,14 +54,14 @@ those same serves, so its figures were in-sample: a 55°, ridge 1e-5 fit on seed
 seed 100 (held out): 400 contexts 59 % of 100 serves, 1000 contexts and bandwidth 0.2 of
 the contexts' average distance 64 % (2000 contexts, 500 features: also 64 %), then the
 ramp and elevation below 68.5 % of 200. The residual of those fits (0.21 rad) came from
-the IK map itself (:mod:`birdie.control.hit_solver`); denser or more features did not help.
+the IK map itself (:mod:`birdie.harness.hit_solver`); denser or more features did not help.
 
 Why the stroke's settings (measured with the earlier recipes on the first 100–200 random
 serves of rig seed 0, in sample for the first three points):
 
 - The ramp's fractions of the limits (``accel_fraction`` 0.8, ``jerk_fraction`` 0.6) keep
   the driver's safety filter from falling behind the stroke: the measurements are in
-  :mod:`birdie.control.nominal_stroke`.
+  :mod:`birdie.harness.nominal_stroke`.
 - Slower ramps alone (45°) left 30 of 100 serves hit into the net. The bed's elevation
   was scanned: 52° 68 %, 55° 75 %, 58° 76 % (but its fixed serve missed: the conditioned
   stroke's peak velocity there is 1.23× the limit), 64° 71 %. Feature seeds 0 and 1, 800
@@ -99,7 +99,7 @@ former restitution 0.35 clearing the net (1.55 m at 3 m) from a hit at 1.0–1.2
 V ≈ 4–4.5 m/s along a normal ≈ 45° up, and this policy, at the same V, returned none (hit
 shuttles landed at x ≈ 2.2–3.3 m, in or under the net). With the driver's default velocity
 limits (2–3 rad/s) the fastest such bed speed (the linear programme of
-:meth:`~birdie.control.hit_solver.HitSolver.fastest`) is 2.2–4.2 m/s, and a stroke that
+:meth:`~birdie.harness.hit_solver.HitSolver.fastest`) is 2.2–4.2 m/s, and a stroke that
 fast swings its backswing into the keep-out zones (the stand under the base, the
 shoulder), which caps it at 1.9–3.8 m/s (median 3.2). Above ≈ 1.25 m a bed tilted 45° is
 out of the arm's reach at x = 0.7 m (its plane passes > 0.86 m from the shoulder). The
@@ -118,16 +118,16 @@ from pathlib import Path
 import numpy as np
 
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
-from birdie.control.hit_solver import HitSolver, solve_thetas
-from birdie.control.nominal_stroke import STROKE_BASIS, stroke_of
 from birdie.control.policy import DEFAULT_POLICY_PATH
-from birdie.control.policy_maker_config import MakerConfig
 from birdie.control.prediction import hit_target
 from birdie.control.promp import ProMP, learn_promp
-from birdie.control.rollout import truth_intercept
 from birdie.control.stroke import StrokeConfig
 from birdie.drivers.wam.kinematics import joint_frames, racket_pose
 from birdie.drivers.wam.limits import JointLimits
+from birdie.harness.hit_solver import HitSolver, solve_thetas
+from birdie.harness.ik_policy_config import MakerConfig
+from birdie.harness.nominal_stroke import STROKE_BASIS, stroke_of
+from birdie.harness.rollout import truth_intercept
 from birdie.learning.features import RandomFourierFeatures
 from birdie.learning.policy import ContextualGaussianPolicy, PolicyInfo
 from birdie.simrig.config import RigConfig
