@@ -4,7 +4,8 @@ The repository's top-level folders are the subpackages: ``birdie.bus`` (messages
 node runtime, MCAP), ``birdie.launch`` (launch files, supervisor, the ``birdie`` CLI),
 ``birdie.drivers`` (camera tracker, WAM joint driver), ``birdie.estimation`` (shuttle EKF,
 interception), ``birdie.control`` (ProMP, Ruckig, hitting controller), ``birdie.learning``
-(entropic-risk policy search) and ``birdie.simrig`` (the MuJoCo rig).
+(entropic-risk policy search), ``birdie.simrig`` (the MuJoCo rig) and ``birdie.harness``
+(the in-process episode and learning loop that ties the rig to the stack).
 """
 
 __version__ = "0.1.0"
