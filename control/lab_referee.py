@@ -77,13 +77,12 @@ class LabJudge:
     def _judge(self, stamp_ns: int) -> Verdict:
         approach = self._tracker.closest
         landing, outcome = self._landing(approach)
-        in_target = outcome == Outcome.OUTCOME_IN_TARGET
         verdict = Verdict(
             serve_id=self._serve_id,
             serve_start_ns=self._start_ns,
             stamp_ns=int(stamp_ns),
             outcome=outcome,
-            reward=reward(approach, in_target, self.config),
+            reward=reward(approach, outcome, landing, self.config),
             approach=approach,
             landing_point=landing,
             racket_speed_at_hit=0.0,

@@ -15,7 +15,6 @@ import zenoh
 from birdie.bus import keys
 from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import (
-    Outcome,
     RacketTruth,
     ServeOutcome,
     ServeStart,
@@ -66,14 +65,13 @@ class RigReferee(Referee):
         landing = vec3_array(message.landing_point)
         with self._lock:
             approach = self._tracker.closest if message.serve_id == self._serve_id else None
-            in_target = message.outcome == Outcome.OUTCOME_IN_TARGET
             self._verdicts.append(
                 Verdict(
                     serve_id=message.serve_id,
                     serve_start_ns=self._serve_start_ns,
                     stamp_ns=message.stamp_ns,
                     outcome=message.outcome,
-                    reward=reward(approach, in_target, self.config),
+                    reward=reward(approach, message.outcome, landing, self.config),
                     approach=approach,
                     landing_point=landing,
                     racket_speed_at_hit=message.racket_speed_at_hit,

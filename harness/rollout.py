@@ -229,7 +229,7 @@ class Rollout:
         return EpisodeResult(
             context=None if record is None else record.context,
             theta=None if record is None else record.theta,
-            reward=reward(approach, in_target, self.config.referee),
+            reward=reward(approach, outcome, landing, self.config.referee),
             outcome=outcome,
             min_distance_m=math.inf if approach is None else approach.distance,
             racket_speed_at_hit=speed,

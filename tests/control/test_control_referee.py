@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -21,7 +20,7 @@ from birdie.bus.schemas.birdie_pb2 import (
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.control.approach import Approach, ApproachTracker
 from birdie.control.lab_referee import LabJudge
-from birdie.control.reward import RefereeConfig, RefereeConfigError, reward
+from birdie.control.reward import RefereeConfig, RefereeConfigError, reward, reward_hash
 from birdie.control.rig_referee import RigReferee
 from birdie.drivers.wam.kinematics import joint_frames, racket_pose
 from birdie.simrig.config import HOME_POSITION
@@ -29,13 +28,46 @@ from birdie.simrig.shuttle import flight_step
 from tests.conftest import free_tcp_port
 
 
-def test_reward_is_minus_l1_at_the_approach_plus_the_bonus_in_target() -> None:
-    """R = −(|dx| + |dy| + |dz|) at the closest approach, plus b only in the target."""
-    config = RefereeConfig(target_bonus=2.5)
+def test_paper_reward_is_minus_l1_at_the_approach_plus_the_return_and_target_bonuses() -> None:
+    """R = −(|dx| + |dy| + |dz|) at the closest approach, + b_r for a return, + b_t in the
+    target; a serve with no stroke scores the floor, and a far approach is charged no more."""
+    config = RefereeConfig(return_bonus=1.5, target_bonus=2.5, floor_m=2.0)
     approach = Approach(0, np.array([1.0, 2.0, 3.0]), np.array([1.1, 1.8, 3.05]))
-    assert reward(approach, False, config) == pytest.approx(-0.35)
-    assert reward(approach, True, config) == pytest.approx(2.15)
-    assert reward(None, True, config) == -math.inf
+    landing = np.array([5.0, 0.0, 0.0])
+    assert reward(approach, Outcome.OUTCOME_MISSED, None, config) == pytest.approx(-0.35)
+    assert reward(approach, Outcome.OUTCOME_HIT_NOT_RETURNED, landing, config) == pytest.approx(
+        -0.35
+    )
+    assert reward(approach, Outcome.OUTCOME_RETURNED, landing, config) == pytest.approx(1.15)
+    assert reward(approach, Outcome.OUTCOME_IN_TARGET, landing, config) == pytest.approx(3.65)
+    assert reward(None, Outcome.OUTCOME_MISSED, None, config) == -2.0
+    far = Approach(0, np.zeros(3), np.array([3.0, 3.0, 3.0]))
+    assert reward(far, Outcome.OUTCOME_MISSED, None, config) == -2.0
+
+
+def test_tradeoff_reward_grows_with_depth_and_charges_the_net_and_a_long_return() -> None:
+    """Trade-off R: b_r + k·depth for a return up to the long line, −out_loss beyond it,
+    −net_loss for a hit that is not returned; it depends only on landing and approach."""
+    config = RefereeConfig(
+        kind="tradeoff", return_bonus=1.0, depth_gain=0.5, long_line_m=2.0, out_loss=1.0,
+        net_loss=0.25, target_bonus=0.0,
+    )  # fmt: skip
+    approach = Approach(0, np.zeros(3), np.array([0.05, 0.0, 0.05]))
+    net = config.net_x
+    returned = Outcome.OUTCOME_RETURNED
+    at = [reward(approach, returned, np.array([net + d, 0.0, 0.0]), config) for d in (0.5, 1.5)]
+    assert at == pytest.approx([-0.1 + 1.0 + 0.25, -0.1 + 1.0 + 0.75])
+    long = reward(approach, returned, np.array([net + 2.5, 0.0, 0.0]), config)
+    assert long == pytest.approx(-0.1 - 1.0)
+    into_net = reward(approach, Outcome.OUTCOME_HIT_NOT_RETURNED, np.array([2.9, 0, 0]), config)
+    assert into_net == pytest.approx(-0.1 - 0.25)
+
+
+def test_reward_hash_changes_with_every_setting_and_not_otherwise() -> None:
+    """The reward's fingerprint is stable for equal settings and differs when one changes."""
+    assert reward_hash(RefereeConfig()) == reward_hash(RefereeConfig())
+    assert reward_hash(RefereeConfig()) != reward_hash(RefereeConfig(return_bonus=2.0))
+    assert reward_hash(RefereeConfig()) != reward_hash(RefereeConfig(kind="tradeoff"))
 
 
 def test_tracker_matches_a_brute_force_closest_approach_with_interpolated_racket() -> None:
@@ -110,7 +142,8 @@ def test_lab_judge_finds_the_approach_and_extrapolates_a_return_to_the_target() 
     nearest = observed[np.argmin(np.linalg.norm(observed - centre, axis=1))]
     assert verdict.approach is not None
     assert np.allclose(verdict.approach.shuttle, nearest)
-    assert verdict.reward == pytest.approx(-np.abs(nearest - centre).sum() + 1.0)
+    # in the target: the return bonus and the target bonus (1 each by default)
+    assert verdict.reward == pytest.approx(-np.abs(nearest - centre).sum() + 2.0)
 
 
 def test_lab_judge_calls_a_shuttle_that_never_comes_back_missed() -> None:
@@ -174,7 +207,7 @@ def test_rig_referee_judges_a_serve_from_truth_on_the_bus() -> None:
             pub.close()
     assert verdict is not None and verdict.serve_id == 7
     assert verdict.outcome == Outcome.OUTCOME_IN_TARGET
-    assert verdict.reward == pytest.approx(-np.abs(best[1] - racket).sum() + 0.5)
+    assert verdict.reward == pytest.approx(-np.abs(best[1] - racket).sum() + 1.0 + 0.5)
 
 
 def test_tracker_waits_for_the_racket_sample_of_a_shuttle_that_came_first() -> None:
