@@ -148,6 +148,58 @@ class ShuttleConfig:
         _check_non_negative("friction", self.friction)
 
 
+@dataclass(frozen=True, kw_only=True)
+class SystemNoise:
+    """Per-serve variation of the world that no sensor reports, drawn uniformly by the serve
+    machine (its own generator, so the serves' aims stay the same with or without it).
+
+    launch_speed_rel: the launch speed is scaled by 1 + U(−a, a), a in [0, 0.5].
+    launch_angle_deg: elevation and azimuth each move by U(−a, a) [deg], a in [0, 10].
+    aero_length_rel: each shuttle's drag length is L (1 + U(−a, a)), a in [0, 0.5].
+    restitution_abs: each shuttle's string-bed restitution is e + U(−a, a), clipped to
+        [0, 1], a in [0, 0.5].
+
+    All zero (the default) is the deterministic rig. :meth:`unobservable` is the setting the
+    learning experiments use: launch speed ±2 %, angles ±0.5°, L ±3 %, restitution ±0.05.
+    """
+
+    launch_speed_rel: float = 0.0
+    launch_angle_deg: float = 0.0
+    aero_length_rel: float = 0.0
+    restitution_abs: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, high in (
+            ("launch_speed_rel", 0.5),
+            ("launch_angle_deg", 10.0),
+            ("aero_length_rel", 0.5),
+            ("restitution_abs", 0.5),
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 <= value <= high):
+                raise SimRigConfigError(f"`noise.{name}` must be in [0, {high}], got {value!r}")
+
+    @property
+    def active(self) -> bool:
+        """Whether any variation is switched on."""
+        return any(
+            v > 0.0
+            for v in (
+                self.launch_speed_rel,
+                self.launch_angle_deg,
+                self.aero_length_rel,
+                self.restitution_abs,
+            )
+        )
+
+    @classmethod
+    def unobservable(cls) -> SystemNoise:
+        """The learning experiments' setting (see the class docstring)."""
+        return cls(
+            launch_speed_rel=0.02, launch_angle_deg=0.5, aero_length_rel=0.03, restitution_abs=0.05
+        )
+
+
 SERVE_MODES = ("random", "fixed")
 INTEGRATORS = ("Euler", "implicitfast", "RK4")
 
@@ -206,6 +258,7 @@ class RigConfig:
     target_centre, target_size: (x, y) centre and (length, width) of the target rectangle on
         the far side [m].
     seed: seed of the serve machine's random generator.
+    noise: per-serve variation no sensor reports (:class:`SystemNoise`; none by default).
     """
 
     timestep: float = 0.001
@@ -226,6 +279,7 @@ class RigConfig:
     arm: ArmConfig = field(default_factory=ArmConfig)
     shuttle: ShuttleConfig = field(default_factory=ShuttleConfig)
     serve: ServeConfig = field(default_factory=ServeConfig)
+    noise: SystemNoise = field(default_factory=SystemNoise)
 
     def __post_init__(self) -> None:
         for name in (

@@ -120,6 +120,9 @@ class Rig:
             aero_length=cfg.shuttle.aero_length,
             step=cfg.control_period,
             rng=np.random.default_rng(cfg.seed),
+            noise=cfg.noise,
+            noise_rng=np.random.default_rng([cfg.seed, 1]),
+            restitution=cfg.shuttle.restitution,
         )
         arm = cfg.arm
         self._lo = np.array(arm.position_min)
@@ -188,6 +191,8 @@ class Rig:
             velocity=serve.velocity,
             shoulder=self.scene.shoulder,
             reach=self.scene.reach,
+            aero_length=serve.aero_length,
+            restitution=serve.restitution,
         )
         self._serves += 1
 
@@ -300,9 +305,7 @@ class Rig:
             if not 0.0 <= ahead <= self._period + 1e-12:
                 raise ValueError(f"`at` must be in [{now}, {now + self._period}] s, got {at}")
             if flight.active and ahead > 0.0:
-                state = flight_step(
-                    state, ahead, self.config.gravity, 1.0 / self.config.shuttle.aero_length
-                )
+                state = flight_step(state, ahead, self.config.gravity, flight.inv_length)
             now = at
         return ShuttleState(now, np.array(state[:3]), np.array(state[3:]))
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from birdie.simrig.config import ServeConfig
+from birdie.simrig.config import ServeConfig, SystemNoise
 from birdie.simrig.errors import SimRigConfigError
 
 #: Elevations tabulated [rad] and their number (0.1° apart).
@@ -30,11 +30,14 @@ MAX_FLIGHT = 8.0
 @dataclass(frozen=True)
 class Serve:
     """One serve: launch position [m] (3,), launch velocity [m/s] (3,) in the world frame,
-    and the point (y, z) [m] of the hitting plane it was aimed through."""
+    the point (y, z) [m] of the hitting plane it was aimed through, and this shuttle's drag
+    length [m] and string-bed restitution (None: the rig's :class:`ShuttleConfig` values)."""
 
     position: tuple[float, float, float]
     velocity: tuple[float, float, float]
     aim: tuple[float, float]
+    aero_length: float | None = None
+    restitution: float | None = None
 
 
 def _planar_flights(
@@ -82,7 +85,9 @@ class ServeMachine:
     x_hit: hitting plane [m]; gravity [m/s²]; aero_length: the shuttle's L [m]; step: the
     rig's control period [s] (the flight integrator's step); rng: the generator of random
     serves. Raises :class:`SimRigConfigError` if a corner of the crossing area cannot be
-    reached at the configured launch speed.
+    reached at the configured launch speed. noise: the per-serve variation applied after
+    aiming (launch speed and angles, the shuttle's drag length and restitution, whose
+    nominal value is ``restitution``), drawn from ``noise_rng``.
     """
 
     def __init__(
@@ -94,10 +99,17 @@ class ServeMachine:
         aero_length: float,
         step: float,
         rng: np.random.Generator,
+        noise: SystemNoise | None = None,
+        noise_rng: np.random.Generator | None = None,
+        restitution: float = 0.6,
     ) -> None:
         self.config = config
         self._x_hit = float(x_hit)
         self._rng = rng
+        self._noise = noise if noise is not None else SystemNoise()
+        self._noise_rng = noise_rng if noise_rng is not None else np.random.default_rng(0)
+        self._aero_length = float(aero_length)
+        self._restitution = float(restitution)
         x0, y0, _ = config.launch_position
         (cy, cz), (wy, wz) = config.crossing_centre, config.crossing_size
         corners_y = (cy - wy / 2, cy + wy / 2)
@@ -179,10 +191,40 @@ class ServeMachine:
         )
 
     def next(self) -> Serve:
-        """The next serve: uniform over the crossing area ("random") or through its centre ("fixed")."""
+        """The next serve: uniform over the crossing area ("random") or through its centre
+        ("fixed"), then varied by the system noise (if any)."""
         (cy, cz), (wy, wz) = self.config.crossing_centre, self.config.crossing_size
         if self.config.mode == "fixed":
-            return self.aim(cy, cz)
-        y = cy + wy * (self._rng.random() - 0.5)
-        z = cz + wz * (self._rng.random() - 0.5)
-        return self.aim(y, z)
+            serve = self.aim(cy, cz)
+        else:
+            y = cy + wy * (self._rng.random() - 0.5)
+            z = cz + wz * (self._rng.random() - 0.5)
+            serve = self.aim(y, z)
+        return self._varied(serve) if self._noise.active else serve
+
+    def _varied(self, serve: Serve) -> Serve:
+        """The serve with this shuttle's launch, drag length and restitution drawn."""
+        noise, draw = self._noise, self._noise_rng.uniform
+        speed_scale = 1.0 + draw(-noise.launch_speed_rel, noise.launch_speed_rel)
+        d_elevation, d_azimuth = np.radians(
+            draw(-noise.launch_angle_deg, noise.launch_angle_deg, size=2)
+        )
+        length = self._aero_length * (1.0 + draw(-noise.aero_length_rel, noise.aero_length_rel))
+        restitution = self._restitution + draw(-noise.restitution_abs, noise.restitution_abs)
+        vx, vy, vz = serve.velocity
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz) * speed_scale
+        elevation = math.atan2(vz, math.hypot(vx, vy)) + float(d_elevation)
+        azimuth = math.atan2(vy, vx) + float(d_azimuth)
+        horizontal = speed * math.cos(elevation)
+        velocity = (
+            horizontal * math.cos(azimuth),
+            horizontal * math.sin(azimuth),
+            speed * math.sin(elevation),
+        )
+        return Serve(
+            position=serve.position,
+            velocity=velocity,
+            aim=serve.aim,
+            aero_length=float(length),
+            restitution=float(min(max(restitution, 0.0), 1.0)),
+        )

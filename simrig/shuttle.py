@@ -114,7 +114,8 @@ class ShuttleFlight:
     config: the rig's configuration (court, net, target, shuttle, gravity, control period);
     time: launch time [s]; position, velocity: launch state, world [m, m/s] (3,);
     shoulder: world position of the WAM's frame 0 [m] (3,); reach: largest distance of any
-    string-bed point from it [m]. Call :meth:`advance` once per control tick; within reach
+    string-bed point from it [m]; aero_length, restitution: this shuttle's L [m] and string-bed
+    restitution (None: the configuration's). Call :meth:`advance` once per control tick; within reach
     + 0.4 m of the shoulder it sweeps the string bed (a tick moves shuttle and racket
     relative to each other by well under 0.4 m: 200 m/s). Where nothing can happen within
     two ticks it coasts: one RK4 step over both, the tick between read from their cubic
@@ -130,11 +131,15 @@ class ShuttleFlight:
         velocity: tuple[float, float, float],
         shoulder: tuple[float, float, float],
         reach: float,
+        aero_length: float | None = None,
+        restitution: float | None = None,
     ) -> None:
         self._config = config
         self._h = config.control_period
         self._g = config.gravity
-        self._inv_length = 1.0 / config.shuttle.aero_length
+        length = config.shuttle.aero_length if aero_length is None else aero_length
+        self._inv_length = 1.0 / length
+        self._restitution = config.shuttle.restitution if restitution is None else restitution
         self._state = (*map(float, position), *map(float, velocity))
         self._time = float(time)
         self._shoulder = shoulder
@@ -165,6 +170,11 @@ class ShuttleFlight:
     def time(self) -> float:
         """Time of :attr:`state` [s]."""
         return self._time
+
+    @property
+    def inv_length(self) -> float:
+        """This shuttle's 1 / L [1/m]."""
+        return self._inv_length
 
     def advance(self, racket: RacketContact) -> None:
         """Fly one control tick, the arm having already moved through it; the string bed is
@@ -248,7 +258,7 @@ class ShuttleFlight:
             normal,
             compliance,
             shuttle.mass,
-            shuttle.restitution,
+            self._restitution,
             shuttle.friction,
         )
         if result is None:
