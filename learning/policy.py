@@ -29,17 +29,21 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, kw_only=True)
 class PolicyInfo:
-    """Provenance stored with a policy: name, version, the γ and algorithm it was learned with."""
+    """Provenance stored with a policy: name, version, the γ and algorithm it was learned with,
+    the learner's iteration and the last episode it learned from (0 before any update)."""
 
     name: str = ""
     version: int = 0
     gamma: float = 0.0
     algorithm: str = ""
     stamp_ns: int = 0
+    iteration: int = 0
+    last_episode_id: int = 0
 
     def __post_init__(self) -> None:
-        if self.version < 0:
-            raise InvalidParameterError(f"`version` must be ≥ 0, got {self.version}")
+        for name in ("version", "iteration", "last_episode_id"):
+            if getattr(self, name) < 0:
+                raise InvalidParameterError(f"`{name}` must be ≥ 0, got {getattr(self, name)}")
         if not math.isfinite(self.gamma):
             raise InvalidParameterError(f"`gamma` must be finite, got {self.gamma}")
 

@@ -3,8 +3,10 @@
 All three hold the same fields as the message (see ``bus/schemas/birdie.proto``): the
 feature map (W already divided by the bandwidth, phases, normalization, bias flag), M as
 (feature_dim, theta_dim) row-major, the lower-triangular Cholesky factor L of Σ, θ₀, and
-the provenance (name, version, γ, algorithm, stamp). A stored policy loads back with a
-"full" covariance parameterization unless told otherwise; its distribution is identical.
+the provenance (name, version, γ, algorithm, stamp, iteration, last episode id). A stored
+policy loads back with a "full" covariance parameterization unless told otherwise; its
+distribution is identical. Provenance fields a file lacks (iteration, last episode id) load
+as 0, so a hand-made or older policy file without them still loads.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ def _fields(policy: ContextualGaussianPolicy) -> dict:
         "gamma": float(policy.info.gamma),
         "algorithm": policy.info.algorithm,
         "stamp_ns": int(policy.info.stamp_ns),
+        "iteration": int(policy.info.iteration),
+        "last_episode_id": int(policy.info.last_episode_id),
         "theta_dim": policy.theta_dim,
         "features": {
             "input_dim": features.input_dim,
@@ -72,6 +76,8 @@ def _build(fields: dict, covariance_type: str) -> ContextualGaussianPolicy:
             gamma=float(fields["gamma"]),
             algorithm=str(fields["algorithm"]),
             stamp_ns=int(fields["stamp_ns"]),
+            iteration=int(fields.get("iteration", 0)),
+            last_episode_id=int(fields.get("last_episode_id", 0)),
         )
         return ContextualGaussianPolicy(
             features=features,
@@ -100,6 +106,8 @@ def policy_to_proto(policy: ContextualGaussianPolicy) -> birdie_pb2.Policy:
         theta_dim=fields["theta_dim"],
         gamma=fields["gamma"],
         algorithm=fields["algorithm"],
+        iteration=fields["iteration"],
+        last_episode_id=fields["last_episode_id"],
     )
     message.features.input_dim = feature_fields["input_dim"]
     message.features.n_features = feature_fields["n_features"]
@@ -130,6 +138,8 @@ def policy_from_proto(
         "gamma": message.gamma,
         "algorithm": message.algorithm,
         "stamp_ns": message.stamp_ns,
+        "iteration": message.iteration,
+        "last_episode_id": message.last_episode_id,
         "theta_dim": message.theta_dim,
         "features": {
             "input_dim": f.input_dim,

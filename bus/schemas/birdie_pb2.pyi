@@ -245,7 +245,7 @@ class FeatureMap(_message.Message):
     def __init__(self, input_dim: _Optional[int] = ..., n_features: _Optional[int] = ..., weights: _Optional[_Iterable[float]] = ..., phases: _Optional[_Iterable[float]] = ..., offset: _Optional[_Iterable[float]] = ..., scale: _Optional[_Iterable[float]] = ..., bandwidth: _Optional[float] = ..., append_bias: _Optional[bool] = ...) -> None: ...
 
 class Policy(_message.Message):
-    __slots__ = ("stamp_ns", "version", "name", "theta_dim", "features", "mean_weights", "covariance_cholesky", "theta_offset", "gamma", "algorithm")
+    __slots__ = ("stamp_ns", "version", "name", "theta_dim", "features", "mean_weights", "covariance_cholesky", "theta_offset", "gamma", "algorithm", "iteration", "last_episode_id")
     STAMP_NS_FIELD_NUMBER: _ClassVar[int]
     VERSION_FIELD_NUMBER: _ClassVar[int]
     NAME_FIELD_NUMBER: _ClassVar[int]
@@ -256,6 +256,8 @@ class Policy(_message.Message):
     THETA_OFFSET_FIELD_NUMBER: _ClassVar[int]
     GAMMA_FIELD_NUMBER: _ClassVar[int]
     ALGORITHM_FIELD_NUMBER: _ClassVar[int]
+    ITERATION_FIELD_NUMBER: _ClassVar[int]
+    LAST_EPISODE_ID_FIELD_NUMBER: _ClassVar[int]
     stamp_ns: int
     version: int
     name: str
@@ -266,7 +268,9 @@ class Policy(_message.Message):
     theta_offset: _containers.RepeatedScalarFieldContainer[float]
     gamma: float
     algorithm: str
-    def __init__(self, stamp_ns: _Optional[int] = ..., version: _Optional[int] = ..., name: _Optional[str] = ..., theta_dim: _Optional[int] = ..., features: _Optional[_Union[FeatureMap, _Mapping]] = ..., mean_weights: _Optional[_Iterable[float]] = ..., covariance_cholesky: _Optional[_Iterable[float]] = ..., theta_offset: _Optional[_Iterable[float]] = ..., gamma: _Optional[float] = ..., algorithm: _Optional[str] = ...) -> None: ...
+    iteration: int
+    last_episode_id: int
+    def __init__(self, stamp_ns: _Optional[int] = ..., version: _Optional[int] = ..., name: _Optional[str] = ..., theta_dim: _Optional[int] = ..., features: _Optional[_Union[FeatureMap, _Mapping]] = ..., mean_weights: _Optional[_Iterable[float]] = ..., covariance_cholesky: _Optional[_Iterable[float]] = ..., theta_offset: _Optional[_Iterable[float]] = ..., gamma: _Optional[float] = ..., algorithm: _Optional[str] = ..., iteration: _Optional[int] = ..., last_episode_id: _Optional[int] = ...) -> None: ...
 
 class Clock(_message.Message):
     __slots__ = ("tick", "stamp_ns", "period_ns", "lockstep", "published")

@@ -25,7 +25,15 @@ def _policy(seed=0, covariance_type="full", n_features=40):
     )
     params = policy.params() + 0.05 * rng.normal(size=policy.n_params)
     return policy.with_params(params).with_info(
-        PolicyInfo(name="test", version=7, gamma=2.5, algorithm="ppo", stamp_ns=123)
+        PolicyInfo(
+            name="test",
+            version=7,
+            gamma=2.5,
+            algorithm="ppo",
+            stamp_ns=123,
+            iteration=6,
+            last_episode_id=(0xDEADBEEF << 32) | 41,
+        )
     )
 
 
@@ -166,6 +174,27 @@ def test_save_and_load_round_trip(tmp_path, suffix):
     np.testing.assert_array_equal(again.mean(s), policy.mean(s))
     np.testing.assert_array_equal(again.cholesky, policy.cholesky)
     assert again.info == policy.info
+
+
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+def test_files_without_the_learner_provenance_load_with_zeros(tmp_path, suffix):
+    """A .json or .npz policy without `iteration` and `last_episode_id` (as the shipped
+    default policy is stored) loads, with both 0 and the rest of its provenance kept."""
+    policy = _policy(23)
+    path = policy.save(tmp_path / f"policy{suffix}")
+    if suffix == ".json":
+        data = json.loads(path.read_text())
+        del data["iteration"], data["last_episode_id"]
+        path.write_text(json.dumps(data))
+    else:
+        with np.load(path) as archive:
+            arrays = {k: archive[k] for k in archive.files}
+        del arrays["iteration"], arrays["last_episode_id"]
+        np.savez(path, **arrays)
+    again = ContextualGaussianPolicy.load(path)
+    assert again.info.iteration == 0 and again.info.last_episode_id == 0
+    assert again.info.version == 7 and again.info.algorithm == "ppo"
+    np.testing.assert_array_equal(again.mean_weights, policy.mean_weights)
 
 
 def test_malformed_stored_policies_are_refused(tmp_path):
