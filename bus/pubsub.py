@@ -10,6 +10,14 @@ queue drops) are exposed for status messages and tests.
 Receive paths: a callback (runs on Zenoh's thread, lowest latency), or a bounded queue
 polled by the node's own loop (``poll``/``recv``), which drops the *oldest* sample when
 full and counts it.
+
+Keys where a late or restarted subscriber must not miss what was published while it was
+away (episodes, policies) use Zenoh's own publisher cache and subscriber history
+(``zenoh.ext`` advanced publisher and subscriber): a :class:`Publisher` with ``cache=N``
+keeps its last N samples and announces itself, a :class:`Subscriber` with ``history=N``
+asks every such publisher, present or later, for them when it starts, and recovers a
+missed last sample from the publisher's heartbeat. Samples from one publisher arrive in
+its order either way; a sample seen live and again in the history is delivered once.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from dataclasses import dataclass
 from typing import Generic, NamedTuple, TypeVar
 
 import zenoh
+import zenoh.ext
 from google.protobuf.message import DecodeError as ProtobufDecodeError
 from google.protobuf.message import Message
 
@@ -36,6 +45,9 @@ _pack_attachment = codec.ATTACHMENT.pack
 _unpack_attachment = codec.ATTACHMENT.unpack
 _ATTACHMENT_SIZE = codec.ATTACHMENT.size
 _time_ns = time.time_ns
+#: How often a cached publisher announces its last sequence number, when it changed [s]
+#: (what a subscriber with history recovers a lost last sample from).
+CACHE_HEARTBEAT_S = 0.5
 
 
 @dataclass
@@ -82,6 +94,8 @@ class Publisher(Generic[M]):
     express: send at once instead of batching (control paths).
     priority: Zenoh priority (``zenoh.Priority.REAL_TIME`` for control paths).
     drop: congestion control DROP (newest value matters) instead of BLOCK.
+    cache: keep the last ``cache`` samples for subscribers that ask for history (0: none;
+        see the module docstring).
     """
 
     def __init__(
@@ -94,23 +108,39 @@ class Publisher(Generic[M]):
         express: bool = False,
         priority: zenoh.Priority | None = None,
         drop: bool = False,
+        cache: int = 0,
     ) -> None:
+        if isinstance(cache, bool) or not isinstance(cache, int) or cache < 0:
+            raise BusError(f"`cache` must be an integer >= 0 samples, got {cache!r}")
         self.key = key
         self.message_type = message_type
         self.encoding = codec.encoding_for(message_type)
         self._clock = clock
         self._seq = 0
         self.sent = 0
-        self._publisher = session.declare_publisher(
-            key,
-            encoding=zenoh.Encoding(self.encoding),
-            congestion_control=zenoh.CongestionControl.DROP
+        self.cache = cache
+        qos = {
+            "encoding": zenoh.Encoding(self.encoding),
+            "congestion_control": zenoh.CongestionControl.DROP
             if drop
             else zenoh.CongestionControl.BLOCK,
-            priority=priority,
-            express=express,
-            reliability=zenoh.Reliability.RELIABLE,
-        )
+            "priority": priority,
+            "express": express,
+            "reliability": zenoh.Reliability.RELIABLE,
+        }
+        if cache:
+            self._publisher = zenoh.ext.declare_advanced_publisher(
+                session,
+                key,
+                cache=zenoh.ext.CacheConfig(max_samples=cache),
+                sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                    heartbeat=None, sporadic_heartbeat=CACHE_HEARTBEAT_S
+                ),
+                publisher_detection=True,
+                **qos,
+            )
+        else:
+            self._publisher = session.declare_publisher(key, **qos)
         self._put = self._publisher.put
 
     @property
@@ -120,7 +150,10 @@ class Publisher(Generic[M]):
 
     @property
     def has_subscribers(self) -> bool:
-        """True when some subscriber matches this publisher's key."""
+        """True when some subscriber matches this publisher's key (plain publishers only:
+        Zenoh's cached publisher does not report matching)."""
+        if self.cache:
+            raise BusError(f"{self.key}: a cached publisher cannot tell whether it has subscribers")
         return self._publisher.matching_status.matching
 
     def put(self, message: M, *, stamp_ns: int | None = None) -> int:
@@ -165,6 +198,8 @@ class Subscriber(Generic[M]):
     direct: run the handler on Zenoh's network thread itself instead of a Python thread
         of its own (zenoh-python's "indirect" callbacks): one thread hop less, and samples
         on different keys are handled in arrival order; the handler must then be short.
+    history: on start, ask every cached publisher (see the module docstring) for up to
+        ``history`` of its last samples, and recover lost ones (0: live samples only).
     """
 
     def __init__(
@@ -177,9 +212,12 @@ class Subscriber(Generic[M]):
         queue_size: int = 64,
         ring: bool = False,
         direct: bool = False,
+        history: int = 0,
     ) -> None:
         if queue_size < 1:
             raise BusError(f"`queue_size` must be >= 1, got {queue_size}")
+        if isinstance(history, bool) or not isinstance(history, int) or history < 0:
+            raise BusError(f"`history` must be an integer >= 0 samples, got {history!r}")
         self.keyexpr = keyexpr
         self.message_type = message_type
         self.encoding = codec.encoding_for(message_type)
@@ -201,7 +239,17 @@ class Subscriber(Generic[M]):
                 self._on_sample_callback if callback is not None else self._on_sample_queue,
                 indirect=not direct,
             )
-        self._subscriber = session.declare_subscriber(keyexpr, handler)
+        if history:
+            self._subscriber = zenoh.ext.declare_advanced_subscriber(
+                session,
+                keyexpr,
+                handler,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=history),
+                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+                subscriber_detection=True,
+            )
+        else:
+            self._subscriber = session.declare_subscriber(keyexpr, handler)
 
     def counters(self) -> dict[str, KeyCounters]:
         """A snapshot of the per-key counters."""

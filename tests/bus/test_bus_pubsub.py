@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from birdie.bus import codec
+from birdie.bus.errors import BusError
 from birdie.bus.joint_states import from_joint_states, to_joint_states
 from birdie.bus.pubsub import Publisher, Subscriber
 from birdie.bus.schemas.birdie_pb2 import Clock
@@ -227,3 +228,38 @@ def test_direct_callback_receives(sessions) -> None:
     assert [r.seq for r in got] == list(range(20))
     sub.close()
     pub.close()
+
+
+def test_history_subscriber_gets_a_cached_publishers_last_samples_once_and_in_order(
+    sessions,
+) -> None:
+    """A subscriber with history that starts after a cached publisher has put 6 messages
+    gets the last 4 (the cache's size) with their stamps and sequence numbers, then the
+    live ones, each once and in the publisher's order; a plain subscriber started at the
+    same time gets only the live ones; a negative cache or history is refused."""
+    a, b = sessions
+    key = "birdie/test/cached"
+    pub = Publisher(a, key, Clock, cache=4)
+    for i in range(6):
+        pub.put(Clock(tick=i), stamp_ns=100 + i)
+    history: list = []
+    live: list = []
+    with_history = Subscriber(b, key, Clock, history.append, history=16)
+    plain = Subscriber(b, key, Clock, live.append)
+    assert _wait(lambda: len(history) == 4)
+    time.sleep(0.3)
+    for i in range(6, 9):
+        pub.put(Clock(tick=i), stamp_ns=100 + i)
+    assert _wait(lambda: len(history) == 7 and len(live) == 3)
+    time.sleep(0.3)
+    assert [r.message.tick for r in history] == [2, 3, 4, 5, 6, 7, 8]
+    assert [(r.seq, r.stamp_ns) for r in history[:2]] == [(2, 102), (3, 103)]
+    assert [r.message.tick for r in live] == [6, 7, 8]
+    with pytest.raises(BusError, match="cannot tell"):
+        _ = pub.has_subscribers
+    with pytest.raises(BusError, match="`cache`"):
+        Publisher(a, key, Clock, cache=-1)
+    with pytest.raises(BusError, match="`history`"):
+        Subscriber(b, key, Clock, history=-1)
+    for item in (with_history, plain, pub):
+        item.close()
