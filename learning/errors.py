@@ -25,3 +25,7 @@ class NotPositiveDefiniteError(LearningError):
 
 class PolicyFormatError(LearningError):
     """A stored policy (protobuf message, .json or .npz file) is malformed or inconsistent."""
+
+
+class CheckpointError(LearningError):
+    """A learner checkpoint cannot be written or read, or does not fit the learner asked for."""
