@@ -127,7 +127,7 @@ from birdie.drivers.wam.limits import JointLimits
 from birdie.harness.hit_solver import HitSolver, solve_thetas
 from birdie.harness.ik_policy_config import MakerConfig
 from birdie.harness.nominal_stroke import STROKE_BASIS, stroke_of
-from birdie.harness.rollout import truth_intercept
+from birdie.harness.truth_context import truth_intercept
 from birdie.learning.features import RandomFourierFeatures
 from birdie.learning.policy import ContextualGaussianPolicy, PolicyInfo
 from birdie.simrig.config import RigConfig

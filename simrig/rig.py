@@ -12,6 +12,7 @@ raises :class:`RigCommandError` and the state is left exactly as it was.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -146,6 +147,7 @@ class Rig:
         self._flight: ShuttleFlight | None = None
         self._serve: Serve | None = None
         self._launch_time = 0.0
+        self._at_rest = False
 
     @property
     def time(self) -> float:
@@ -158,10 +160,16 @@ class Rig:
         return self._flight is not None and not self._flight.active
 
     def reset(
-        self, serve: Serve | None = None, *, arm_position: Sequence[float] | None = None
+        self,
+        serve: Serve | None = None,
+        *,
+        arm_position: Sequence[float] | None = None,
+        clock_s: float | None = None,
     ) -> Observation:
         """Put the arm at rest at ``arm_position`` (default: home) and launch ``serve``
-        (default: the serve machine's next). The clock keeps running."""
+        (default: the serve machine's next). The clock keeps running, or is set to
+        ``clock_s`` [s] (≥ 0, rounded to a control period): a serve launched at the same
+        clock then meets the same camera frames whatever came before it."""
         position = np.array(
             self.config.arm.home_position if arm_position is None else arm_position, dtype=float
         )
@@ -176,8 +184,20 @@ class Rig:
         data.qpos[:] = position
         data.ctrl[:] = position
         mujoco.mj_forward(model, data)
+        self._at_rest = True
+        if clock_s is not None:
+            if not (math.isfinite(clock_s) and clock_s >= 0.0):
+                raise SimRigConfigError(f"`clock_s` must be finite and ≥ 0, got {clock_s!r}")
+            self._ticks = round(clock_s / self._period)
         self.launch(serve)
         return self.observation()
+
+    def reseed(self, seed: int) -> None:
+        """Draw the following serves (aims and system noise) from generators seeded with
+        ``seed`` (≥ 0), as a rig made with that seed would."""
+        if not isinstance(seed, int | np.integer) or seed < 0:
+            raise SimRigConfigError(f"`seed` must be an int >= 0, got {seed!r}")
+        self.serve_machine.reseed(np.random.default_rng(seed), np.random.default_rng([seed, 1]))
 
     def launch(self, serve: Serve | None = None) -> None:
         """Launch ``serve`` (default: the serve machine's next) now, leaving the arm as it is."""
@@ -208,12 +228,44 @@ class Rig:
             raise RigStateError("Rig.step called before Rig.reset")
         self._ctrl[:] = self._servo_setpoint(command)
         mujoco.mj_step(self._model, self._data, self._substeps)
+        self._at_rest = False
         self._ticks += 1
         if flight.active:
             flight.advance(self.scene)
         return Observation(
             self._ticks * self._period, self._q.copy(), self._qd.copy(), self._tau.copy()
         )
+
+    def step_at_rest(self) -> None:
+        """One control period with the arm still at rest where :meth:`reset` put it: the
+        clock and the shuttle advance, the arm is not integrated (held at rest with exact
+        gravity compensation it stays within round-off of its posture; the offline episode
+        uses this until its first command that moves). Raises :class:`RigStateError` once
+        the arm has been stepped since the reset."""
+        flight = self._flight
+        if flight is None or not self._at_rest:
+            raise RigStateError("Rig.step_at_rest needs the arm at rest since the last reset")
+        self._ticks += 1
+        if flight.active:
+            flight.advance(self.scene)
+
+    def fly_out(self, max_s: float) -> None:
+        """Fly the shuttle until it lands, at most ``max_s`` [s] of rig time, with the arm
+        frozen where it is (for a shuttle that has left the racket's reach: the racket can
+        no longer change its outcome)."""
+        flight = self._flight
+        if flight is None:
+            raise RigStateError("Rig.fly_out called before Rig.reset")
+        for _ in range(max(0, round(max_s / self._period))):
+            if not flight.active:
+                return
+            self._ticks += 1
+            flight.advance(self.scene)
+
+    def near_racket(self) -> bool:
+        """Whether the shuttle is within the neighbourhood where it can meet the racket."""
+        flight = self._flight
+        return flight is not None and flight.active and flight.near_racket()
 
     def _servo_setpoint(self, command: JointCommand) -> list[float]:
         """The position actuators' control q_d + (kd/kp) q̇_d (7,) of a valid command.

@@ -190,6 +190,11 @@ class ServeMachine:
             position=(float(x0), float(y0), float(z0)), velocity=velocity, aim=(float(y), float(z))
         )
 
+    def reseed(self, rng: np.random.Generator, noise_rng: np.random.Generator) -> None:
+        """Draw the following aims from ``rng`` and the system noise from ``noise_rng``."""
+        self._rng = rng
+        self._noise_rng = noise_rng
+
     def next(self) -> Serve:
         """The next serve: uniform over the crossing area ("random") or through its centre
         ("fixed"), then varied by the system noise (if any)."""

@@ -217,6 +217,14 @@ class ShuttleFlight:
         if self._state[2] <= 0.0:
             self._check_floor(start, start_time)
 
+    def near_racket(self) -> bool:
+        """Whether the shuttle is now within the neighbourhood of the shoulder where it can
+        meet the string bed (reach + radius + 0.4 m)."""
+        px, py, pz = self.state[:3]
+        o = self._shoulder
+        dx, dy, dz = px - o[0], py - o[1], pz - o[2]
+        return dx * dx + dy * dy + dz * dz < self._near_radius_sq
+
     def _far_from_everything(self, s: tuple[float, ...]) -> bool:
         """Whether nothing can happen to the shuttle within the next two ticks: free flight
         moves it by at most (|v| + 2 g h) 2h, which keeps it clear of the floor, the net's

@@ -9,7 +9,7 @@ from birdie.control.default_policy import default_policy, default_stroke
 from birdie.drivers.wam.limits import JointLimits
 from birdie.harness.ik_policy_config import MakerConfig
 from birdie.harness.nominal_stroke import ramp_time, stroke_of
-from birdie.harness.rollout import Rollout, RolloutConfig
+from birdie.harness.episode import EpisodeConfig, EpisodeRunner
 from birdie.simrig.config import RigConfig, ServeConfig
 
 
@@ -43,11 +43,10 @@ def test_stroke_ramp_stays_inside_its_share_of_the_acceleration_and_jerk_limits(
 def test_shipped_policy_returns_the_fixed_serve_in_process() -> None:
     """Three fixed serves in process (truth context, the driver's safety filter) with the
     shipped policy and stroke: every one is returned over the net and no command refused."""
-    rollout = Rollout(
-        RolloutConfig(rig=RigConfig(serve=ServeConfig(mode="fixed"))), promp=default_stroke()
-    )
-    episodes, summary = rollout.run(default_policy().theta, 3)
-    assert summary.return_rate == 1.0, [e.outcome for e in episodes]
+    config = EpisodeConfig(rig=RigConfig(serve=ServeConfig(mode="fixed")), context="truth")
+    runner = EpisodeRunner(config, promp=default_stroke())
+    episodes = [runner.play(default_policy().theta) for _ in range(3)]
+    assert all(e.returned for e in episodes), [e.outcome for e in episodes]
     assert all(e.rejected == 0 for e in episodes)
 
 
@@ -59,7 +58,8 @@ def test_shipped_policy_return_rates_meet_the_issue() -> None:
     policy, promp = default_policy(), default_stroke()
     rates = {}
     for mode, n in (("random", 200), ("fixed", 20)):
-        rollout = Rollout(RolloutConfig(rig=RigConfig(serve=ServeConfig(mode=mode))), promp=promp)
-        rates[mode] = rollout.run(policy.theta, n)[1].return_rate
+        config = EpisodeConfig(rig=RigConfig(serve=ServeConfig(mode=mode)), context="truth")
+        runner = EpisodeRunner(config, promp=promp)
+        rates[mode] = sum(runner.play(policy.theta).returned for _ in range(n)) / n
     assert rates["random"] >= 0.76, rates
     assert rates["fixed"] >= 0.95, rates
