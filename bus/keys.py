@@ -64,6 +64,7 @@ WAM_RESET = f"{ROOT}/wam/reset"  # any put here clears an e-stop or fault (at a 
 CONTROLLER_STATUS = f"{ROOT}/controller/status"
 EPISODE = f"{ROOT}/episode"  # Episode
 POLICY = f"{ROOT}/policy"  # Policy
+LEARNER_STATUS = f"{ROOT}/learner/status"  # DriverStatus of the learner node
 
 # --- sim rig (the rig's own keys: only the rig backend and the referee use them) ---
 SIMRIG_CLOCK = f"{ROOT}/simrig/clock"  # Clock

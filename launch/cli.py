@@ -69,6 +69,7 @@ COMMANDS: tuple[Command, ...] = (
     Command(
         "controller", "hitting controller node (policy -> ProMP -> Ruckig)", "birdie.control.node"
     ),
+    Command("learner", "live learner node: episodes -> policies", "birdie.learning.learner_node"),
     Command(
         "rally",
         "the main job: serve shuttles to the simulated WAM and return them",

@@ -149,6 +149,9 @@ class EpisodeLearner:
     gamma: risk factor γ of the entropic risk. batch: episodes per update, an integer ≥ 1.
     seed: seed of the learner's generator, an integer ≥ 0.
     options: the algorithm's own settings (e.g. ``kl_bound``, ``learning_rate``).
+
+    ``counts`` holds how many episodes got each status, ``updates`` and ``update_failed``;
+    ``last_failure`` says why the last update failed ("" once an update succeeds).
     """
 
     def __init__(
@@ -281,6 +284,7 @@ class EpisodeLearner:
             log.error("%s; the batch is dropped, the version stays", self.last_failure)
             return None
         self._learner = candidate
+        self.last_failure = ""
         last = samples[-1]
         info = replace(
             self._policy.info,
