@@ -3,7 +3,12 @@
 ``mode`` (evaluation | learning), ``policy`` (file; "" = the shipped default), ``stroke``
 (ProMP .npz; "" = the default policy's stroke), ``seed``, ``referee`` (rig | lab), ``clock``
 (sim | wall), ``lockstep``, ``participant``, ``upstream``, ``rate_hz``, ``status_hz``,
-``target_bonus``, and the stroke planner's fields (:class:`~birdie.control.stroke.StrokeConfig`:
+``target_bonus``, the learning settings ``eval_every`` (learning mode: every n-th serve is
+played with the mean and reported as an evaluation; 0 = none), ``learn_batch`` (learning
+episodes per policy version the learner updates on; 0 = no learner: with one, in lockstep,
+the controller waits between serves for the next version after that many) and
+``policy_wait_s`` (the longest such wait [s] before it is a fault), and the stroke
+planner's fields (:class:`~birdie.control.stroke.StrokeConfig`:
 ``t_min_s``, ``t_max_s``, ``max_position_std_m``, ``lock_s``, ``duration_s``, ``hit_phase``,
 ``x_hit``, ...). What the clock and lockstep settings do is described in
 :mod:`birdie.control.node`.
@@ -12,6 +17,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,7 +29,8 @@ from birdie.control.stroke import StrokeConfig
 
 _NODE_PARAMS = (
     "mode", "policy", "stroke", "seed", "referee", "clock", "lockstep", "participant",
-    "upstream", "rate_hz", "status_hz", "target_bonus",
+    "upstream", "rate_hz", "status_hz", "target_bonus", "eval_every", "learn_batch",
+    "policy_wait_s",
 )  # fmt: skip
 
 
@@ -47,6 +54,9 @@ class ControllerConfig:
     rate_hz: float = 500.0
     status_hz: float = 2.0
     target_bonus: float = 1.0
+    eval_every: int = 5
+    learn_batch: int = 0
+    policy_wait_s: float = 120.0
     planner: StrokeConfig = field(default_factory=StrokeConfig)
 
     def __post_init__(self) -> None:
@@ -61,6 +71,18 @@ class ControllerConfig:
         for name in ("rate_hz", "status_hz"):
             if not getattr(self, name) > 0:
                 raise ControllerConfigError(f"`{name}` must be > 0 Hz, got {getattr(self, name)!r}")
+        for name in ("eval_every", "learn_batch"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ControllerConfigError(f"`{name}` must be an integer >= 0, got {value!r}")
+        if self.learn_batch and self.mode != "learning":
+            raise ControllerConfigError(
+                f"`learn_batch` = {self.learn_batch} needs `mode` = 'learning' (evaluation mode "
+                "plays no episodes to learn from); use learn_batch = 0 to evaluate"
+            )
+        wait = self.policy_wait_s
+        if isinstance(wait, bool) or not (isinstance(wait, int | float) and 0 < wait < math.inf):
+            raise ControllerConfigError(f"`policy_wait_s` must be finite and > 0 [s], got {wait!r}")
         try:
             keys.check_participants(participant=self.participant, upstream=self.upstream)
         except ValueError as exc:

@@ -3,7 +3,7 @@
 :func:`intercept_view` turns the estimator's ``birdie.Intercept`` into the planner's
 :class:`~birdie.control.prediction.InterceptView`; :func:`episode_message` makes one serve's
 ``birdie.Episode`` from the referee's :class:`~birdie.control.referee.Verdict` and the stroke
-the planner committed to for that serve (context s, θ).
+the planner committed to for that serve (context s, θ; :func:`serve_record` picks it).
 """
 
 from __future__ import annotations
@@ -32,6 +32,14 @@ def intercept_view(message: Intercept) -> InterceptView:
     )
 
 
+def serve_record(verdict: Verdict, record: StrokeRecord | None) -> StrokeRecord | None:
+    """The stroke committed for the verdict's serve: ``record``, unless it was committed
+    before ``verdict.serve_start_ns`` (it belongs to an earlier serve), or None."""
+    if record is not None and record.committed_ns < verdict.serve_start_ns:
+        return None
+    return record
+
+
 def episode_message(
     verdict: Verdict,
     record: StrokeRecord | None,
@@ -46,12 +54,12 @@ def episode_message(
 
     record: the planner's stroke record of the serve, or None; a record committed before
     ``verdict.serve_start_ns`` belongs to an earlier serve and is not reported (no context,
-    no θ). stamp_ns: publication time [ns]; hit_time_s: the planned hit's time into the
-    stroke [s]. A reward of −inf (no closest approach) is sent as −1e9 and a missing
-    approach as ``min_distance_m`` = inf.
+    no θ). policy_version: the version the stroke was committed with (the one in use, when
+    there is no stroke). stamp_ns: publication time [ns]; hit_time_s: the planned hit's time
+    into the stroke [s]. The reward is the referee's, sent as it is (a learner refuses a
+    non-finite one), and a missing approach is sent as ``min_distance_m`` = inf.
     """
-    if record is not None and record.committed_ns < verdict.serve_start_ns:
-        record = None
+    record = serve_record(verdict, record)
     approach = verdict.approach
     landing = verdict.landing_point
     episode = Episode(
@@ -61,7 +69,7 @@ def episode_message(
         policy_version=policy_version,
         context=[] if record is None else record.context.tolist(),
         theta=[] if record is None else record.theta.tolist(),
-        reward=verdict.reward if np.isfinite(verdict.reward) else -1e9,
+        reward=verdict.reward,
         outcome=verdict.outcome,
         min_distance_m=approach.distance if approach is not None else float("inf"),
         racket_speed_at_hit=verdict.racket_speed_at_hit,

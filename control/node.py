@@ -9,8 +9,29 @@ the stroke planner's setpoint (:mod:`birdie.control.stroke`) during a stroke and
 retract, and the rest posture otherwise — the controller always commands, so the driver's
 watchdog only fires when the controller is gone. After each serve it publishes one
 ``Episode`` on ``birdie/episode`` (context, θ, reward and outcome from the referee seam,
-closest approach, racket speed at the hit, evaluation flag) and a ``DriverStatus`` on
-``birdie/controller/status`` at ``status_hz``.
+closest approach, racket speed at the hit, evaluation flag, the policy version the stroke
+was committed with) and a ``DriverStatus`` on ``birdie/controller/status`` at ``status_hz``.
+
+Episodes and policies (the learning loop, :mod:`birdie.learning.learner_node`):
+
+- Episode ids are unique across restarts: a 32-bit incarnation drawn at random at
+  start-up in the high bits, the count of episodes published in the low bits. Only the
+  learner's duplicate check reads them; a lockstep run is the same whatever they are,
+  except for the ids themselves (and a learned policy's ``last_episode_id``).
+- The episode publisher keeps the last ``EPISODE_CACHE`` episodes in a Zenoh cache, so a
+  learner that starts late or restarts gets those it missed; the policy subscription asks
+  the learner's cache for its current policy at start-up.
+- A ``birdie.Policy`` is checked when it arrives (sizes, finite numbers, a positive-definite
+  covariance, its version; :meth:`~birdie.control.policy.HitPolicy.update`): a refusal is
+  counted per reason and named in the status, and the controller keeps its policy. A good
+  one is held and swapped in at the next serve boundary (:mod:`birdie.control.serve_gate`),
+  so a stroke and its re-plans use one policy and its episode carries the commit's version.
+- Learning mode with ``learn_batch`` > 0 in lockstep: after ``learn_batch`` learning
+  episodes of version v the controller holds its acknowledgement of the tick — the rig and
+  every participant wait — until a newer version has arrived, and swaps it in; so a
+  lockstep run learns the same policies whatever the load. No newer version within
+  ``policy_wait_s`` is a fault (status, stderr) and the controller plays on with v. In
+  real time nothing waits: episodes of v played after the batch reach the learner as stale.
 
 Clock: ``clock = "sim"`` follows the rig's ``birdie/simrig/clock`` (what the cameras, the
 estimator and the driver stamp with in the sim); ``"wall"`` uses the wall clock (the lab).
@@ -26,6 +47,8 @@ described in :mod:`birdie.control.controller_config`).
 from __future__ import annotations
 
 import argparse
+import secrets
+import sys
 import threading
 import time
 
@@ -52,21 +75,24 @@ from birdie.bus.schemas.birdie_pb2 import (
     Policy,
 )
 from birdie.control.controller_config import ControllerConfig
-from birdie.control.controller_messages import episode_message, intercept_view
+from birdie.control.controller_messages import episode_message, intercept_view, serve_record
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
 from birdie.control.lab_referee import LabReferee
-from birdie.control.policy import DEFAULT_POLICY_PATH, HitPolicy
+from birdie.control.policy import DEFAULT_POLICY_PATH, REFUSAL_REASONS, HitPolicy
 from birdie.control.prediction import InterceptView
 from birdie.control.promp import ProMP
 from birdie.control.referee import Referee, Verdict
 from birdie.control.reward import RefereeConfig
 from birdie.control.rig_referee import RigReferee
+from birdie.control.serve_gate import ServeGate
 from birdie.control.smoothing import MotionState
 from birdie.control.stroke import Phase, StrokePlanner
 from birdie.estimation import compiled
 
 #: Lockstep: the longest wait for the joint state of a tick [s] before going on without it.
 LOCKSTEP_STATE_WAIT_S = 1.0
+#: Episodes the episode publisher keeps for a learner that (re)starts late.
+EPISODE_CACHE = 1024
 
 
 class ControllerNode(Node):
@@ -75,7 +101,10 @@ class ControllerNode(Node):
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
         self.policy = HitPolicy.load(
-            config.policy or DEFAULT_POLICY_PATH, mode=config.mode, seed=config.seed
+            config.policy or DEFAULT_POLICY_PATH,
+            mode=config.mode,
+            seed=config.seed,
+            eval_every=config.eval_every,
         )
         self.promp = ProMP.load(config.stroke or DEFAULT_STROKE_PATH)
         self.name = "controller"
@@ -90,11 +119,14 @@ class ControllerNode(Node):
         self.participant: LockstepParticipant | None = None
         self.counts = dict.fromkeys(
             ("commands", "episodes", "commits", "replans", "bad_intercepts", "bad_states",
-             "policy_updates", "policy_refused", "no_state_cycles", "lockstep_state_late"), 0,
+             "no_state_cycles", "lockstep_state_late", "policy_unchanged", "policy_waits",
+             "policy_wait_timeouts"), 0,
         )  # fmt: skip
+        self.gate = ServeGate(self.policy, learn_batch=config.learn_batch, wait=config.lockstep)
         self._decisions: dict[str, int] = {}
-        self._episode_id = 0
+        self._incarnation = secrets.randbits(32)
         self._next_status = 0.0
+        self._faults: list[str] = []
 
     # --- configure ---
     def configure(self, runtime: NodeRuntime) -> None:
@@ -108,11 +140,11 @@ class ControllerNode(Node):
         else:
             self.clock = WallClock()
         self.command_pub = runtime.publisher(keys.WAM_COMMAND, JointCommand, **fast)
-        self.episode_pub = runtime.publisher(keys.EPISODE, Episode)
+        self.episode_pub = runtime.publisher(keys.EPISODE, Episode, cache=EPISODE_CACHE)
         self.status_pub = runtime.publisher(keys.CONTROLLER_STATUS, DriverStatus)
         runtime.subscriber(keys.ESTIMATOR_INTERCEPT, Intercept, self._on_intercept, direct=True)
         runtime.subscriber(keys.WAM_STATE, JointStates, self._on_state, direct=True)
-        runtime.subscriber(keys.POLICY, Policy, self._on_policy)
+        runtime.subscriber(keys.POLICY, Policy, self._on_policy, history=1)
         referee_config = RefereeConfig(target_bonus=self.config.target_bonus)
         referee_type = RigReferee if self.config.referee == "rig" else LabReferee
         self.referee = runtime.close_later(referee_type(session, referee_config))
@@ -152,8 +184,8 @@ class ControllerNode(Node):
             self.referee.observe_arm(arrays.stamp_ns, arrays.position)
 
     def _on_policy(self, received: Received[Policy]) -> None:
-        key = "policy_updates" if self.policy.update(received.message) else "policy_refused"
-        self.counts[key] += 1
+        if self.policy.update(received.message).status == "unchanged":
+            self.counts["policy_unchanged"] += 1
 
     def _on_upstream(self, received: Received[LockstepAck]) -> None:
         ack = received.message
@@ -196,6 +228,8 @@ class ControllerNode(Node):
             for k in range(tick + 1, target + 1):
                 self._cycle(clock.stamp_ns - (target - k) * clock.period_ns)
             tick = target
+            if self.gate.closed:
+                self._wait_for_policy(runtime)
             self.participant.ack(target)
             runtime.loop_iterations += 1
 
@@ -242,13 +276,16 @@ class ControllerNode(Node):
                 dt=1.0 / self.config.rate_hz,
             )
         planner = self.planner
-        with self._lock:
-            intercepts, self._intercepts = self._intercepts, []
+        intercepts: list[InterceptView] = []
+        if self.gate.before_offer():
+            with self._lock:
+                intercepts, self._intercepts = self._intercepts, []
         for view in intercepts:
             decision = planner.offer(view, self.policy.theta, now_ns)
             self._decisions[decision.value] = self._decisions.get(decision.value, 0) + 1
             if decision.value == "committed":
                 self.counts["commits"] += 1
+                self.gate.committed()
                 record = planner.record
                 end = record.start_ns + round(self.config.planner.duration_s * 1e9)
                 self.referee.stroke(record.start_ns, end)
@@ -274,25 +311,52 @@ class ControllerNode(Node):
         self._publish_status(time.monotonic())
 
     def _publish_episode(self, verdict: Verdict, now_ns: int) -> None:
+        """Publish the serve's episode, stamped with the version its stroke was committed
+        with, and pass the serve boundary (:meth:`ServeGate.serve_over`)."""
+        record = serve_record(verdict, self.planner.finish_serve())
         episode = episode_message(
             verdict,
-            self.planner.finish_serve(),
+            record,
             stamp_ns=now_ns,
-            episode_id=self._episode_id,
-            policy_version=self.policy.version,
+            episode_id=(self._incarnation << 32) | (self.counts["episodes"] & 0xFFFFFFFF),
+            policy_version=self.gate.episode_version(record is not None),
             evaluation=self.policy.evaluation,
             hit_time_s=self.config.planner.hit_phase * self.config.planner.duration_s,
         )
         self.episode_pub.put(episode, stamp_ns=now_ns)
-        self._episode_id += 1
         self.counts["episodes"] += 1
-        self.policy.new_serve()
+        self.gate.serve_over(episode)
+
+    def _wait_for_policy(self, runtime: NodeRuntime) -> None:
+        """Lockstep, learning gate closed: hold the tick until a newer policy is pending and
+        swapped in, or for ``policy_wait_s`` (then a fault, and play on)."""
+        self.counts["policy_waits"] += 1
+        self._next_status = 0.0
+        deadline = time.monotonic() + self.config.policy_wait_s
+        while not runtime.stopping.is_set():
+            if self.gate.release():
+                return
+            if time.monotonic() > deadline:
+                waited = f"waited policy_wait_s = {self.config.policy_wait_s:g} s"
+                fault = f"{self.gate.give_up()} ({waited})"
+                self._faults = [fault]
+                self.counts["policy_wait_timeouts"] += 1
+                sys.stderr.write(f"{self.name}: fault: {fault}\n")
+                self._next_status = 0.0
+                return
+            self._publish_status(time.monotonic())
+            time.sleep(0.002)
 
     # --- status ---
     def counters(self) -> dict[str, int]:
         """Controller counters by name (decisions as ``decision_<name>``)."""
         values = dict(self.counts)
+        values.update(self.gate.counts)
         values.update({f"decision_{k}": v for k, v in self._decisions.items()})
+        values["policy_updates"] = self.policy.updates
+        values["policy_refused"] = self.policy.refused_updates
+        values.update({f"policy_refused_{k}": self.policy.refused[k] for k in REFUSAL_REASONS})
+        values["policy_version"] = self.policy.version
         if self.planner is not None:
             values["clipped_cycles"] = self.planner.clipped_cycles
             values["smoother_fallbacks"] = self.planner.smoother.fallbacks
@@ -311,16 +375,24 @@ class ControllerNode(Node):
             state, summary = DriverState.DRIVER_STREAMING, "stroke"
         else:
             state, summary = DriverState.DRIVER_HOLD, planner.phase.value
+        policy = self.policy
+        notes = [f"policy v{policy.version} ({policy.mode})"]
+        if (pending := policy.pending_version) is not None:
+            notes.append(f"v{pending} pending")
+        if self.gate.awaiting is not None:
+            notes.append(f"waiting for policy v{self.gate.awaiting}")
         self.status_pub.put(
             DriverStatus(
                 stamp_ns=time.time_ns(),
                 node=self.name,
                 state=state,
+                faults=self._faults,
                 counters=[
                     Counter(name=k, value=max(0, int(v)))
                     for k, v in sorted(self.counters().items())
                 ],
-                message=f"{summary}; policy v{self.policy.version} ({self.policy.mode})",
+                last_rejection_reason=policy.last_refusal,
+                message="; ".join([summary, *notes]),
             )
         )
 
