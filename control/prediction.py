@@ -39,7 +39,7 @@ def hit_target(context: np.ndarray, config: StrokeConfig) -> HitTarget:
     h, elapsed = 0.001, 0.0
     while state[2] > ceiling and elapsed < 2.0:
         previous = state
-        state = model.propagate(state, h, max_step=h).state
+        state = model.step(state, h)
         elapsed += h
     f = (previous[2] - ceiling) / (previous[2] - state[2])
     point = previous + f * (state - previous)

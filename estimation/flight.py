@@ -91,6 +91,14 @@ class FlightModel:
         compiled.transition_matrix(blocks, stm)
         return FlowResult(new_state, stm)
 
+    def step(self, state: np.ndarray, h: float) -> np.ndarray:
+        """One RK4 step of length h [s] of a state (7,): the state of :meth:`step_with_stm`,
+        without forming Φ (a new array; ``state`` is not checked: use on states this model
+        made)."""
+        new_state = np.array(state, dtype=float)
+        compiled.rk4_step(new_state, new_state[DRAG], self.gravity, h, np.empty(24))
+        return new_state
+
     def propagate(self, state: np.ndarray, duration: float, *, max_step: float) -> FlowResult:
         """Propagate a state (7,) over duration [s] in equal RK4 steps of at most max_step [s].
 

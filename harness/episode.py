@@ -16,7 +16,8 @@ One :meth:`EpisodeRunner.play` is one serve, tick by tick (2 ms) as a lockstep r
    keep-out zones) and the rig applies it ``command_delay_ticks`` later.
 
 Only the referee reads truth: the closest approach of shuttle and string bed during the
-stroke, the outcome and the landing point give the reward
+stroke (sampled every tick while the shuttle is within the racket's reach, the only place
+it can be closest), the outcome and the landing point give the reward
 (:func:`birdie.control.reward.reward`).
 
 Three cuts keep it fast without changing what happens: until the planner first commits,
@@ -253,10 +254,12 @@ class EpisodeRunner:
             ticks += 1
             measured = MotionState(observation.position, observation.velocity, np.zeros(7))
             t_ns = round(rig.time * _NS)
-            approach.add_racket(t_ns, rig.racket_state().position)
-            approach.add_shuttle(t_ns, rig.shuttle_state().position)
+            near = rig.near_racket()
+            if near:
+                approach.add_racket(t_ns, rig.bed_centre())
+                approach.add_shuttle(t_ns, rig.shuttle_state().position)
             record = planner.record
-            if (record is None or t_ns > record.hit_stamp_ns) and not rig.near_racket():
+            if (record is None or t_ns > record.hit_stamp_ns) and not near:
                 rig.fly_out((end_ns - t_ns) / _NS)
                 break
         return self._result(planner, approach, launch_ns, rejected, ticks, start)

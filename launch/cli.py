@@ -82,8 +82,13 @@ COMMANDS: tuple[Command, ...] = (
     ),
     Command(
         "experiment",
-        "the paper's experiments: portfolio, exploration, toy-badminton",
-        "birdie.learning.experiments.cli",
+        "the paper's experiments: portfolio, exploration, toy-badminton, wam-badminton",
+        "birdie.harness.experiment_cli",
+    ),
+    Command(
+        "learn",
+        "risk-sensitive policy search on the WAM in process (or from a log's episodes)",
+        "birdie.harness.learn_cli",
     ),
     Command("bench", "run benchmarks and print one JSON object", "birdie.benchmarks.cli"),
 )

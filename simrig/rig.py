@@ -361,6 +361,12 @@ class Rig:
             now = at
         return ShuttleState(now, np.array(state[:3]), np.array(state[3:]))
 
+    def bed_centre(self) -> np.ndarray:
+        """The string bed's centre now [m] (3,) (positions only: cheaper than
+        :meth:`racket_state`)."""
+        self.scene.refresh_positions()
+        return self.scene.data.site_xpos[self.scene.bed_site].copy()
+
     def racket_state(self) -> RacketState:
         """The string bed's pose and velocity now."""
         self.scene.refresh()

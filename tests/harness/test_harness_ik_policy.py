@@ -7,9 +7,9 @@ import pytest
 
 from birdie.control.default_policy import default_policy, default_stroke
 from birdie.drivers.wam.limits import JointLimits
+from birdie.harness.episode import EpisodeConfig, EpisodeRunner
 from birdie.harness.ik_policy_config import MakerConfig
 from birdie.harness.nominal_stroke import ramp_time, stroke_of
-from birdie.harness.episode import EpisodeConfig, EpisodeRunner
 from birdie.simrig.config import RigConfig, ServeConfig
 
 
