@@ -26,10 +26,12 @@ published (the same start policy, algorithm, γ, batch and seed assumed).
 When ``batch`` episodes are accepted the learner is told them at once — θ (n, 14), rewards
 (n,), contexts (n, 6), in the order they were offered — the version goes up by one and
 the new policy comes back as a ``birdie.Policy`` carrying the algorithm, γ, the learner's
-iteration, the id of the batch's last episode and that episode's stamp (so the message is
-a function of the episodes, bit for bit). An update that fails (a :class:`LearningError`
-from the algorithm, e.g. a fit on a degenerate batch) drops the batch, keeps the version
-and is counted as ``update_failed``.
+iteration, the id of the batch's last episode and that episode's stamp. The message is a
+function of the episodes, bit for bit: the update runs with BLAS on one thread, because a
+multi-threaded BLAS sums in an order that depends on its thread count, and the policy's
+last bits would then depend on the process's environment. An update that fails (a
+:class:`LearningError` from the algorithm, e.g. a fit on a degenerate batch) drops the
+batch, keeps the version and is counted as ``update_failed``.
 
 :meth:`EpisodeLearner.save` writes a checkpoint of everything :meth:`offer` depends on —
 the algorithm object (search distribution, generator state, optimizer state, iteration),
@@ -52,6 +54,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from google.protobuf.message import DecodeError
+from threadpoolctl import threadpool_limits
 
 from birdie.bus import keys
 from birdie.bus.mcap_read import iter_messages
@@ -270,11 +273,12 @@ class EpisodeLearner:
         samples, self._pending = self._pending, []
         candidate = copy.deepcopy(self._learner)
         try:
-            candidate.tell(
-                np.array([s.theta for s in samples]),
-                np.array([s.reward for s in samples]),
-                np.array([s.context for s in samples]),
-            )
+            with threadpool_limits(limits=1, user_api="blas"):
+                candidate.tell(
+                    np.array([s.theta for s in samples]),
+                    np.array([s.reward for s in samples]),
+                    np.array([s.context for s in samples]),
+                )
         except LearningError as exc:
             self.counts["update_failed"] += 1
             first, last = samples[0].episode_id, samples[-1].episode_id

@@ -3,11 +3,15 @@ and learning again from an MCAP log."""
 
 from __future__ import annotations
 
+import os
 import pickle
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from birdie.bus import codec, keys
 from birdie.bus.record import McapSink, RecordConfig
@@ -265,3 +269,32 @@ def test_policies_from_a_log_are_those_of_the_episodes_fed_directly(tmp_path: Pa
     path = _start().save(tmp_path / "start.json")
     again = policies_from_log(tmp_path / "run.mcap", path, "ppo", 0.5, 4, 11, options={"epochs": 3})
     assert [p.SerializeToString() for p in again] == direct
+
+
+def test_policies_do_not_depend_on_the_blas_thread_count(tmp_path: Path) -> None:
+    """With the shipped 501-feature policy, where a multi-threaded BLAS sums differently
+    from a single-threaded one, the policies learned from a log in this process with two
+    BLAS threads and in a child process limited to one are byte for byte the same."""
+    shipped = Path(__file__).resolve().parents[2] / "control" / "demos" / "default_policy.json"
+    start = ContextualGaussianPolicy.load(shipped)
+    rng = np.random.default_rng(4)
+    version = start.info.version
+    episodes = [_episode(i, rng, start, version + i // 2) for i in range(4)]
+    sink = McapSink(RecordConfig(output=tmp_path / "run.mcap"))
+    for i, episode in enumerate(episodes):
+        sink.write(keys.EPISODE, codec.encoding_for(Episode), episode.SerializeToString(), i, None)
+    sink.close()
+    with threadpool_limits(limits=2, user_api="blas"):
+        here = policies_from_log(tmp_path / "run.mcap", shipped, "npg", 1.0, 2, 0)
+    script = (
+        "import sys; from birdie.learning.episode_learner import policies_from_log; "
+        f"p = policies_from_log({str(tmp_path / 'run.mcap')!r}, {str(shipped)!r}, 'npg', 1.0, 2, 0); "
+        "sys.stdout.write(','.join(x.SerializeToString().hex() for x in p))"
+    )
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    child = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert child.returncode == 0, child.stderr
+    assert len(here) == 2
+    assert child.stdout.split(",") == [p.SerializeToString().hex() for p in here]
