@@ -329,23 +329,23 @@ class ControllerNode(Node):
 
     def _wait_for_policy(self, runtime: NodeRuntime) -> None:
         """Lockstep, learning gate closed: hold the tick until a newer policy is pending and
-        swapped in, or for ``policy_wait_s`` (then a fault, and play on)."""
+        swapped in, or for ``policy_wait_s`` (then a fault, and play on). A status goes out
+        as the wait starts and as it ends."""
         self.counts["policy_waits"] += 1
         self._next_status = 0.0
         deadline = time.monotonic() + self.config.policy_wait_s
-        while not runtime.stopping.is_set():
-            if self.gate.release():
-                return
+        while not runtime.stopping.is_set() and not self.gate.release():
             if time.monotonic() > deadline:
                 waited = f"waited policy_wait_s = {self.config.policy_wait_s:g} s"
                 fault = f"{self.gate.give_up()} ({waited})"
                 self._faults = [fault]
                 self.counts["policy_wait_timeouts"] += 1
                 sys.stderr.write(f"{self.name}: fault: {fault}\n")
-                self._next_status = 0.0
-                return
+                break
             self._publish_status(time.monotonic())
             time.sleep(0.002)
+        self._next_status = 0.0
+        self._publish_status(time.monotonic())
 
     # --- status ---
     def counters(self) -> dict[str, int]:
