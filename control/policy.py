@@ -14,7 +14,8 @@ random-Fourier-feature map included) with the controller's mode:
 
 It loads from a file (.json, .npz, .pb) and takes updates from ``birdie.Policy`` messages
 on the bus. An update is checked when it arrives (:meth:`HitPolicy.update`: sizes, finite
-numbers, a positive-definite covariance, a version not older than the one held) and, if
+numbers, a positive-definite covariance, and a version newer than the one held — the held
+version again is "unchanged" with the same parameters and refused with others) and, if
 good, held as pending; it is swapped in only when the controller says a serve is over
 (:meth:`HitPolicy.activate_pending`), so a stroke and its re-plans use one policy.
 """

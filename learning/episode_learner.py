@@ -12,10 +12,11 @@ published (the same start policy, algorithm, γ, batch and seed assumed).
   episode id not offered before. It joins the batch.
 - ``evaluation``: played with the mean action; it carries no exploration to learn from.
 - ``stale``: of an older policy version. Dropped, not importance-weighted: a controller in
-  lockstep waits for each batch's policy before it plays on, so stale episodes only appear
-  around restarts, and keeping them would make a batch off-policy — PPO's ratio
-  π_new(θ)/π_old(θ) takes π_old as the version θ was drawn from, and every learner's
-  gradient or fit assumes one sampling distribution per batch.
+  lockstep waits for each batch's policy before it plays on, so there stale episodes only
+  appear around restarts (in real time: the serves played while an update was on its way),
+  and keeping them would make a batch off-policy — PPO's ratio π_new(θ)/π_old(θ) takes
+  π_old as the version θ was drawn from, and every learner's gradient or fit assumes one
+  sampling distribution per batch.
 - refusals, counted per reason and logged once per reason, never learned from:
   ``wrong_type`` (not a birdie.Episode), ``duplicate`` (an episode id seen before: a
   replayed history after a restart), ``future_version`` (newer than the current version:
