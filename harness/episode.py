@@ -67,6 +67,7 @@ _OUTCOMES = {
 
 Policy = Callable[[np.ndarray], np.ndarray]
 CONTEXTS = ("estimator", "truth")
+STAGES = ("cameras", "estimator", "planner", "safety_filter", "rig_physics", "rig_at_rest")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -182,6 +183,10 @@ class EpisodeRunner:
         probe = StrokePlanner(promp, rest, config=self.config.stroke, limits=self.config.limits)
         self.rest_position = probe.rest_position
         self._serves = 0
+        #: Wall time spent per stage over every episode played [s]: simulated cameras and
+        #: triangulation, estimator, planner (decisions and setpoints), safety filter, rig
+        #: physics with the arm moving, rig at rest (clock and shuttle only).
+        self.stage_seconds = dict.fromkeys(STAGES, 0.0)
 
     def play(self, policy: Policy, *, seed: int | None = None) -> EpisodeResult:
         """One serve with θ from ``policy(context)``.
@@ -219,13 +224,20 @@ class EpisodeRunner:
         rejected = seq = ticks = 0
         moving = False
         measured: MotionState | None = None
+        stages = self.stage_seconds
+        clock = time.perf_counter
         while not rig.done and round(rig.time * _NS) < end_ns:
             now_ns = round(rig.time * _NS)
             record = planner.record
+            t0 = clock()
             if truth is not None:
                 views = [] if record is not None else [truth]
             elif record is None or record.hit_stamp_ns - now_ns >= lock_ns:
-                views = _predictions(estimator, self.sensing.observe(rig), now_ns)
+                observations = self.sensing.observe(rig)
+                t1 = clock()
+                stages["cameras"] += t1 - t0
+                views = _predictions(estimator, observations, now_ns)
+                t0, stages["estimator"] = clock(), stages["estimator"] + clock() - t1
             else:
                 views = []
             for view in views:
@@ -234,11 +246,16 @@ class EpisodeRunner:
                     approach.window(planner.record.start_ns, stroke_end)
             if not moving:
                 if planner.phase is Phase.IDLE:
+                    t1 = clock()
+                    stages["planner"] += t1 - t0
                     rig.step_at_rest()
+                    stages["rig_at_rest"] += clock() - t1
                     continue
                 moving = True
                 safety.reset(rest, now_ns=now_ns)
             setpoint = planner.step(now_ns, measured)
+            t1 = clock()
+            stages["planner"] += t1 - t0
             out = safety.step(
                 now_ns,
                 JointTarget(
@@ -250,7 +267,10 @@ class EpisodeRunner:
             delay.append(
                 JointCommand(np.asarray(out.setpoint.position), np.asarray(out.setpoint.velocity))
             )
+            t0 = clock()
+            stages["safety_filter"] += t0 - t1
             observation = rig.step(delay.popleft())
+            stages["rig_physics"] += clock() - t0
             ticks += 1
             measured = MotionState(observation.position, observation.velocity, np.zeros(7))
             t_ns = round(rig.time * _NS)
