@@ -207,10 +207,14 @@ class Learner(ABC):
         weights: np.ndarray,
         contexts: np.ndarray | None,
         min_variance: float,
+        ridge: float = 1e-6,
     ) -> SearchDistribution:
-        """Weighted maximum-likelihood fit of the current distribution's kind."""
+        """Weighted maximum-likelihood fit of the current distribution's kind (``ridge``: the
+        contextual fit's Tikhonov term on its feature weights)."""
         if self.contextual:
-            return self.distribution.fit(theta, weights, contexts, min_variance=min_variance)
+            return self.distribution.fit(
+                theta, weights, contexts, ridge=ridge, min_variance=min_variance
+            )
         return self.distribution.fit(theta, weights, min_variance=min_variance)
 
     def kl(

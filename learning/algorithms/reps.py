@@ -53,7 +53,8 @@ def reps_weights(utilities: np.ndarray, eta: float) -> np.ndarray:
 
 
 class RelativeEntropyPolicySearch(Learner):
-    """REPS. kl_bound: ε [nats], > 0. min_variance: floor added to fitted variances, ≥ 0."""
+    """REPS. kl_bound: ε [nats], > 0. min_variance: floor added to fitted variances, ≥ 0.
+    ridge: Tikhonov term of a contextual fit's feature weights (sample weights sum to 1), ≥ 0."""
 
     name = "reps"
 
@@ -65,6 +66,7 @@ class RelativeEntropyPolicySearch(Learner):
         rng: np.random.Generator,
         kl_bound: float = 0.5,
         min_variance: float = 0.0,
+        ridge: float = 1e-6,
     ) -> None:
         super().__init__(distribution, risk=risk, rng=rng)
         self.kl_bound = check_positive(kl_bound, "kl_bound")
@@ -73,6 +75,9 @@ class RelativeEntropyPolicySearch(Learner):
                 f"`min_variance` must be finite and ≥ 0, got {min_variance}"
             )
         self.min_variance = min_variance
+        if not (math.isfinite(ridge) and ridge >= 0.0):
+            raise InvalidParameterError(f"`ridge` must be finite and ≥ 0, got {ridge}")
+        self.ridge = ridge
         self.temperature = math.inf
 
     def _update(
@@ -82,5 +87,9 @@ class RelativeEntropyPolicySearch(Learner):
         if math.isinf(self.temperature):
             return self.distribution
         return self.fit(
-            theta, reps_weights(signal.weights, self.temperature), contexts, self.min_variance
+            theta,
+            reps_weights(signal.weights, self.temperature),
+            contexts,
+            self.min_variance,
+            self.ridge,
         )

@@ -21,7 +21,8 @@ from birdie.learning.errors import InvalidParameterError
 
 
 class RewardWeightedRegression(Learner):
-    """RWR. beta: inverse temperature on standardised utilities, > 0. min_variance: ≥ 0."""
+    """RWR. beta: inverse temperature on standardised utilities, > 0. min_variance: ≥ 0.
+    ridge: Tikhonov term of a contextual fit's feature weights, ≥ 0."""
 
     name = "rwr"
 
@@ -33,6 +34,7 @@ class RewardWeightedRegression(Learner):
         rng: np.random.Generator,
         beta: float = 2.0,
         min_variance: float = 0.0,
+        ridge: float = 1e-6,
     ) -> None:
         super().__init__(distribution, risk=risk, rng=rng)
         self.beta = check_positive(beta, "beta")
@@ -41,6 +43,9 @@ class RewardWeightedRegression(Learner):
                 f"`min_variance` must be finite and ≥ 0, got {min_variance}"
             )
         self.min_variance = min_variance
+        if not (math.isfinite(ridge) and ridge >= 0.0):
+            raise InvalidParameterError(f"`ridge` must be finite and ≥ 0, got {ridge}")
+        self.ridge = ridge
 
     def _update(
         self, theta: np.ndarray, signal: Utilities, contexts: np.ndarray | None
@@ -49,4 +54,4 @@ class RewardWeightedRegression(Learner):
         if not spread > 0.0:
             return self.distribution
         weights = np.exp(self.beta * (signal.weights - signal.weights.max()) / spread)
-        return self.fit(theta, weights, contexts, self.min_variance)
+        return self.fit(theta, weights, contexts, self.min_variance, self.ridge)

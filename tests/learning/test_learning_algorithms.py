@@ -147,3 +147,25 @@ def test_bad_input_is_refused_with_the_shapes_or_ranges():
         learner.ask(4, np.zeros((4, 2)))
     with pytest.raises(InvalidParameterError, match="gamma"):
         RiskConfig(gamma=math.inf)
+
+
+def test_reps_ridge_shrinks_the_contextual_fit_and_is_validated():
+    """A REPS update on contexts that barely vary (as the fixed serve's) keeps its feature
+    weights small with a ridge of 1e-2 but not with the default 1e-6; a negative ridge is
+    refused by name."""
+    rng = np.random.default_rng(0)
+    contexts = 1.0 + 1e-3 * rng.standard_normal((35, 2))
+    features = RandomFourierFeatures.from_contexts(contexts, 10, rng)
+    start = ContextualGaussianPolicy.initial(features, np.zeros(3), 0.5)
+    theta = start.sample(contexts, rng)
+    returns = -np.sum((theta - 1.0) ** 2, axis=1)
+    sizes = {}
+    for ridge in (1e-6, 1e-2):
+        learner = RelativeEntropyPolicySearch(
+            start, risk=RiskConfig(), rng=np.random.default_rng(1), ridge=ridge
+        )
+        learner.tell(theta, returns, contexts)
+        sizes[ridge] = float(np.abs(learner.distribution.mean_weights[:-1]).max())
+    assert sizes[1e-2] < 0.1 * sizes[1e-6], sizes
+    with pytest.raises(InvalidParameterError, match="ridge"):
+        RelativeEntropyPolicySearch(start, risk=RiskConfig(), rng=rng, ridge=-1.0)
