@@ -3,7 +3,7 @@
 ``mode`` (evaluation | learning), ``policy`` (file; "" = the shipped default), ``stroke``
 (ProMP .npz; "" = the default policy's stroke), ``seed``, ``referee`` (rig | lab), ``clock``
 (sim | wall), ``lockstep``, ``participant``, ``upstream``, ``rate_hz``, ``status_hz``,
-``target_bonus``, the learning settings ``eval_every`` (learning mode: every n-th serve is
+``target_bonus``, ``reward`` (the referee's reward kind: paper | tradeoff), the learning settings ``eval_every`` (learning mode: every n-th serve is
 played with the mean and reported as an evaluation; 0 = none), ``learn_batch`` (learning
 episodes per policy version the learner updates on; 0 = no learner: with one, in lockstep,
 the controller waits between serves for the next version after that many) and
@@ -25,11 +25,12 @@ from typing import Any
 from birdie.bus import keys
 from birdie.control.errors import ControlError
 from birdie.control.policy import MODES
+from birdie.control.reward import REWARD_KINDS
 from birdie.control.stroke import StrokeConfig
 
 _NODE_PARAMS = (
     "mode", "policy", "stroke", "seed", "referee", "clock", "lockstep", "participant",
-    "upstream", "rate_hz", "status_hz", "target_bonus", "eval_every", "learn_batch",
+    "upstream", "rate_hz", "status_hz", "target_bonus", "reward", "eval_every", "learn_batch",
     "policy_wait_s",
 )  # fmt: skip
 
@@ -54,6 +55,7 @@ class ControllerConfig:
     rate_hz: float = 500.0
     status_hz: float = 2.0
     target_bonus: float = 1.0
+    reward: str = "paper"
     eval_every: int = 5
     learn_batch: int = 0
     policy_wait_s: float = 120.0
@@ -64,6 +66,10 @@ class ControllerConfig:
             raise ControllerConfigError(f"`mode` must be one of {MODES}, got {self.mode!r}")
         if self.referee not in ("rig", "lab"):
             raise ControllerConfigError(f"`referee` must be 'rig' or 'lab', got {self.referee!r}")
+        if self.reward not in REWARD_KINDS:
+            raise ControllerConfigError(
+                f"`reward` must be one of {REWARD_KINDS}, got {self.reward!r}"
+            )
         if self.clock not in ("sim", "wall"):
             raise ControllerConfigError(f"`clock` must be 'sim' or 'wall', got {self.clock!r}")
         if self.lockstep and self.clock != "sim":

@@ -145,7 +145,9 @@ class ControllerNode(Node):
         runtime.subscriber(keys.ESTIMATOR_INTERCEPT, Intercept, self._on_intercept, direct=True)
         runtime.subscriber(keys.WAM_STATE, JointStates, self._on_state, direct=True)
         runtime.subscriber(keys.POLICY, Policy, self._on_policy, history=1)
-        referee_config = RefereeConfig(target_bonus=self.config.target_bonus)
+        referee_config = RefereeConfig(
+            kind=self.config.reward, target_bonus=self.config.target_bonus
+        )
         referee_type = RigReferee if self.config.referee == "rig" else LabReferee
         self.referee = runtime.close_later(referee_type(session, referee_config))
         runtime.add_counters(self.counters)

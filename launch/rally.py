@@ -38,6 +38,7 @@ from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import (
     DriverState,
     DriverStatus,
+    Episode,
     Intercept,
     JointCommand,
     Outcome,
@@ -51,6 +52,8 @@ from birdie.launch.spec import LaunchSpec, NodeSpec, load_launch_file
 from birdie.launch.supervisor import Supervisor
 
 DEFAULT_LAUNCH = Path(__file__).with_name("files") / "rally.toml"
+LEARN_LAUNCH = Path(__file__).with_name("files") / "learn.toml"
+LEARNER_CHECKPOINT = "learner.ckpt"
 RECORDED = (
     f"{keys.ROOT}/simrig/**",
     f"{keys.ROOT}/tracker/**",
@@ -93,6 +96,7 @@ class RallyMonitor:
         self._driver_loop: dict[str, int] = {}
         self._last_source = 0
         self._lock = threading.Lock()
+        self.episodes: list[Episode] = []
 
     def on_outcome(self, received: Received[ServeOutcome]) -> None:
         with self._lock:
@@ -106,6 +110,10 @@ class RallyMonitor:
             )
             if self._reset is not None:
                 self._reset()
+
+    def on_episode(self, received: Received[Episode]) -> None:
+        with self._lock:
+            self.episodes.append(received.message)
 
     def on_driver_status(self, received: Received[DriverStatus]) -> None:
         values = {c.name: c.value for c in received.message.counters}
@@ -158,6 +166,44 @@ class RallyMonitor:
             },
             "driver_faults": list(self.driver_faults),
             "driver_loop": self.driver_loop(),
+            "per_serve": [
+                {
+                    "serve_id": int(o.serve_id),
+                    "outcome": int(o.outcome),
+                    "returned": o.outcome in RETURNED,
+                }
+                for o in sorted(outcomes, key=lambda o: o.serve_id)
+            ],
+            "learning": self.learning(),
+        }
+
+    def learning(self) -> dict[str, Any]:
+        """The episodes: policy versions played, and the mean-action (evaluation) serves'
+        return rate in the first and the last third of the run (the evaluation curve)."""
+        with self._lock:
+            episodes = list(self.episodes)
+        evaluation = [e for e in episodes if e.evaluation]
+        third = len(evaluation) // 3
+        first, last = evaluation[:third], evaluation[len(evaluation) - third :]
+
+        def rate(items: list[Episode]) -> float | None:
+            return sum(e.outcome in RETURNED for e in items) / len(items) if items else None
+
+        return {
+            "episodes": len(episodes),
+            "policy_versions": sorted({int(e.policy_version) for e in episodes}),
+            "evaluation_serves": len(evaluation),
+            "evaluation_return_rate_first_third": rate(first),
+            "evaluation_return_rate_last_third": rate(last),
+            "evaluation": [
+                {
+                    "serve_id": int(e.serve_id),
+                    "policy_version": int(e.policy_version),
+                    "returned": e.outcome in RETURNED,
+                    "reward": float(e.reward),
+                }
+                for e in evaluation
+            ],
         }
 
     def driver_loop(self) -> dict[str, int]:
@@ -197,8 +243,29 @@ def normally_scheduled(node: NodeSpec) -> NodeSpec:
     return replace(node, realtime_priority=0, params=params)
 
 
-def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchSpec:
-    """The launch with the rig's serve options and the recorder of this run."""
+def controller_policy_params(policy: str | Path) -> dict[str, Any]:
+    """The controller's parameters for a policy file: the file, and the stroke it names
+    (its ProMP and timing), checked before any process starts (RallyError: one line)."""
+    from birdie.harness.policy_file import PolicyFileError, check_policy_file
+
+    path = Path(policy).resolve()
+    try:
+        loaded = check_policy_file(path)
+    except PolicyFileError as error:
+        raise RallyError(str(error)) from error
+    params: dict[str, Any] = {"policy": str(path)}
+    if loaded.stroke_path is not None:
+        params["stroke"] = str(loaded.stroke_path)
+        params["duration_s"], params["hit_phase"] = loaded.stroke_timing
+    return params
+
+
+def rally_spec(
+    base: LaunchSpec, args: argparse.Namespace, out: Path, *, policy_params: dict | None = None
+) -> LaunchSpec:
+    """The launch with the rig's serve options, the controller's policy (and, learning, the
+    learner's settings) and the recorder of this run."""
+    learning = getattr(args, "learn", False)
     try:
         rig = base.node("simrig")
     except LaunchError as exc:
@@ -219,8 +286,21 @@ def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchS
         node_params = dict(node.params)
         if "lockstep" in node_params:
             node_params["lockstep"] = bool(args.lockstep)
-        if node.name == "controller" and args.policy:
-            node_params["policy"] = str(Path(args.policy).resolve())
+        if node.name == "controller":
+            node_params.update(policy_params or {})
+            node_params["reward"] = getattr(args, "reward", "paper")
+            if learning:
+                node_params["learn_batch"] = args.batch
+        if node.name == "learner":
+            node_params.update(
+                start=(policy_params or {}).get("policy", node_params.get("start")),
+                checkpoint=str((out / LEARNER_CHECKPOINT).resolve()),
+                algorithm=args.algorithm,
+                gamma=args.gamma,
+                batch=args.batch,
+                seed=args.seed,
+                options=learner_options(args.algorithm),
+            )
         if node is rig:
             node = replace(node, argv=(*node.argv, *rig_args), params={**params, **node_params})
         else:
@@ -229,10 +309,48 @@ def rally_spec(base: LaunchSpec, args: argparse.Namespace, out: Path) -> LaunchS
             node = normally_scheduled(node)
         nodes.append(node)
     recorded = (*RECORDED, keys.CAMERA_IMAGES) if args.record_images else RECORDED
+    if learning:
+        recorded = (*recorded, f"{keys.ROOT}/learner/**")
     # The wake-up latency request, like SCHED_FIFO, is for real time (it costs power).
     latency = None if args.lockstep else base.cpu_dma_latency_us
     return replace(base, nodes=tuple(nodes), cpu_dma_latency_us=latency).with_recorder(
         out / "rally.mcap", recorded
+    )
+
+
+def learner_options(algorithm: str) -> dict[str, float]:
+    """The learner node's algorithm options: those ``birdie learn`` uses on the WAM."""
+    from birdie.harness.learn import ALGORITHM_OPTIONS
+
+    if algorithm not in ALGORITHM_OPTIONS:
+        raise RallyError(
+            f"unknown algorithm {algorithm!r}; choose one of {sorted(ALGORITHM_OPTIONS)}"
+        )
+    return dict(ALGORITHM_OPTIONS[algorithm])
+
+
+def learning_start(start: str, out: Path, *, seed: int) -> Path:
+    """The policy file the controller and the learner start from: ``demo`` (the
+    demonstrations' start, written to ``out/start_policy.json`` with its stroke), ``default``
+    (the shipped baseline) or a file."""
+    if start == "default":
+        from birdie.control.policy import DEFAULT_POLICY_PATH
+
+        return DEFAULT_POLICY_PATH
+    if start != "demo":
+        return Path(start)
+    from birdie.harness.episode import EpisodeConfig
+    from birdie.harness.policy_file import save_policy_file
+    from birdie.harness.start_policy import demo_start
+
+    begun = demo_start(EpisodeConfig(), seed=seed)
+    return save_policy_file(
+        out / "start_policy.json",
+        begun.policy,
+        begun.promp,
+        duration_s=begun.timing[0],
+        hit_phase=begun.timing[1],
+        provenance={"start": "demo", "seed": seed},
     )
 
 
@@ -247,7 +365,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--policy", help="policy file for the controller (default: the shipped policy)"
     )
-    parser.add_argument("--launch", default=str(DEFAULT_LAUNCH), help="launch file of the graph")
+    parser.add_argument(
+        "--launch", default=None, help="launch file of the graph (rally.toml; learn.toml)"
+    )
+    parser.add_argument("--reward", choices=("paper", "tradeoff"), default="paper")
+    learn = parser.add_argument_group("learning in the graph (--learn: launch/files/learn.toml)")
+    learn.add_argument("--learn", action="store_true", help="add the learner node")
+    learn.add_argument("--algorithm", default="npg", help="ppo, pg, npg, reps or rwr (npg)")
+    learn.add_argument("--gamma", type=float, default=0.0, help="risk factor γ (0)")
+    learn.add_argument("--start", default="demo", help="demo, default or a policy file (demo)")
+    learn.add_argument("--batch", type=int, default=10, help="episodes per update (10)")
     parser.add_argument("--router", default="tcp/127.0.0.1:7447", help="router endpoint to host")
     parser.add_argument("--record-images", action="store_true", help="also record camera images")
     parser.add_argument(
@@ -258,9 +385,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.serves < 1:
         raise RallyError(f"--serves must be >= 1, got {args.serves}")
+    if args.learn and args.batch < 1:
+        raise RallyError(f"--batch must be >= 1, got {args.batch}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    spec = rally_spec(load_launch_file(args.launch), args, out)
+    launch = args.launch or str(LEARN_LAUNCH if args.learn else DEFAULT_LAUNCH)
+    if args.learn:
+        policy_params = controller_policy_params(
+            args.policy or learning_start(args.start, out, seed=args.seed)
+        )
+        for stale in (out / LEARNER_CHECKPOINT, out / f"{LEARNER_CHECKPOINT}.tmp"):
+            stale.unlink(missing_ok=True)
+    else:
+        policy_params = controller_policy_params(args.policy) if args.policy else None
+    spec = rally_spec(load_launch_file(launch), args, out, policy_params=policy_params)
     timeout = args.timeout or 60.0 + 20.0 * args.serves * (3.0 if args.lockstep else 1.0)
     output = OutputMux()
     with RouterHost(args.router) as host:
@@ -275,6 +413,7 @@ def run(args: argparse.Namespace) -> int:
         Subscriber(session, keys.WAM_STATUS, DriverStatus, monitor.on_driver_status)
         Subscriber(session, keys.WAM_COMMAND, JointCommand, monitor.on_command)
         Subscriber(session, keys.ESTIMATOR_INTERCEPT, Intercept, monitor.on_intercept, direct=True)
+        Subscriber(session, keys.EPISODE, Episode, monitor.on_episode)
         supervisor = Supervisor(spec, session=session, router=args.router, output=output)
         watcher = threading.Thread(
             target=_watch, args=(monitor, supervisor, timeout, output), daemon=True
