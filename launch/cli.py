@@ -78,7 +78,7 @@ COMMANDS: tuple[Command, ...] = (
     Command(
         "eval",
         "evaluations against rig ground truth (eval tracking)",
-        "birdie.harness.evaluate_tracking",
+        "birdie.launch.evaluate_tracking",
     ),
     Command(
         "experiment",

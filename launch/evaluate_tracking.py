@@ -47,7 +47,7 @@ from birdie.launch.states import FINAL_STATES, NodeState
 from birdie.launch.supervisor import Supervisor
 
 #: The graph: rig, tracker and estimator in lockstep.
-DEFAULT_LAUNCH = Path(__file__).parents[1] / "launch" / "files" / "tracking.toml"
+DEFAULT_LAUNCH = Path(__file__).with_name("files") / "tracking.toml"
 
 _CAMERA_PERIOD_NS = 5_000_000
 _RECORDED_KEYS = (
