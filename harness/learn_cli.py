@@ -9,7 +9,7 @@ checkpoint each iteration (:mod:`birdie.harness.learn`). A progress bar goes to 
     birdie learn --from F.mcap --start FILE --algorithm ... --gamma ... --batch N --seed S --out DIR
 
 feeds the Episodes of a ``birdie rally --learn`` log, in their order, through the learner
-node's own learner (:class:`birdie.learning.episode_learner.EpisodeLearner`) and writes
+node's own learner (with the algorithm options ``birdie rally --learn`` gives it) (:class:`birdie.learning.episode_learner.EpisodeLearner`) and writes
 each policy it publishes to ``DIR/policies/v<version>.pb`` and the last to
 ``DIR/policy.json``.
 
@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _from_log(args: argparse.Namespace) -> int:
+    from birdie.harness.learn import ALGORITHM_OPTIONS
     from birdie.harness.policy_file import load_policy_file
     from birdie.learning.episode_learner import policies_from_log
     from birdie.learning.policy import ContextualGaussianPolicy
@@ -93,6 +94,10 @@ def _from_log(args: argparse.Namespace) -> int:
         raise HarnessError("--from needs --start FILE: the policy the live learner started from")
     if not args.log.is_file():
         raise HarnessError(f"log {args.log} does not exist")
+    if args.algorithm not in ALGORITHM_OPTIONS:
+        raise HarnessError(
+            f"unknown algorithm {args.algorithm!r}; choose one of {sorted(ALGORITHM_OPTIONS)}"
+        )
     start = load_policy_file(args.start).policy
     policies = policies_from_log(
         args.log,
@@ -101,6 +106,7 @@ def _from_log(args: argparse.Namespace) -> int:
         gamma=args.gamma,
         batch=args.batch,
         seed=args.seed,
+        options=ALGORITHM_OPTIONS[args.algorithm],
     )
     out: Path = args.out
     (out / "policies").mkdir(parents=True, exist_ok=True)
