@@ -138,3 +138,13 @@ def test_the_truth_context_is_a_switch_of_the_same_episode(stroke) -> None:
     rig.reset()
     assert np.allclose(result.context, truth_intercept(rig, rig.config.x_hit).context)
     assert result.returned
+
+
+def test_the_ceiling_diagnostic_counts_a_serve_the_baseline_returns() -> None:
+    """The per-serve search on truth: a serve the IK baseline's θ returns is returnable
+    after one try; the figures are consistent."""
+    from birdie.harness.ceiling import ceiling
+
+    result = ceiling(serves=2, seed=11, iterations=1, population=2)
+    assert result.serves == 2 and result.returned_by_baseline <= result.returnable <= 2
+    assert result.tries >= 2 and result.as_dict()["returnable_share"] == result.returnable / 2
