@@ -32,6 +32,7 @@ def agreement(out: Path, *, serves: int, seed: int, mode: str) -> tuple[list[boo
 
 
 @pytest.mark.integration
+@pytest.mark.timeout(600)
 def test_three_fixed_serves_agree_with_the_bus(tmp_path) -> None:
     """Three fixed serves: the lockstep rally and the in-process episode return the same."""
     bus, local = agreement(tmp_path, serves=3, seed=2, mode="fixed")
@@ -40,6 +41,7 @@ def test_three_fixed_serves_agree_with_the_bus(tmp_path) -> None:
 
 @pytest.mark.slow
 @pytest.mark.integration
+@pytest.mark.timeout(5400)
 def test_two_hundred_random_serves_agree_with_the_bus(tmp_path) -> None:
     """200 random serves of rig seed 7 (no fit, tuning or training uses it): return rates
     within 3 points, serve-by-serve agreement ≥ 95 % (printed with both rates)."""

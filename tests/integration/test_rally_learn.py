@@ -56,6 +56,7 @@ def rally(out: Path, *, loaded: bool) -> list[bytes]:
 
 @pytest.mark.slow
 @pytest.mark.integration
+@pytest.mark.timeout(2400)
 def test_live_learning_is_the_same_under_load_and_replays_from_the_log(tmp_path) -> None:
     """Two lockstep learning rallies, one next to two busy loops, publish the same policies
     (versions 1.. after the start's), and `birdie learn --from` their log gives them again."""
