@@ -86,7 +86,7 @@ class StrokeConfig:
         measurement instead of streaming a plan made for an arm that is elsewhere. An arm
         that follows lags by a few hundredths of a radian, but the driver's filter can fall
         further behind a stream held near the velocity limit (serve 98 of ``birdie rally
-        --seed 0``: more than 0.2 rad for 16 cycles in a row; see the README).
+        --seed 0``: more than 0.2 rad for 16 cycles in a row; see docs/decisions/abort-cycles.md).
     lookahead_s: horizon of the stroke follower [s], > 0 (see the module docstring).
     """
 
