@@ -75,3 +75,18 @@ def test_bad_sweep_settings_are_refused() -> None:
         SweepSettings(seeds=0, base=TINY)
     with pytest.raises(HarnessError, match="gamma"):
         SweepSettings(gammas=(2000.0,), base=TINY)
+
+
+def test_mcnemar_matches_the_exact_binomial_of_the_discordant_pairs() -> None:
+    """12 serves returned by the first only and 3 by the second only: McNemar's exact p is
+    the two-sided binomial p of 12 of 15 (0.0352); equal lists give p = 1."""
+    from birdie.harness.compare import mcnemar
+
+    first = [True] * 12 + [False] * 3 + [True] * 80 + [False] * 5
+    second = [False] * 12 + [True] * 3 + [True] * 80 + [False] * 5
+    result = mcnemar(first, second)
+    assert (result["only_first"], result["only_second"]) == (12, 3)
+    assert result["p_mcnemar"] == pytest.approx(0.03515625)
+    assert mcnemar(first, first)["p_mcnemar"] == 1.0
+    with pytest.raises(HarnessError):
+        mcnemar(first, second[:-1])
