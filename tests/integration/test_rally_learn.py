@@ -11,6 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from birdie.bus import keys
+from birdie.bus.schemas.birdie_pb2 import Policy
 from birdie.control.policy import DEFAULT_POLICY_PATH
 from tests.conftest import kill_group, run_birdie
 
@@ -38,6 +39,18 @@ def published(path: Path) -> list[bytes]:
         return [record.data for _, _, record in reader.iter_messages(topics=[keys.POLICY])]
 
 
+def without_episode_ids(payloads: list[bytes]) -> list[bytes]:
+    """The policies without ``last_episode_id``: episode ids carry the controller's random
+    incarnation, so they differ between runs; everything else must not."""
+    out = []
+    for payload in payloads:
+        message = Policy()
+        message.ParseFromString(payload)
+        message.ClearField("last_episode_id")
+        out.append(message.SerializeToString())
+    return out
+
+
 def rally(out: Path, *, loaded: bool) -> list[bytes]:
     hogs = []
     if loaded:
@@ -59,10 +72,11 @@ def rally(out: Path, *, loaded: bool) -> list[bytes]:
 @pytest.mark.timeout(2400)
 def test_live_learning_is_the_same_under_load_and_replays_from_the_log(tmp_path) -> None:
     """Two lockstep learning rallies, one next to two busy loops, publish the same policies
-    (versions 1.. after the start's), and `birdie learn --from` their log gives them again."""
+    (the start's and one per batch; episode ids aside), and `birdie learn --from` the first
+    run's log gives its learned policies again, bit for bit."""
     quiet = rally(tmp_path / "quiet", loaded=False)
     busy = rally(tmp_path / "busy", loaded=True)
-    assert len(quiet) >= 3 and quiet == busy
+    assert len(quiet) >= 3 and without_episode_ids(quiet) == without_episode_ids(busy)
     done = run_birdie(
         "learn",
         "--from",
