@@ -40,6 +40,16 @@ class Serve:
     restitution: float | None = None
 
 
+def launch_velocity(speed: float, elevation: float, azimuth: float) -> tuple[float, float, float]:
+    """The launch velocity [m/s] (3,) of a speed [m/s], elevation and azimuth [rad]."""
+    horizontal = speed * math.cos(elevation)
+    return (
+        horizontal * math.cos(azimuth),
+        horizontal * math.sin(azimuth),
+        speed * math.sin(elevation),
+    )
+
+
 def _planar_flights(
     speed: float,
     elevations: np.ndarray,
@@ -179,13 +189,7 @@ class ServeMachine:
         x0, y0, z0 = self.config.launch_position
         elevation = self._elevation(y, z)
         azimuth = math.atan2(y - y0, self._x_hit - x0)
-        speed = self.config.launch_speed
-        horizontal = speed * math.cos(elevation)
-        velocity = (
-            horizontal * math.cos(azimuth),
-            horizontal * math.sin(azimuth),
-            speed * math.sin(elevation),
-        )
+        velocity = launch_velocity(self.config.launch_speed, elevation, azimuth)
         return Serve(
             position=(float(x0), float(y0), float(z0)), velocity=velocity, aim=(float(y), float(z))
         )
@@ -220,15 +224,9 @@ class ServeMachine:
         speed = math.sqrt(vx * vx + vy * vy + vz * vz) * speed_scale
         elevation = math.atan2(vz, math.hypot(vx, vy)) + float(d_elevation)
         azimuth = math.atan2(vy, vx) + float(d_azimuth)
-        horizontal = speed * math.cos(elevation)
-        velocity = (
-            horizontal * math.cos(azimuth),
-            horizontal * math.sin(azimuth),
-            speed * math.sin(elevation),
-        )
         return Serve(
             position=serve.position,
-            velocity=velocity,
+            velocity=launch_velocity(speed, elevation, azimuth),
             aim=serve.aim,
             aero_length=float(length),
             restitution=float(min(max(restitution, 0.0), 1.0)),
