@@ -18,6 +18,7 @@ revision, one entry per iteration), ``DIR/policy.json`` (+ its stroke; loadable 
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import os
@@ -99,6 +100,14 @@ class LearnSettings:
         if self.serve_mode not in SERVE_MODES:
             raise HarnessError(
                 f"`serve_mode` must be one of {SERVE_MODES}, got {self.serve_mode!r}"
+            )
+        accepted = set(inspect.signature(LEARNERS[self.algorithm]).parameters) - {
+            "distribution", "risk", "rng",
+        }  # fmt: skip
+        unknown = sorted(set(self.options) - accepted)
+        if unknown:
+            raise HarnessError(
+                f"unknown option(s) {unknown} of {self.algorithm}; allowed: {sorted(accepted)}"
             )
         if self.start not in ("demo", "default") and not Path(self.start).is_file():
             raise HarnessError(

@@ -45,6 +45,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--noise", action="store_true", help="the rig's unobservable system noise on"
     )
     parser.add_argument("--features", type=int, default=50, help="demo start: RFF count (50)")
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="an option of the algorithm's class, e.g. kl_bound=0.5 (repeatable)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--from", dest="log", type=Path, default=None, help="learn from a log")
     parser.add_argument("--batch", type=int, default=35, help="--from: episodes per update")
@@ -68,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
         noise=args.noise,
         n_features=args.features,
         jobs=args.jobs,
+        options=parse_options(args.option),
     )
     if settings.start not in ("demo", "default"):
         from birdie.harness.policy_file import check_policy_file
@@ -82,6 +90,20 @@ def run(args: argparse.Namespace) -> int:
         f"{args.out / 'policy.json'}, {args.out / 'learn.png'}"
     )
     return 0
+
+
+def parse_options(items: list[str]) -> dict[str, float]:
+    """``NAME=VALUE`` strings as {name: number}; raises HarnessError naming a bad one."""
+    options = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.isidentifier():
+                raise ValueError(item)
+            options[name] = float(value)
+        except ValueError as error:
+            raise HarnessError(f"--option must be NAME=NUMBER, got {item!r}") from error
+    return options
 
 
 def _from_log(args: argparse.Namespace) -> int:

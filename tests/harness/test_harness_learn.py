@@ -128,6 +128,8 @@ def _mismatched_policy(path: Path) -> Path:
         (["--gamma", "1500"], "|gamma|"),
         (["--start", "/nonexistent/policy.json"], "start"),
         (["--rollouts-per-iteration", "1"], "rollouts_per_iteration"),
+        (["--option", "learning_rate=0.1"], "unknown option"),
+        (["--option", "kl_bound"], "NAME=NUMBER"),
     ],
 )
 def test_bad_settings_stop_before_any_rollout_with_one_line(tmp_path, capsys, args, words):
