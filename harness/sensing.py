@@ -145,43 +145,45 @@ class SimulatedTracker:
         """Whether the arm or racket covers more than ``occluded_coverage`` of the marker's
         disc in camera k: each capsule in front of the marker is a band of its angular
         width at the point of its axis nearest the marker's ray; the covered share is the
-        band's over the marker's angular disc (the largest over the capsules)."""
-        centre = self._cameras[k].position_world
-        ray = position - centre
-        depth = float(np.linalg.norm(ray))
-        direction = ray / depth
-        a, axis = occluders.p0 - centre, occluders.axis
-        ab = np.einsum("ij,ij->i", a, axis)
-        ad, bd = a @ direction, axis @ direction
-        denominator = occluders.length_sq - bd * bd
-        safe = np.where(denominator > 1e-12, denominator, 1.0)
-        s = np.clip(np.where(denominator > 1e-12, (bd * ad - ab) / safe, 0.0), 0.0, 1.0)
-        points = a + s[:, None] * axis
-        t = points @ direction
-        front = (t > 0.0) & (t < depth)
-        if not front.any():
-            return False
-        t = t[front]
-        gaps = np.linalg.norm(points[front] - t[:, None] * direction, axis=1) / t
-        halves = occluders.radius[front] / t
+        band's over the marker's angular disc (the largest over the capsules). Plain floats:
+        about ten capsules, where numpy's per-call cost would be most of the work."""
+        cx, cy, cz = self._cameras[k].position_world.tolist()
+        rx, ry, rz = position[0] - cx, position[1] - cy, position[2] - cz
+        depth = math.sqrt(rx * rx + ry * ry + rz * rz)
+        dx, dy, dz = rx / depth, ry / depth, rz / depth
         marker = self._marker_radius / depth
         limit = self.sensor.occluded_coverage
-        return any(
-            _band_share(g, h, marker) > limit
-            for g, h in zip(gaps.tolist(), halves.tolist(), strict=True)
-            if g - h < marker
-        )
+        for (px, py, pz), (ux, uy, uz), length_sq, radius in occluders.capsules:
+            ax, ay, az = px - cx, py - cy, pz - cz
+            ab = ax * ux + ay * uy + az * uz
+            ad = ax * dx + ay * dy + az * dz
+            bd = ux * dx + uy * dy + uz * dz
+            denominator = length_sq - bd * bd
+            s = (bd * ad - ab) / denominator if denominator > 1e-12 else 0.0
+            s = min(max(s, 0.0), 1.0)
+            qx, qy, qz = ax + s * ux, ay + s * uy, az + s * uz
+            t = qx * dx + qy * dy + qz * dz
+            if not 0.0 < t < depth:
+                continue
+            ex, ey, ez = qx - t * dx, qy - t * dy, qz - t * dz
+            gap = math.sqrt(ex * ex + ey * ey + ez * ez) / t
+            half = radius / t
+            if gap - half < marker and _band_share(gap, half, marker) > limit:
+                return True
+        return False
 
 
 class _Occluders:
-    """The rig's occluding capsules as arrays: axis starts p0 (n, 3), axes p1 − p0 (n, 3),
-    their squared lengths (n,) and radii (n,) [m]."""
+    """The rig's occluding capsules as plain floats: per capsule its axis start (3), axis
+    p1 − p0 (3), squared axis length and radius [m]."""
 
     def __init__(self, capsules: list) -> None:
-        self.p0 = np.array([c.p0 for c in capsules])
-        self.axis = np.array([c.p1 for c in capsules]) - self.p0
-        self.length_sq = np.einsum("ij,ij->i", self.axis, self.axis)
-        self.radius = np.array([c.radius for c in capsules])
+        self.capsules = []
+        for capsule in capsules:
+            start = tuple(capsule.p0.tolist())
+            axis = tuple((capsule.p1 - capsule.p0).tolist())
+            length_sq = axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]
+            self.capsules.append((start, axis, length_sq, float(capsule.radius)))
 
 
 def _band_share(gap: float, half: float, radius: float) -> float:
