@@ -40,7 +40,10 @@ def _learn(out: Path, *extra: str) -> subprocess.Popen:
 
 
 def _without_wall_time(path: Path) -> dict:
+    """learn.json without what is not the run's content: each iteration's wall time and the
+    revision that ran (provenance; a commit between the runs changes it)."""
     data = json.loads(path.read_text())
+    data.pop("git_revision")
     for entry in data["iterations"]:
         entry.pop("wall_s")
     return data

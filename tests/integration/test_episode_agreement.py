@@ -31,6 +31,7 @@ def agreement(out: Path, *, serves: int, seed: int, mode: str) -> tuple[list[boo
     return bus, local
 
 
+@pytest.mark.slow
 @pytest.mark.integration
 @pytest.mark.timeout(600)
 def test_three_fixed_serves_agree_with_the_bus(tmp_path) -> None:
