@@ -19,8 +19,17 @@ def agreement(out: Path, *, serves: int, seed: int, mode: str) -> tuple[list[boo
     """Serve-by-serve `returned` of a lockstep `birdie rally` and of the in-process episode
     (the rig's sequential serves of ``seed``), both with the shipped policy's mean action."""
     done = run_birdie(
-        "rally", "--serves", str(serves), "--seed", str(seed), "--lockstep",
-        "--serve-mode", mode, "--out", str(out), timeout=60 + 25 * serves,
+        "rally",
+        "--serves",
+        str(serves),
+        "--seed",
+        str(seed),
+        "--lockstep",
+        "--serve-mode",
+        mode,
+        "--out",
+        str(out),
+        timeout=60 + 25 * serves,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     bus = [s["returned"] for s in json.loads((out / "rally.json").read_text())["per_serve"]]
