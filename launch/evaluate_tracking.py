@@ -143,6 +143,9 @@ def evaluate_tracking(
         out=out,
         record_images=record_images,
     )
+    from birdie.launch.rally import compile_kernels
+
+    compile_kernels()
     router = f"tcp/127.0.0.1:{_free_port()}"
     output = OutputMux(sys.stderr)
     with RouterHost(router) as host:

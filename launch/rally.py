@@ -318,6 +318,17 @@ def rally_spec(
     )
 
 
+def compile_kernels() -> None:
+    """Compile the estimator's and the detector's numba kernels into their cache before any
+    node starts: on a fresh install every node would compile them at once, inside its
+    readiness timeout, on a machine that the other nodes' start-up already loads."""
+    from birdie.drivers.camera import compiled as camera_kernels
+    from birdie.estimation import compiled as estimation_kernels
+
+    estimation_kernels.warm_up()
+    camera_kernels.warm_up()
+
+
 def learner_options(algorithm: str) -> dict[str, float]:
     """The learner node's algorithm options: those ``birdie learn`` uses on the WAM."""
     from birdie.harness.learn import ALGORITHM_OPTIONS
@@ -399,6 +410,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         policy_params = controller_policy_params(args.policy) if args.policy else None
     spec = rally_spec(load_launch_file(launch), args, out, policy_params=policy_params)
+    compile_kernels()
     timeout = args.timeout or 60.0 + 20.0 * args.serves * (3.0 if args.lockstep else 1.0)
     output = OutputMux()
     with RouterHost(args.router) as host:
