@@ -63,6 +63,9 @@ class SimulatedTracker:
             for c in self._cameras
         ]
         self._marker_radius = config.marker_radius_m
+        # The tracker floors each candidate's σ by the triangulation's min_sigma_px (renderer,
+        # blur and calibration error) before it triangulates: so do we.
+        self._sigma_px = math.hypot(self.sensor.reported_sigma_px, self.triangulation.min_sigma_px)
         self._next_frame = [0] * len(self._cameras)
         self._launch_ns = 0
         self._rng = np.random.default_rng(0)
@@ -139,7 +142,7 @@ class SimulatedTracker:
         u += radius * math.cos(angle)
         v += radius * math.sin(angle)
         self.detections += 1
-        return [PixelObservation(u, v, sensor.reported_sigma_px)]
+        return [PixelObservation(u, v, self._sigma_px)]
 
     def _hidden(self, k: int, position: np.ndarray, occluders: _Occluders) -> bool:
         """Whether the arm or racket covers more than ``occluded_coverage`` of the marker's

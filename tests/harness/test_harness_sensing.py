@@ -77,3 +77,47 @@ def test_observations_are_the_truth_within_the_detectors_noise() -> None:
             )
             errors.append(np.linalg.norm(position - truth))
     assert len(errors) > 100 and max(errors) < 0.002 and np.median(errors) > 0.0
+
+
+def test_each_observation_is_what_the_trackers_triangulate_best_makes_of_the_same_pixels() -> None:
+    """The simulated tracker triangulates as the tracker node does: for the same candidate
+    pixels, the tracker's full ``triangulate_best`` (its σ floor, DLT pre-gate, refinement and
+    gates) gives the same position and covariance (within 1e-9 relative)."""
+    from birdie.drivers.camera.detect import Candidate
+    from birdie.drivers.camera.triangulate import triangulate_best
+
+    rig = Rig(RigConfig(seed=3))
+    rig.reset(clock_s=4.0)
+    tracker = SimulatedTracker()
+    tracker.start(rig, np.random.default_rng(1))
+    seen = []
+    original = tracker._detect
+
+    def recording(k, position, occluders):
+        pixels = original(k, position, occluders)
+        seen.append((k, pixels))
+        return pixels
+
+    tracker._detect = recording
+    compared = 0
+    for _ in range(300):
+        rig.step_at_rest()
+        seen.clear()
+        observations = tracker.observe(rig)
+        if len(observations) != 1 or len(seen) != 2 or not all(p for _, p in seen):
+            continue
+        sigma = tracker.sensor.reported_sigma_px
+        views = {
+            tracker._models[k].camera_id: (
+                tracker._models[k],
+                [Candidate(p[0].u, p[0].v, 50, 1.0, 1.0, 200.0, 1.0, sigma, 0.0)],
+            )
+            for k, p in seen
+        }
+        best = triangulate_best(views, stamp_ns=observations[0].stamp_ns).observation
+        ours = observations[0]
+        position = np.array([ours.position.x, ours.position.y, ours.position.z])
+        assert np.allclose(position, best.position, rtol=0, atol=1e-9)
+        assert np.allclose(np.reshape(ours.covariance, (3, 3)), best.covariance, rtol=1e-9)
+        compared += 1
+    assert compared > 50
