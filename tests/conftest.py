@@ -31,6 +31,19 @@ def free_tcp_port() -> int:
         return sock.getsockname()[1]
 
 
+def wait_alive(session, name: str, timeout: float = 30.0) -> None:
+    """Wait until node ``name`` holds its liveliness token (AssertionError after timeout)."""
+    from birdie.bus import keys
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        replies = session.liveliness().get(keys.node_liveliness(name), timeout=0.5)
+        if any(r.ok is not None for r in replies):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"node {name} never became alive")
+
+
 def kill_group(proc: subprocess.Popen, timeout: float = 5.0) -> None:
     """SIGINT, then SIGKILL, the process group of a process started with start_new_session."""
     if proc.poll() is None:

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-import zenoh
 
 from birdie.bus import keys
 from birdie.bus.joint_states import to_joint_states
@@ -38,20 +37,10 @@ from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.control.default_policy import default_stroke
 from birdie.control.policy import DEFAULT_POLICY_PATH
 from birdie.learning.policy import ContextualGaussianPolicy
-from tests.conftest import free_tcp_port, kill_group
+from tests.conftest import free_tcp_port, kill_group, wait_alive
 
 pytestmark = pytest.mark.integration
 PERIOD_NS = 2_000_000
-
-
-def _wait_alive(session: zenoh.Session, name: str, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        replies = session.liveliness().get(keys.node_liveliness(name), timeout=0.5)
-        if any(r.ok is not None for r in replies):
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"node {name} never became alive")
 
 
 def _wait(predicate, timeout: float) -> bool:
@@ -165,7 +154,7 @@ def _controller_after_one_serve(policy_wait_s: float) -> Iterator[Bench]:
             ),
         ]
         try:
-            _wait_alive(session, "controller")
+            wait_alive(session, "controller")
             state_pub.put(to_joint_states(0, rest, np.zeros(7)))
             time.sleep(0.3)
             for n in range(1, 31):

@@ -12,7 +12,6 @@ import time
 
 import numpy as np
 import pytest
-import zenoh
 
 from birdie.bus import keys
 from birdie.bus.joint_states import to_joint_states
@@ -31,17 +30,7 @@ from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.control.default_policy import default_stroke
 from birdie.control.stroke import StrokeConfig
 from birdie.drivers.wam.limits import JointLimits
-from tests.conftest import free_tcp_port, kill_group
-
-
-def _wait_alive(session: zenoh.Session, name: str, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        replies = session.liveliness().get(keys.node_liveliness(name), timeout=0.5)
-        if any(r.ok is not None for r in replies):
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"node {name} never became alive")
+from tests.conftest import free_tcp_port, kill_group, wait_alive
 
 
 def _intercept(now_ns: int, hit_in_s: float) -> Intercept:
@@ -95,7 +84,7 @@ def test_controller_commits_streams_at_500_hz_within_limits_and_reports_the_epis
             start_new_session=True,
         )
         try:
-            _wait_alive(session, "controller")
+            wait_alive(session, "controller")
             for _ in range(50):
                 state_pub.put(to_joint_states(time.time_ns(), rest, np.zeros(7)))
                 time.sleep(0.01)
@@ -198,7 +187,7 @@ def test_controller_in_lockstep_commands_each_tick_before_acknowledging_it() -> 
         )
         held_back = None
         try:
-            _wait_alive(session, "controller")
+            wait_alive(session, "controller")
             state_pub.put(to_joint_states(0, rest, np.zeros(7)))
             time.sleep(0.3)
             for tick in range(1, 21):

@@ -22,7 +22,7 @@ from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.learning.episode_learner import EpisodeLearner
 from birdie.learning.features import RandomFourierFeatures
 from birdie.learning.policy import ContextualGaussianPolicy, PolicyInfo
-from tests.conftest import free_tcp_port, kill_group, run_birdie
+from tests.conftest import free_tcp_port, kill_group, run_birdie, wait_alive
 
 pytestmark = pytest.mark.integration
 
@@ -84,16 +84,6 @@ def _learner(endpoint: str, params: dict) -> subprocess.Popen:
     )
 
 
-def _wait_alive(session: zenoh.Session, name: str, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        replies = session.liveliness().get(keys.node_liveliness(name), timeout=0.5)
-        if any(r.ok is not None for r in replies):
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"node {name} never became alive")
-
-
 def _policy(policies: Subscriber[Policy], version: int, timeout: float = 20.0) -> Policy:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -132,7 +122,7 @@ def test_learner_publishes_its_start_policy_and_one_version_per_batch(tmp_path: 
         episode_pub = Publisher(session, keys.EPISODE, Episode, cache=64)
         proc = _learner(endpoint, params)
         try:
-            _wait_alive(session, "learner")
+            wait_alive(session, "learner")
             first = _policy(policies, START_VERSION)
             evaluation = Episode.FromString(episodes[0].SerializeToString())
             evaluation.episode_id, evaluation.evaluation = 999, True
@@ -184,7 +174,7 @@ def test_a_learner_killed_mid_batch_resumes_with_no_episode_lost_or_used_twice(
         first = _learner(endpoint, params)
         second = None
         try:
-            _wait_alive(session, "learner")
+            wait_alive(session, "learner")
             _policy(policies, START_VERSION)
             for episode in episodes[:4]:
                 episode_pub.put(episode)
