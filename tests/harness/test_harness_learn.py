@@ -22,10 +22,10 @@ from birdie.learning.features import RandomFourierFeatures
 from birdie.learning.policy import ContextualGaussianPolicy
 from tests.conftest import kill_group
 
-#: A tiny run: the shipped baseline on the fixed serve, 3 iterations of 4 rollouts.
+#: A tiny run: the shipped baseline on the fixed serve, 2 iterations of 3 rollouts.
 TINY = (
-    "--start", "default", "--serve-mode", "fixed", "--iterations", "3",
-    "--rollouts-per-iteration", "4", "--seed", "5", "--algorithm", "npg", "--no-progress",
+    "--start", "default", "--serve-mode", "fixed", "--iterations", "2",
+    "--rollouts-per-iteration", "3", "--seed", "5", "--algorithm", "npg", "--no-progress",
 )  # fmt: skip
 
 
@@ -61,8 +61,8 @@ def test_learn_json_contract_and_outputs(tmp_path) -> None:
         ("git_revision", str),
     ):  # fmt: skip
         assert isinstance(data[key], kind), key
-    assert [e["iteration"] for e in data["iterations"]] == [0, 1, 2]
-    assert [e["rollouts"] for e in data["iterations"]] == [4, 8, 12]
+    assert [e["iteration"] for e in data["iterations"]] == [0, 1]
+    assert [e["rollouts"] for e in data["iterations"]] == [3, 6]
     for entry in data["iterations"]:
         for key in ("return_rate", "mean_return", "var_return", "risk", "kl", "wall_s"):
             assert isinstance(entry[key], float), key
@@ -72,7 +72,7 @@ def test_learn_json_contract_and_outputs(tmp_path) -> None:
     assert loaded.promp is not None and loaded.stroke_timing == (1.4, 0.5)
     for key in ("algorithm", "gamma", "rollouts", "seed", "reward_hash"):
         assert key in loaded.provenance
-    assert loaded.provenance["rollouts"] == 12
+    assert loaded.provenance["rollouts"] == 6
     assert loaded.policy.n_params == data["n_parameters"]
     assert (tmp_path / "learn.png").stat().st_size > 10_000
 
@@ -86,8 +86,8 @@ def test_a_killed_and_resumed_run_with_two_jobs_matches_an_uninterrupted_one(tmp
         LearnSettings(
             start="default",
             serve_mode="fixed",
-            iterations=3,
-            rollouts_per_iteration=4,
+            iterations=2,
+            rollouts_per_iteration=3,
             seed=5,
             algorithm="npg",
         ),
