@@ -237,7 +237,8 @@ class EpisodeRunner:
                 t1 = clock()
                 stages["cameras"] += t1 - t0
                 views = _predictions(estimator, observations, now_ns)
-                t0, stages["estimator"] = clock(), stages["estimator"] + clock() - t1
+                t0 = clock()
+                stages["estimator"] += t0 - t1
             else:
                 views = []
             for view in views:
