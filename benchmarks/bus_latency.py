@@ -29,16 +29,10 @@ import time
 
 import numpy as np
 
+from birdie.bus.session import free_loopback_port
+
 NAME = "bus_latency"
 RATE_HZ = 500.0
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def _start_peer(variant: str, endpoint: str) -> subprocess.Popen:
@@ -265,8 +259,8 @@ def _measure(n: int) -> dict[str, dict[str, float]]:
     from birdie.bus.rate import Rate
     from birdie.bus.session import SessionOptions, open_session
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    low_endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    low_endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     session = open_session(SessionOptions(listen=(endpoint,), connect=()))
     pingers: dict[str, _Pinger] = {}
     low_session = None
@@ -314,7 +308,7 @@ def _delivery(overrides: dict) -> dict:
     process: how many of each size arrive. Loopback TCP; nothing is allowed to be lost."""
     from birdie.bus.session import SessionOptions, open_session
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     received: list[int] = []
     sent = {size: 0 for size in DELIVERY_SIZES}
     listener = SessionOptions(listen=(endpoint,), connect=(), overrides=overrides)

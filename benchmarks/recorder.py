@@ -18,16 +18,9 @@ import time
 from pathlib import Path
 
 from birdie.bus.info import summarize
+from birdie.bus.session import free_loopback_port
 
 NAME = "recorder"
-
-
-def _port() -> int:
-    import socket
-
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def _spawn(*argv: str) -> subprocess.Popen:
@@ -47,7 +40,7 @@ def _kill(proc: subprocess.Popen) -> None:
 
 
 def _one(kind: str, count: int, sink: str, out: Path) -> dict:
-    endpoint = f"tcp/127.0.0.1:{_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     source = _spawn("-m", "birdie.benchmarks._recorder_source", kind, str(count), endpoint)
     if source.stdout.readline().strip() != "listening":
         raise RuntimeError(f"recorder benchmark source failed: {source.stderr.read()}")

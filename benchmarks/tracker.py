@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -39,7 +38,7 @@ from birdie.bus import keys
 from birdie.bus.frames import camera_frame
 from birdie.bus.pubsub import Publisher, Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import BallObservation
-from birdie.bus.session import RouterHost, SessionOptions, open_session
+from birdie.bus.session import RouterHost, SessionOptions, free_loopback_port, open_session
 from birdie.drivers.camera.calibration import CameraModel
 from birdie.drivers.camera.detect import MarkerDetector, SearchWindow
 from birdie.drivers.camera.pipeline import TrackerPipeline
@@ -204,12 +203,6 @@ def _measure(width: int, height: int, *, count: int, rounds: int) -> dict[str, o
     }
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 def _raw_image(frame: Frame) -> RawImage:
     height, width = frame.image.shape
     message = RawImage(
@@ -231,7 +224,7 @@ def _node_latency(count: int) -> dict[str, object]:
     the put of its second image (the one that lets the tracker triangulate).
     """
     cameras, streams, _ = _render(640, 480, count + 9)
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     arrivals: dict[int, int] = {}
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
 

@@ -32,7 +32,6 @@ import functools
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -45,19 +44,13 @@ import numpy as np
 from birdie.bus import keys
 from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import BallObservation, Intercept
-from birdie.bus.session import RouterHost
+from birdie.bus.session import RouterHost, free_loopback_port
 from birdie.launch import files as launch_files
 from birdie.launch.cpu_latency import cpu_latency_request
 from birdie.launch.process import NORMAL, Scheduling, granted_scheduling, set_scheduling
 from birdie.launch.spec import load_launch_file
 
 NAME = "tracking_latency"
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def _set_own_scheduling(scheduling: Scheduling) -> None:
@@ -151,7 +144,7 @@ def _measure(
 ) -> dict:
     """One real-time run of rig, tracker and estimator, scheduled as given, holding the CPU
     wake-up latency request if one is given."""
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     arrival: list[float] = []
     exposure: list[float] = []
     observed: list[float] = []

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -23,16 +22,10 @@ from birdie.benchmarks.rate_loop import birdie_loop
 from birdie.bus import keys
 from birdie.bus.pubsub import Subscriber
 from birdie.bus.schemas.birdie_pb2 import DriverState, DriverStatus
-from birdie.bus.session import RouterHost, SessionOptions, open_session
+from birdie.bus.session import RouterHost, SessionOptions, free_loopback_port, open_session
 
 NAME = "wam_driver"
 HZ = 500.0
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def _start(endpoint: str, *args: str) -> subprocess.Popen:
@@ -80,7 +73,7 @@ def run(*, quick: bool = False) -> dict:
     """Driver loop lateness and missed deadlines next to a bare Rate loop, same period."""
     duration = 5.0 if quick else 20.0
     window = int(duration * HZ)
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     params = json.dumps({"stats_window": window, "status_hz": 20.0})
     rig_params = json.dumps({"first_serve_s": 1.0, "scene_hz": 50.0})
     latest = _Latest()

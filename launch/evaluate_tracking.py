@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import sys
 import threading
 import time
@@ -37,7 +36,7 @@ import numpy as np
 from birdie.bus import keys
 from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas import birdie_pb2
-from birdie.bus.session import RouterHost
+from birdie.bus.session import RouterHost, free_loopback_port
 from birdie.estimation import scoring
 from birdie.estimation.errors import EstimationError
 from birdie.launch.commands import stop_on_signals
@@ -146,7 +145,7 @@ def evaluate_tracking(
     from birdie.launch.rally import compile_kernels
 
     compile_kernels()
-    router = f"tcp/127.0.0.1:{_free_port()}"
+    router = f"tcp/127.0.0.1:{free_loopback_port()}"
     output = OutputMux(sys.stderr)
     with RouterHost(router) as host:
         streams = _Streams(host.session)
@@ -259,12 +258,6 @@ class _Streams:
         """Stop collecting."""
         for subscriber in self._subscribers:
             subscriber.close()
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def _number(value: float) -> float | None:

@@ -5,13 +5,13 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 
 import pytest
 
+from birdie.bus.session import free_loopback_port
 from birdie.drivers.camera import compiled as camera_kernels
 from birdie.estimation import compiled as estimation_kernels
 
@@ -25,10 +25,8 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
 
 def free_tcp_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+    """A TCP port on 127.0.0.1 that was free a moment ago (the project's one helper)."""
+    return free_loopback_port()
 
 
 def wait_alive(session, name: str, timeout: float = 30.0) -> None:
