@@ -33,7 +33,7 @@ from birdie.drivers.camera.errors import CameraConfigError
 from birdie.drivers.camera.node_config import TrackerNodeConfig
 from birdie.simrig.camera_config import default_camera_set
 from birdie.simrig.render import renderers_for, to_raw_image
-from tests.conftest import free_tcp_port, kill_group
+from tests.conftest import free_tcp_port, kill_group, wait_alive
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -90,16 +90,6 @@ def stop(proc: subprocess.Popen) -> None:
     assert proc.returncode == 0, err
 
 
-def wait_alive(session: zenoh.Session, name: str, timeout: float = 15.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        replies = session.liveliness().get(keys.node_liveliness(name), timeout=0.5)
-        if any(r.ok is not None for r in replies):
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"node {name} never became alive")
-
-
 def status_where(
     status: Subscriber[DriverStatus], accept: Callable[[list[str]], bool], timeout: float
 ) -> DriverStatus | None:
@@ -151,7 +141,7 @@ def test_tracker_node_tracks_rig_frames_and_reports_bad_input() -> None:
         params = {"status_hz": 10.0, "queue_frames": 16, "stale_after_s": 0.3}
         proc = start_tracker(endpoint, params)
         try:
-            wait_alive(session, "tracker")
+            wait_alive(session, "tracker", timeout=15.0)
             waiting = status.recv(timeout=3.0).message
             for _ in range(3):
                 rig.publish_calibration()
@@ -229,7 +219,7 @@ def run_lockstep(
         rig = RigStandIn(session, seed=seed)
         proc = start_tracker(endpoint, {"lockstep": True, "queue_frames": 4, "status_hz": 20.0})
         try:
-            wait_alive(session, "tracker")
+            wait_alive(session, "tracker", timeout=15.0)
             for _ in range(3):
                 rig.publish_calibration()
                 time.sleep(0.1)

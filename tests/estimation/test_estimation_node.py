@@ -10,7 +10,6 @@ import time
 
 import numpy as np
 import pytest
-import zenoh
 from shuttle_truth import random_serve
 
 from birdie.bus import keys
@@ -24,17 +23,7 @@ from birdie.bus.schemas.birdie_pb2 import (
     LockstepAck,
 )
 from birdie.bus.session import RouterHost, SessionOptions, open_session
-from tests.conftest import free_tcp_port, kill_group
-
-
-def _wait_alive(session: zenoh.Session, name: str, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        replies = session.liveliness().get(keys.node_liveliness(name), timeout=0.5)
-        if any(r.ok is not None for r in replies):
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"node {name} never became alive")
+from tests.conftest import free_tcp_port, kill_group, wait_alive
 
 
 def _start(endpoint: str, params: dict) -> subprocess.Popen:
@@ -93,7 +82,7 @@ def test_estimator_node_predicts_reports_bad_input_and_drops_a_lost_track() -> N
         ball = Publisher(session, keys.TRACKER_BALL, BallObservation)
         proc = _start(endpoint, {"status_hz": 20.0})
         try:
-            _wait_alive(session, "estimator")
+            wait_alive(session, "estimator", timeout=20.0)
             stamps = np.arange(0.0, serve.crossing_time_s - 0.3, 0.005)
             for i, t in enumerate(stamps):
                 ball.put(_observation(t, serve.position(t) + rng.normal(0.0, 0.002, 3)))
@@ -143,7 +132,7 @@ def test_estimator_node_acknowledges_a_tick_after_its_observations() -> None:
         upstream = Publisher(session, keys.lockstep_ack("tracker"), LockstepAck, express=True)
         proc = _start(endpoint, {"lockstep": True, "upstream": "tracker"})
         try:
-            _wait_alive(session, "estimator")
+            wait_alive(session, "estimator", timeout=20.0)
             time.sleep(0.3)
             for tick in range(1, 31):
                 t = tick * 0.005
