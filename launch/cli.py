@@ -67,6 +67,11 @@ COMMANDS: tuple[Command, ...] = (
     Command("estimator", "shuttle EKF and interception predictor node", "birdie.estimation.node"),
     Command("wam", "WAM joint driver node with the safety filter", "birdie.drivers.wam.node"),
     Command(
+        "urdf",
+        "write the URDF of the WAM and racket (from the DH table)",
+        "birdie.drivers.wam.urdf",
+    ),
+    Command(
         "controller", "hitting controller node (policy -> ProMP -> Ruckig)", "birdie.control.node"
     ),
     Command("learner", "live learner node: episodes -> policies", "birdie.learning.learner_node"),
