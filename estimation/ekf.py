@@ -15,8 +15,12 @@ two steps replaced where filterpy's do not fit:
   also gives the gain: filterpy's update would invert S again and copy z, x and P.
 
 Both run compiled (:mod:`birdie.estimation.compiled`): on a 7-state filter numpy's
-per-call overhead, not the arithmetic, was the cost, and it tripled when the estimator
-woke with cold caches every camera period.
+per-call overhead, not the arithmetic, is the cost, and it triples when the estimator
+wakes with cold caches every camera period. ``EkfConfig(kernels="filterpy")`` runs
+filterpy's own ``predict`` (with ``predict_x`` the same RK4 step and its Jacobian) and
+``update`` instead, the reference the compiled kernels are tested against
+(``tests/estimation/test_estimation_filterpy.py``); the estimator node takes it as the
+parameter ``ekf = { kernels = "filterpy" }``.
 """
 
 from __future__ import annotations
@@ -34,6 +38,11 @@ from birdie.estimation.flight import DRAG, STATE_DIM, FlightModel, as_state
 from birdie.estimation.noise import ProcessNoise
 from birdie.estimation.observation import Observation
 
+#: What runs the EKF's predict and update (see :class:`EkfConfig`).
+KERNELS = ("compiled", "filterpy")
+#: H of a position observation, (3, 7): z = H x = p.
+_POSITION_JACOBIAN = np.hstack([np.eye(3), np.zeros((3, STATE_DIM - 3))])
+
 
 @dataclass(frozen=True, kw_only=True)
 class EkfConfig:
@@ -43,11 +52,14 @@ class EkfConfig:
     drag_prior_relative_std: prior standard deviation of k = 1/L relative to the model's,
         in [0, 1]; 0 fixes the drag at the model's value (a plain [p, v] filter).
     max_step_s: longest RK4 sub-step of one predict [s], in (0, 0.1].
+    kernels: ``"compiled"`` (the compiled predict and update) or ``"filterpy"``
+        (filterpy's own ExtendedKalmanFilter.predict and update, slower).
     """
 
     process_noise: ProcessNoise = field(default_factory=ProcessNoise)
     drag_prior_relative_std: float = 0.2
     max_step_s: float = 0.01
+    kernels: str = "compiled"
 
     def __post_init__(self) -> None:
         if not (
@@ -60,6 +72,8 @@ class EkfConfig:
             )
         if not (math.isfinite(self.max_step_s) and 0.0 < self.max_step_s <= 0.1):
             raise ConfigError(f"EkfConfig.max_step_s must be in (0, 0.1] s, got {self.max_step_s}")
+        if self.kernels not in KERNELS:
+            raise ConfigError(f"EkfConfig.kernels must be one of {KERNELS}, got {self.kernels!r}")
 
 
 class Innovation(NamedTuple):
@@ -74,17 +88,28 @@ class _DragEKF(ExtendedKalmanFilter):
     """filterpy's EKF with the drag ODE as the (nonlinear) transition.
 
     predict is one RK4 step of ``step_s`` [s] with F its Jacobian, then filterpy's
-    P = F P Fᵀ + Q, without filterpy's copies of the prior (x_prior, P_prior are not kept:
-    nothing reads them). x (7, 1), P, F and Q are updated in place.
+    P = F P Fᵀ + Q. Compiled (the default), x (7, 1), P, F and Q are updated in place and
+    filterpy's copies of the prior (x_prior, P_prior) are not kept: nothing reads them.
+    With ``reference``, filterpy's own predict runs, with :meth:`predict_x` as the flow.
     """
 
-    def __init__(self, model: FlightModel) -> None:
+    def __init__(self, model: FlightModel, *, reference: bool = False) -> None:
         super().__init__(dim_x=STATE_DIM, dim_z=3)
         self.K = np.zeros((STATE_DIM, 3))  # filterpy starts it (dim_x, 1); the gain is (7, 3)
         self.model = model
         self.step_s = 0.0
+        self.reference = reference
+
+    def predict_x(self, u: object = 0) -> None:
+        """x ← its RK4 step of ``step_s`` [s]; F ← the step's Jacobian at the prior x."""
+        flow = self.model.step_with_stm(self.x[:, 0], self.step_s)
+        self.x = flow.state.reshape(STATE_DIM, 1)
+        self.F = flow.stm
 
     def predict(self, u: object = 0) -> None:
+        if self.reference:
+            super().predict(u)
+            return
         compiled.ekf_predict(
             self.x.reshape(STATE_DIM), self.P, self.F, self.Q, self.model.gravity, self.step_s
         )
@@ -114,7 +139,7 @@ class ShuttleEkf:
         self.model = model
         self.config = config
         self._stamp_ns = int(stamp_ns)
-        self._filter = _DragEKF(model)
+        self._filter = _DragEKF(model, reference=config.kernels == "filterpy")
         self._filter.x = as_state("mean", mean).reshape(STATE_DIM, 1).copy()
         self._filter.P = 0.5 * (covariance + covariance.T)
 
@@ -226,6 +251,17 @@ class ShuttleEkf:
         distance is at most gate; whether it did. One S⁻¹ serves gate and gain."""
         self.predict_to(observation.stamp_ns)
         ekf = self._filter
+        if ekf.reference:
+            if self.distance2(observation, bound=gate) > gate:
+                return False
+            ekf.update(
+                observation.position.reshape(3, 1),
+                lambda x: _POSITION_JACOBIAN,
+                lambda x: x[0:3],
+                R=observation.covariance,
+            )
+            ekf.x[DRAG, 0] = max(ekf.x[DRAG, 0], 0.0)  # k = 1/L >= 0, as the compiled update
+            return True
         fused, _ = compiled.ekf_gated_update(
             ekf.x.reshape(STATE_DIM),
             ekf.P,
