@@ -30,6 +30,7 @@ import time
 import numpy as np
 
 from birdie.bus.session import free_loopback_port
+from birdie.bus.stats import percentile_summary
 
 NAME = "bus_latency"
 RATE_HZ = 500.0
@@ -71,13 +72,7 @@ def _message():
 
 def _summary(rtt_ns: list[int]) -> dict[str, float]:
     one_way = np.asarray(rtt_ns, dtype=float) / 2e3
-    p50, p99 = np.percentile(one_way, [50, 99])
-    return {
-        "p50_us": round(float(p50), 1),
-        "p99_us": round(float(p99), 1),
-        "max_us": round(float(one_way.max()), 1),
-        "n": len(rtt_ns),
-    }
+    return percentile_summary(one_way, unit="us", digits=1, maximum=True)
 
 
 class _Pinger(abc.ABC):

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from birdie.bus.stats import percentile_summary
 from birdie.estimation.ekf import EkfConfig
 from birdie.estimation.flight import STATE_DIM, FlightModel
 from birdie.estimation.intercept import InterceptConfig, InterceptPredictor
@@ -67,12 +68,7 @@ def _naive_euler(model: FlightModel, mean: np.ndarray, cov: np.ndarray, x_hit: f
 
 
 def _percentiles(samples_ns: list[int]) -> dict[str, float]:
-    values = np.array(samples_ns) * 1e-3
-    return {
-        "p50_us": round(float(np.percentile(values, 50)), 1),
-        "p99_us": round(float(np.percentile(values, 99)), 1),
-        "n": len(samples_ns),
-    }
+    return percentile_summary(np.array(samples_ns) * 1e-3, unit="us", digits=1)
 
 
 def _measure(kind: str, n_serves: int, naive_every: int, rng: np.random.Generator) -> dict:

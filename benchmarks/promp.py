@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 
+from birdie.bus.stats import percentile_summary
 from birdie.control.basis import RbfBasis
 from birdie.control.demos import load_strokes
 from birdie.control.errors import ControlError
@@ -38,11 +39,7 @@ _BLOCK = 100
 
 
 def _stats(samples_ns: list[int]) -> dict[str, float]:
-    values = np.array(samples_ns) * 1e-3
-    return {
-        "p50_us": round(float(np.percentile(values, 50)), 2),
-        "p99_us": round(float(np.percentile(values, 99)), 2),
-    }
+    return percentile_summary(np.array(samples_ns) * 1e-3, unit="us", digits=2, count=False)
 
 
 def _prior() -> ProMP:

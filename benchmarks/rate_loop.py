@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from birdie.bus.rate import Rate
+from birdie.bus.stats import percentile_summary
 
 NAME = "rate_loop"
 HZ = 500.0
@@ -53,9 +54,7 @@ def _birdie_block(cycles: int, spin_s: float) -> tuple[list[float], int]:
 def _summary(late: list[float], missed: int) -> dict:
     us = np.asarray(late) * 1e6
     return {
-        "p50_us": round(float(np.percentile(us, 50)), 1),
-        "p99_us": round(float(np.percentile(us, 99)), 1),
-        "max_us": round(float(us.max()), 1),
+        **percentile_summary(us, unit="us", digits=1, maximum=True, count=False),
         "missed": missed,
         "cycles": len(late),
     }

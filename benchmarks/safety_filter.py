@@ -31,6 +31,7 @@ import time
 import numpy as np
 from ruckig import InputParameter, OutputParameter, Ruckig
 
+from birdie.bus.stats import percentile_summary
 from birdie.drivers.wam.limits import JointLimits
 from birdie.drivers.wam.realtime import apply_realtime_hygiene, release_gc
 from birdie.drivers.wam.safety import REJECTION_REASONS, JointTarget, SafetyConfig, SafetyFilter
@@ -61,11 +62,8 @@ def _summary(wall_ns: list[int], cpu_ns: list[int]) -> dict[str, float]:
     wall = np.array(wall_ns) / 1000.0
     cpu = np.array(cpu_ns) / 1000.0
     return {
-        "p50_us": round(float(np.percentile(wall, 50)), 1),
-        "p99_us": round(float(np.percentile(wall, 99)), 1),
-        "max_us": round(float(wall.max()), 1),
-        "cpu_p50_us": round(float(np.percentile(cpu, 50)), 1),
-        "cpu_p99_us": round(float(np.percentile(cpu, 99)), 1),
+        **percentile_summary(wall, unit="us", digits=1, maximum=True, count=False),
+        **percentile_summary(cpu, unit="us", prefix="cpu_", digits=1, count=False),
     }
 
 
@@ -226,10 +224,8 @@ def run(*, quick: bool) -> dict:
         **results,
         "work": {
             "passes": 1 + len(passes),
-            "p50_us": round(float(np.percentile(work, 50)), 1),
-            "p99_us": round(float(np.percentile(work, 99)), 1),
-            "max_us": round(float(work.max()), 1),
-            "cpu_p99_us": round(float(np.percentile(work_cpu, 99)), 1),
+            **percentile_summary(work, unit="us", digits=1, maximum=True, count=False),
+            **percentile_summary(work_cpu, (99,), unit="us", prefix="cpu_", digits=1, count=False),
         },
         "p99_ratio_to_busy_python": round(
             results["filter_step"]["p99_us"] / results["busy_python_same_median"]["p99_us"], 2

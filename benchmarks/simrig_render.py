@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from birdie.bus.stats import percentile_summary
 from birdie.simrig.camera_config import default_camera_set
 from birdie.simrig.render import renderers_for, to_raw_image
 
@@ -62,10 +63,8 @@ def _time_renderer(width: int, height: int, *, noisy: bool, frames: int) -> dict
         to_raw_image(frame)
     message_ms = (time.perf_counter() - message_start) / 20 * 1e3
     return {
-        "p50_ms": round(float(np.percentile(wall, 50)) * 1e3, 4),
-        "p99_ms": round(float(np.percentile(wall, 99)) * 1e3, 4),
-        "cpu_p50_ms": round(float(np.percentile(cpu, 50)) * 1e3, 4),
-        "cpu_p99_ms": round(float(np.percentile(cpu, 99)) * 1e3, 4),
+        **percentile_summary(wall * 1e3, unit="ms", digits=4, count=False),
+        **percentile_summary(cpu * 1e3, unit="ms", prefix="cpu_", digits=4, count=False),
         "marker_in_image_share": round(visible / frames, 3),
         "to_raw_image_ms": round(message_ms, 4),
     }

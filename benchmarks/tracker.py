@@ -39,6 +39,7 @@ from birdie.bus.frames import camera_frame
 from birdie.bus.pubsub import Publisher, Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import BallObservation
 from birdie.bus.session import RouterHost, SessionOptions, free_loopback_port, open_session
+from birdie.bus.stats import percentile_summary
 from birdie.drivers.camera.calibration import CameraModel
 from birdie.drivers.camera.detect import MarkerDetector, SearchWindow
 from birdie.drivers.camera.pipeline import TrackerPipeline
@@ -122,8 +123,7 @@ def _errors(found: list[list[tuple[float, float]]], truth: list[np.ndarray]) -> 
     errors = np.array(errors)
     return {
         "found_fraction": round(float(len(errors) / len(truth)), 3),
-        "p50_px": round(float(np.median(errors)), 4) if len(errors) else None,
-        "p95_px": round(float(np.percentile(errors, 95)), 4) if len(errors) else None,
+        **percentile_summary(errors, (50, 95), unit="px", digits=4, count=False),
     }
 
 
@@ -191,10 +191,7 @@ def _measure(width: int, height: int, *, count: int, rounds: int) -> dict[str, o
         "frames_per_s": medians,
         "frames_per_cpu_s": cpu_medians,
         "speedup_full_vs_naive": round(medians["detector_full"] / medians["naive"], 2),
-        "pipeline_processing_us": {
-            "p50": round(float(np.percentile(processing_us, 50)), 1),
-            "p99": round(float(np.percentile(processing_us, 99)), 1),
-        },
+        "pipeline_processing_us": percentile_summary(processing_us, digits=1, count=False),
         "pipeline_counters": tracker.counters.as_dict(),
         "centroid_error": {
             "detector": _errors(ours, truth),
@@ -287,8 +284,7 @@ def _node_latency(count: int) -> dict[str, object]:
     return {
         "observations": int(latencies.size),
         "groups_sent": count + 9,
-        "p50_ms": round(float(np.percentile(latencies, 50)), 3),
-        "p99_ms": round(float(np.percentile(latencies, 99)), 3),
+        **percentile_summary(latencies, unit="ms", digits=3, count=False),
     }
 
 

@@ -39,12 +39,11 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
-
 from birdie.bus import keys
 from birdie.bus.pubsub import Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import BallObservation, Intercept
 from birdie.bus.session import RouterHost, free_loopback_port
+from birdie.bus.stats import percentile_summary
 from birdie.launch import files as launch_files
 from birdie.launch.cpu_latency import cpu_latency_request
 from birdie.launch.process import NORMAL, Scheduling, granted_scheduling, set_scheduling
@@ -109,16 +108,7 @@ def _stop(proc: subprocess.Popen) -> str:
 
 
 def _percentiles(values: list[float]) -> dict[str, float]:
-    if not values:
-        return {"p50_ms": 0.0, "p99_ms": 0.0, "max_ms": 0.0, "n": 0}
-    a = np.asarray(values)
-    p50, p99 = np.percentile(a, [50, 99])
-    return {
-        "p50_ms": round(float(p50), 3),
-        "p99_ms": round(float(p99), 3),
-        "max_ms": round(float(a.max()), 3),
-        "n": int(a.size),
-    }
+    return percentile_summary(values, unit="ms", digits=3, maximum=True, empty=0.0)
 
 
 @contextlib.contextmanager

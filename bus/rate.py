@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from birdie.bus.errors import BusError
+from birdie.bus.stats import percentile_summary
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,5 @@ class Rate:
         n = min(self._n, len(self._lateness))
         if n == 0:
             return LatenessStats(self.cycles, self.missed, 0.0, 0.0, 0.0)
-        sample = self._lateness[:n] * 1e6
-        p50, p99 = np.percentile(sample, [50, 99])
-        return LatenessStats(self.cycles, self.missed, float(p50), float(p99), float(sample.max()))
+        s = percentile_summary(self._lateness[:n] * 1e6, maximum=True, count=False)
+        return LatenessStats(self.cycles, self.missed, s["p50"], s["p99"], s["max"])

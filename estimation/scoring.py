@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from birdie.bus.schemas import birdie_pb2
+from birdie.bus.stats import percentile_summary
 
 #: Lead times before the true crossing at which intercepts are scored [ms].
 LEAD_TIMES_MS = (400, 300, 200, 100)
@@ -143,15 +144,8 @@ def false_tracks(
 
 
 def summary(values: Iterable[float]) -> dict[str, float | int | None]:
-    """{"p50", "p95", "n"} of finite values (p50/p95 None when there are none)."""
-    array = np.array([v for v in values if math.isfinite(v)], dtype=float)
-    if array.size == 0:
-        return {"p50": None, "p95": None, "n": 0}
-    return {
-        "p50": round(float(np.percentile(array, 50)), 3),
-        "p95": round(float(np.percentile(array, 95)), 3),
-        "n": int(array.size),
-    }
+    """{"p50", "p95", "n"} of finite values, to 3 decimals (p50/p95 None when there are none)."""
+    return percentile_summary(values, (50, 95), digits=3)
 
 
 def intercept_report(

@@ -18,6 +18,7 @@ import numpy as np
 
 from birdie.bus.rate import Rate
 from birdie.bus.schemas.birdie_pb2 import Counter, DriverState, DriverStatus
+from birdie.bus.stats import percentile_summary
 from birdie.drivers.wam.backend import ArmBackend
 from birdie.drivers.wam.safety import REJECTION_REASONS
 from birdie.drivers.wam.states import REFUSALS, DriverStateMachine
@@ -82,11 +83,13 @@ class StatusReport:
         timing: dict[str, int] = {}
         n = min(self.counts["cycles"], len(self._calc_ns))
         if n:
-            p50, p99 = np.percentile(self._calc_ns[:n], [50, 99]) / 1e3
-            timing.update(calc_p50_us=round(p50), calc_p99_us=round(p99))
-            timing["calc_max_us"] = round(float(self._calc_ns[:n].max()) / 1e3)
-            p50, p99 = np.percentile(self._send_ns[:n], [50, 99]) / 1e3
-            timing.update(read_to_send_p50_us=round(p50), read_to_send_p99_us=round(p99))
+            calc = percentile_summary(self._calc_ns[:n] / 1e3, maximum=True, count=False)
+            timing.update(calc_p50_us=round(calc["p50"]), calc_p99_us=round(calc["p99"]))
+            timing["calc_max_us"] = round(calc["max"])
+            send = percentile_summary(self._send_ns[:n] / 1e3, count=False)
+            timing.update(
+                read_to_send_p50_us=round(send["p50"]), read_to_send_p99_us=round(send["p99"])
+            )
         if self.rate is not None:
             stats = self.rate.stats()
             timing.update(
