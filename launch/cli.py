@@ -45,6 +45,11 @@ COMMANDS: tuple[Command, ...] = (
     Command("topic", "live keys: list, echo KEY, hz KEY", "birdie.bus.inspect"),
     Command("nodes", "live nodes: liveliness and heartbeat", "birdie.bus.inspect_nodes"),
     Command(
+        "view",
+        "Foxglove WebSocket server on the live bus, with a 3D scene of the rally",
+        "birdie.launch.view",
+    ),
+    Command(
         "router", "host the embedded Zenoh router for a single-machine graph", "birdie.bus.router"
     ),
     Command("demo-talker", "demo node: publish JointStates at 500 Hz", "birdie.bus.demo_talker"),
