@@ -21,8 +21,8 @@ latency request, see :mod:`birdie.launch.cpu_latency`), and ``normal_scheduling`
 every process normally scheduled and no request. Each run reports what the OS granted.
 Every child gets its class between fork and exec, the normally scheduled ones explicitly
 SCHED_OTHER: a child inherits the class of the thread that forks it, here the receiver's
-SCHED_FIFO (until session 7 the rig ran that way, above tracker and estimator). (Session 2 also ran the nodes with a 0.5 ms thread switch interval instead of
-Python's 5 ms: no better, so the nodes keep 5 ms.)
+SCHED_FIFO, which would put the rig above tracker and estimator. The nodes keep Python's
+5 ms thread switch interval: 0.5 ms measures no better here.
 """
 
 from __future__ import annotations
