@@ -27,18 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.Color_pb2 import Color
-from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
 from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
 from foxglove_schemas_protobuf.Point3_pb2 import Point3
-from foxglove_schemas_protobuf.Pose_pb2 import Pose
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
-from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletion
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
-from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
-from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
 
 from birdie.bus import frames
 from birdie.bus.schemas.birdie_pb2 import BallEstimate, Intercept, ShuttleTruth
@@ -46,6 +41,7 @@ from birdie.drivers.camera.calibration import CameraModel, matrix_to_quaternion
 from birdie.drivers.wam import kinematics as kin
 from birdie.drivers.wam import urdf
 from birdie.drivers.wam.keepout import SEGMENTS, KeepOutConfig
+from birdie.launch import view_primitives as prim
 
 ARM = Color(r=0.6, g=0.6, b=0.65, a=1.0)
 RACKET = Color(r=0.9, g=0.2, b=0.2, a=0.9)
@@ -79,79 +75,6 @@ class SceneConfig:
     shuttle_radius: float = 0.03
     sigma: float = 2.0
     keepout: KeepOutConfig = field(default_factory=KeepOutConfig)
-
-
-def _entity(entity_id: str, stamp_ns: int, frame_id: str = frames.WORLD_FRAME) -> SceneEntity:
-    entity = SceneEntity(frame_id=frame_id, id=entity_id)
-    entity.timestamp.FromNanoseconds(int(stamp_ns))
-    return entity
-
-
-def _pose(position, rotation: np.ndarray | None = None) -> Pose:
-    pose = Pose()
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
-    qx, qy, qz, qw = (0.0, 0.0, 0.0, 1.0) if rotation is None else matrix_to_quaternion(rotation)
-    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = qx, qy, qz, qw
-    return pose
-
-
-def _frame_with_z(direction: np.ndarray) -> np.ndarray:
-    """A rotation (3, 3) whose z column is the unit ``direction`` (3,)."""
-    z = direction / np.linalg.norm(direction)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
-
-
-def _cylinder(p0: np.ndarray, p1: np.ndarray, diameter: float, color: Color) -> CylinderPrimitive:
-    axis = p1 - p0
-    cylinder = CylinderPrimitive(
-        pose=_pose((p0 + p1) / 2, _frame_with_z(axis)), bottom_scale=1, top_scale=1, color=color
-    )
-    cylinder.size.x = cylinder.size.y = diameter
-    cylinder.size.z = float(np.linalg.norm(axis))
-    return cylinder
-
-
-def _sphere(centre, diameters, color: Color, rotation: np.ndarray | None = None) -> SpherePrimitive:
-    sphere = SpherePrimitive(pose=_pose(centre, rotation), color=color)
-    sphere.size.x, sphere.size.y, sphere.size.z = (float(d) for d in diameters)
-    return sphere
-
-
-def _label(position, text: str, color: Color) -> TextPrimitive:
-    return TextPrimitive(
-        pose=_pose(position),
-        billboard=True,
-        font_size=14,
-        scale_invariant=True,
-        color=color,
-        text=text,
-    )
-
-
-def _cube(low, high, color: Color) -> CubePrimitive:
-    low, high = np.asarray(low, float), np.asarray(high, float)
-    cube = CubePrimitive(pose=_pose((low + high) / 2), color=color)
-    cube.size.x, cube.size.y, cube.size.z = (float(v) for v in high - low)
-    return cube
-
-
-def _ellipsoid(centre: np.ndarray, covariance: np.ndarray, sigma: float, color: Color):
-    """A sphere primitive scaled and turned to the ``sigma`` ellipsoid of a 3×3 covariance."""
-    values, vectors = np.linalg.eigh(0.5 * (covariance + covariance.T))
-    if np.linalg.det(vectors) < 0:
-        vectors[:, 0] = -vectors[:, 0]
-    return _sphere(centre, 2 * sigma * np.sqrt(np.clip(values, 0.0, None)), color, vectors)
-
-
-def plane_ellipse(covariance_yz: np.ndarray, sigma: float, n: int = 48) -> np.ndarray:
-    """Points (n + 1, 2) [m] of the closed ``sigma`` ellipse of a 2×2 covariance, centred at 0."""
-    values, vectors = np.linalg.eigh(0.5 * (covariance_yz + covariance_yz.T))
-    angles = np.linspace(0.0, 2 * math.pi, n + 1)
-    circle = np.stack([np.cos(angles), np.sin(angles)])
-    return (vectors @ (sigma * np.sqrt(np.clip(values, 0.0, None))[:, None] * circle)).T
 
 
 class SceneBuilder:
@@ -203,21 +126,23 @@ class SceneBuilder:
         points = kin.link_points(
             self.q, self.config.keepout.base_position, self.config.keepout.racket
         )
-        arm = _entity("arm", stamp_ns)
+        arm = prim.entity("arm", stamp_ns)
         parts = zip(points[_POINTS[0]], points[_POINTS[1]], self._radii, _RACKET_PARTS, strict=True)
         for start, end, radius, is_racket in parts:
             if np.linalg.norm(end - start) > 1e-9:
                 color = RACKET if is_racket else ARM
-                arm.cylinders.append(_cylinder(start, end, 2 * radius, color))
-        arm.spheres.append(_sphere(points[0], [2 * self.config.keepout.shoulder_radius] * 3, ARM))
+                arm.cylinders.append(prim.cylinder(start, end, 2 * radius, color))
+        arm.spheres.append(
+            prim.sphere(points[0], [2 * self.config.keepout.shoulder_radius] * 3, ARM)
+        )
         pose = kin.racket_pose(
             kin.joint_frames(self.q, self.config.keepout.base_position), self.config.keepout.racket
         )
         racket = self.config.keepout.racket
-        bed = _entity("string_bed", stamp_ns)
+        bed = prim.entity("string_bed", stamp_ns)
         rotation = np.column_stack([pose.width, pose.shaft, pose.normal])
         disc = CylinderPrimitive(
-            pose=_pose(pose.centre, rotation), bottom_scale=1, top_scale=1, color=STRING_BED
+            pose=prim.pose(pose.centre, rotation), bottom_scale=1, top_scale=1, color=STRING_BED
         )
         disc.size.x, disc.size.y, disc.size.z = (
             2 * racket.head_semi_y,
@@ -226,7 +151,7 @@ class SceneBuilder:
         )
         bed.cylinders.append(disc)
         bed.arrows.add(
-            pose=_pose(pose.centre, _frame_with_z(pose.normal) @ _Z_TO_X),
+            pose=prim.pose(pose.centre, prim.frame_with_z(pose.normal) @ prim.Z_TO_X),
             shaft_length=0.12,
             shaft_diameter=0.008,
             head_length=0.03,
@@ -239,51 +164,51 @@ class SceneBuilder:
         radius = self.config.shuttle_radius
         if self.estimate is not None and len(self.estimate.mean) >= 3 and self.estimate.track_id:
             mean = np.array(self.estimate.mean[:3])
-            entity = _entity("shuttle_estimate", stamp_ns)
-            entity.spheres.append(_sphere(mean, [2 * radius] * 3, ESTIMATE))
+            entity = prim.entity("shuttle_estimate", stamp_ns)
+            entity.spheres.append(prim.sphere(mean, [2 * radius] * 3, ESTIMATE))
             if len(self.estimate.covariance) == 36:
                 covariance = np.array(self.estimate.covariance).reshape(6, 6)[:3, :3]
                 entity.spheres.append(
-                    _ellipsoid(mean, covariance, self.config.sigma, ESTIMATE_SPREAD)
+                    prim.ellipsoid(mean, covariance, self.config.sigma, ESTIMATE_SPREAD)
                 )
             entity.texts.append(
-                _label(mean + 0.08 * _UP, f"estimate #{self.estimate.track_id}", ESTIMATE)
+                prim.label(mean + 0.08 * _UP, f"estimate #{self.estimate.track_id}", ESTIMATE)
             )
             update.entities.append(entity)
         else:
-            update.deletions.append(_deletion("shuttle_estimate", stamp_ns))
+            update.deletions.append(prim.deletion("shuttle_estimate", stamp_ns))
         if self.truth is not None and self.truth.in_flight:
             position = np.array(
                 [self.truth.position.x, self.truth.position.y, self.truth.position.z]
             )
-            entity = _entity("shuttle_truth", stamp_ns)
-            entity.spheres.append(_sphere(position, [2 * radius] * 3, TRUTH))
-            entity.texts.append(_label(position - 0.08 * _UP, "truth", TRUTH))
+            entity = prim.entity("shuttle_truth", stamp_ns)
+            entity.spheres.append(prim.sphere(position, [2 * radius] * 3, TRUTH))
+            entity.texts.append(prim.label(position - 0.08 * _UP, "truth", TRUTH))
             update.entities.append(entity)
         else:
-            update.deletions.append(_deletion("shuttle_truth", stamp_ns))
+            update.deletions.append(prim.deletion("shuttle_truth", stamp_ns))
 
     def _crossing(self, update: SceneUpdate, stamp_ns: int) -> None:
         intercept = self.intercept
         if intercept is None or not intercept.valid:
-            update.deletions.append(_deletion("intercept", stamp_ns))
+            update.deletions.append(prim.deletion("intercept", stamp_ns))
             return
         centre = np.array([intercept.position.x, intercept.position.y, intercept.position.z])
-        entity = _entity("intercept", stamp_ns)
-        entity.spheres.append(_sphere(centre, [2 * self.config.shuttle_radius] * 3, INTERCEPT))
+        entity = prim.entity("intercept", stamp_ns)
+        entity.spheres.append(prim.sphere(centre, [2 * self.config.shuttle_radius] * 3, INTERCEPT))
         if len(intercept.covariance) == 36:
             covariance = np.array(intercept.covariance).reshape(6, 6)[1:3, 1:3]
-            ring = plane_ellipse(covariance, self.config.sigma)
+            ring = prim.plane_ellipse(covariance, self.config.sigma)
             entity.lines.add(
                 type=LinePrimitive.LINE_STRIP,
-                pose=_pose((0.0, 0.0, 0.0)),
+                pose=prim.pose((0.0, 0.0, 0.0)),
                 thickness=3.0,
                 scale_invariant=True,
                 points=[Point3(x=centre[0], y=centre[1] + dy, z=centre[2] + dz) for dy, dz in ring],
                 color=INTERCEPT,
             )
         entity.texts.append(
-            _label(
+            prim.label(
                 centre + 0.1 * _UP,
                 f"crossing in {intercept.time_to_plane_s * 1e3:.0f} ms",
                 INTERCEPT,
@@ -294,22 +219,22 @@ class SceneBuilder:
     def static(self, stamp_ns: int) -> SceneUpdate:
         """Hitting plane, keep-out zones and camera frusta."""
         cfg, zones = self.config, self.config.keepout
-        plane = _entity("hitting_plane", stamp_ns)
+        plane = prim.entity("hitting_plane", stamp_ns)
         plane.cubes.append(
-            _cube(
+            prim.cube(
                 (self.x_hit - 0.002, cfg.plane_y[0], cfg.plane_z[0]),
                 (self.x_hit + 0.002, cfg.plane_y[1], cfg.plane_z[1]),
                 PLANE,
             )
         )
-        keepout = _entity("keepout", stamp_ns)
+        keepout = prim.entity("keepout", stamp_ns)
         bx, by, _ = zones.base_position
         keepout.cubes.append(
-            _cube((bx - 2.0, by - 2.0, 0.0), (bx + 2.0, by + 2.0, zones.floor_margin), KEEPOUT)
+            prim.cube((bx - 2.0, by - 2.0, 0.0), (bx + 2.0, by + 2.0, zones.floor_margin), KEEPOUT)
         )
         net = zones.net_half_thickness + zones.net_margin
         keepout.cubes.append(
-            _cube(
+            prim.cube(
                 (zones.net_x - net, -frames.COURT_WIDTH / 2, 0.0),
                 (zones.net_x + net, frames.COURT_WIDTH / 2, zones.net_height + zones.net_margin),
                 KEEPOUT,
@@ -318,10 +243,10 @@ class SceneBuilder:
         top = zones.column_top + zones.column_margin
         column = zones.column_radius + zones.column_margin
         keepout.cylinders.append(
-            _cylinder(np.array([bx, by, 0.0]), np.array([bx, by, top]), 2 * column, KEEPOUT)
+            prim.cylinder(np.array([bx, by, 0.0]), np.array([bx, by, top]), 2 * column, KEEPOUT)
         )
         shoulder = 2 * (zones.shoulder_radius + zones.self_margin)
-        keepout.spheres.append(_sphere(zones.base_position, [shoulder] * 3, KEEPOUT))
+        keepout.spheres.append(prim.sphere(zones.base_position, [shoulder] * 3, KEEPOUT))
         update = SceneUpdate(entities=[plane, keepout])
         for frame_id, calibration in sorted(self.calibrations.items()):
             transform = self.camera_poses.get(frame_id)
@@ -342,16 +267,16 @@ class SceneBuilder:
         points = []
         for i in range(4):
             points += [apex, far[i], far[i], far[(i + 1) % 4]]
-        entity = _entity(f"frustum_{frame_id_suffix(calibration.frame_id)}", stamp_ns)
+        entity = prim.entity(f"frustum_{frame_id_suffix(calibration.frame_id)}", stamp_ns)
         entity.lines.add(
             type=LinePrimitive.LINE_LIST,
-            pose=_pose((0.0, 0.0, 0.0)),
+            pose=prim.pose((0.0, 0.0, 0.0)),
             thickness=2.0,
             scale_invariant=True,
             points=[Point3(x=p[0], y=p[1], z=p[2]) for p in points],
             color=FRUSTUM,
         )
-        entity.texts.append(_label(apex + 0.1 * _UP, calibration.frame_id, FRUSTUM))
+        entity.texts.append(prim.label(apex + 0.1 * _UP, calibration.frame_id, FRUSTUM))
         return entity
 
     def transforms(self, stamp_ns: int) -> FrameTransforms:
@@ -381,16 +306,6 @@ class SceneBuilder:
         return out
 
 
-#: Turns an arrow's +x (Foxglove arrows point along x) onto the +z of ``_frame_with_z``.
-_Z_TO_X = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
-
-
 def frame_id_suffix(frame_id: str) -> str:
     """The camera id of a ``camera_{id}`` frame."""
     return frame_id.removeprefix(frames.camera_frame(""))
-
-
-def _deletion(entity_id: str, stamp_ns: int) -> SceneEntityDeletion:
-    deletion = SceneEntityDeletion(type=SceneEntityDeletion.MATCHING_ID, id=entity_id)
-    deletion.timestamp.FromNanoseconds(int(stamp_ns))
-    return deletion
