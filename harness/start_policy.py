@@ -1,8 +1,8 @@
 """Where learning starts: the demonstrations, the shipped IK baseline, or a policy file.
 
 - ``demo`` — what a lab has on day one: the stroke ProMP learned from the demonstrations
-  (``control/demos/strokes.npz``, 1.2 s, hit at phase 0.7), and θ = the demonstrations'
-  mean hit via-point [q_hit, q̇_hit] for every context (M = 0): no context-dependent fit and
+  (``control/demos/strokes.npz``: underhand lifts to a grid over the hitting area, 1.4 s,
+  hit at phase 0.5), and θ = the demonstrations' mean hit via-point [q_hit, q̇_hit] for every context (M = 0): no context-dependent fit and
   no truth. The exploration standard deviation of each θ entry is ``std_scale`` times the
   demonstrations' spread of it (at least ``MIN_STD``). The random Fourier features (the
   paper's policy class, bandwidth by Rajeswaran et al.) are drawn for contexts surveyed
@@ -34,8 +34,8 @@ from birdie.learning.policy import ContextualGaussianPolicy, PolicyInfo
 
 #: Smallest exploration standard deviation of a θ entry at the demo start [rad, rad/s].
 MIN_STD = 0.05
-#: The demonstrations' stroke timing.
-DEMO_TIMING = (1.2, 0.7)
+#: The demonstrations' stroke timing (they are made with StrokeConfig's).
+DEMO_TIMING = (StrokeConfig.duration_s, StrokeConfig.hit_phase)
 #: The shipped baseline's stroke timing (StrokeConfig's defaults).
 DEFAULT_TIMING = (StrokeConfig.duration_s, StrokeConfig.hit_phase)
 
@@ -95,7 +95,12 @@ def demo_start(
     theta0 = np.concatenate([strokes.q_hit.mean(axis=0), strokes.qd_hit.mean(axis=0)])
     spread = np.concatenate([strokes.q_hit.std(axis=0), strokes.qd_hit.std(axis=0)])
     std = np.maximum(std_scale * spread, MIN_STD)
-    episode = replace(config, stroke=replace(config.stroke, duration_s=1.2, hit_phase=0.7))
+    timing = (float(strokes.times[-1]), strokes.hit_phase)
+    if not np.allclose(timing, DEMO_TIMING):
+        raise HarnessError(f"the demonstrations' timing {timing} is not {DEMO_TIMING}")
+    episode = replace(
+        config, stroke=replace(config.stroke, duration_s=timing[0], hit_phase=timing[1])
+    )
     contexts = survey_contexts(episode, promp, theta0, seed=seed, n=survey)
     features = RandomFourierFeatures.from_contexts(
         contexts, n_features, np.random.default_rng([seed, 4])

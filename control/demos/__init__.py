@@ -1,8 +1,9 @@
 """Hitting-stroke demonstrations for the ProMP, and the script that makes them.
 
-``strokes.npz`` is written by ``python -m birdie.control.demos.make_demos``: strokes of the
-WAM from a backswing at rest, through a hitting posture found by inverse kinematics on the
-DH model (string-bed centre on a grid of points of the hitting plane), to rest.
+``strokes.npz`` is written by ``python -m birdie.control.demos.make_demos``: underhand lifts
+of the WAM from a backswing at rest, through a hitting posture found by inverse kinematics
+on the DH model (string-bed centre on a grid over the hitting area, the bed open ≈ 40–58°
+up towards the net, 2.6–3.7 m/s), to rest.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ from birdie.control.promp import LearnConfig, ProMP, learn_promp
 
 STROKES_PATH = Path(__file__).with_name("strokes.npz")
 
-#: The basis the shipped ProMP is learned with (fits every shipped stroke within ≈ 1 mrad).
-DEFAULT_BASIS = RbfBasis.from_overlap(n_basis=15)
+#: The basis the stroke ProMPs are learned with: wide Gaussians (overlap 0.9, centres 0.1
+#: beyond each end), whose fit of a swing keeps its jerk within the smoother's limits.
+DEFAULT_BASIS = RbfBasis.from_overlap(n_basis=25, overlap=0.9, margin=0.1)
 
 
 class Strokes(NamedTuple):

@@ -417,7 +417,7 @@ def test_shipped_strokes_hit_their_points_within_the_limits() -> None:
     starts and ends at rest, and stays inside the WAM's velocity limits; the file is small."""
     strokes = load_strokes()
     assert STROKES_PATH.stat().st_size < 200_000
-    assert 10 <= len(strokes.q) <= 20
+    assert 20 <= len(strokes.q) <= 40
     dt = strokes.times[1] - strokes.times[0]
     hit = round(strokes.hit_phase * (len(strokes.times) - 1))
     pose = kinematics.racket_pose(kinematics.joint_frames(strokes.q[:, hit]))

@@ -33,10 +33,10 @@ def promp():
     times = np.linspace(0.0, config.duration_s, 141)
     strokes = []
     for q_hit, qd_hit in zip(demos.q_hit, 0.5 * demos.qd_hit, strict=True):
-        q, _, _ = stroke(
-            q_hit - 0.5 * qd_hit * t_hit,
+        q, *_ = stroke(
             q_hit,
             qd_hit,
+            ramp_s=t_hit,
             hit_phase=config.hit_phase,
             duration=config.duration_s,
             times=times,
