@@ -22,6 +22,7 @@ from birdie.bus.pubsub import Subscriber
 from birdie.bus.schemas.birdie_pb2 import DriverState, DriverStatus, Intercept, JointCommand
 from birdie.bus.session import SessionOptions, open_session
 from tests.conftest import free_tcp_port, kill_group
+from tests.integration.golden import check_golden, serve_outcomes
 
 #: Streams that must not depend on the load, with the wall-clock field each carries.
 STREAMS = {
@@ -107,6 +108,16 @@ def test_lockstep_rally_is_the_same_under_load(rallies: tuple[Path, str, Path]) 
     quiet_result = json.loads((quiet / "rally.json").read_text())
     loaded_result = json.loads((loaded / "rally.json").read_text())
     assert quiet_result["racket_speed_at_hit"] == loaded_result["racket_speed_at_hit"]
+
+
+@pytest.mark.integration
+def test_fixed_rally_matches_its_golden_outcomes(rallies: tuple[Path, str, Path]) -> None:
+    """The quiet rally's serves give the outcomes, landing points, closest approaches,
+    racket speeds, rewards and hit times of tests/golden/rally_fixed_2.json (floats within
+    tests.integration.golden's tolerance). After an intended change of behaviour,
+    re-baseline with ``BIRDIE_REBASELINE=1`` (see tests/integration/golden.py)."""
+    quiet, _, _ = rallies
+    check_golden("rally_fixed_2", serve_outcomes(quiet / "rally.mcap"))
 
 
 def start_fixed_rally(out: Path, *, serves: int, router: str | None = None) -> subprocess.Popen:
