@@ -110,6 +110,25 @@ class LockstepParticipant:
         )
         self.last_acked = -1
 
+    def upstream_check(
+        self, clock: SimClock | None = None
+    ) -> Callable[[Received[LockstepAck]], str | None]:
+        """The ``validate`` of a subscription to an upstream participant's acknowledgements.
+
+        The rig sends tick k + 1 only once this participant has acknowledged k, so an
+        upstream acknowledgement past the next tick after the later of this participant's
+        last acknowledgement and the last Clock seen (``clock``) is not one the rig's clock
+        can have led to. A participant that has neither acknowledged nor seen a Clock (it
+        has just joined, or restarted mid-run) cannot bound it and takes it."""
+
+        def check(received: Received[LockstepAck]) -> str | None:
+            latest = max(self.last_acked, clock.tick if clock is not None else -1)
+            if latest >= 0 and received.message.tick > latest + 1:
+                return "`tick` is past the rig's next tick"
+            return None
+
+        return check
+
     def ack(self, tick: int) -> None:
         """Acknowledge every tick up to and including ``tick``."""
         if tick > self.last_acked:
@@ -192,17 +211,34 @@ class LockstepBarrier:
             keys.lockstep_ack(name)  # validates the name
         self._acked = {name: -1 for name in self.participants}
         self._cond = threading.Condition()
-        self.unknown_acks = 0
         self._subscriber = Subscriber(
-            session, keys.LOCKSTEP_ACKS, LockstepAck, self._receive, direct=True
+            session,
+            keys.LOCKSTEP_ACKS,
+            LockstepAck,
+            self._receive,
+            direct=True,
+            validate=self._check,
         )
+
+    @property
+    def unknown_acks(self) -> int:
+        """Acknowledgements refused: from an unknown participant, or of a tick not yet sent."""
+        return self._subscriber.total("invalid")
+
+    def _check(self, received: Received[LockstepAck]) -> str | None:
+        """An acknowledgement counts only from a declared participant, and only for a tick
+        the rig can have sent: it sends tick k + 1 once every participant acknowledged k."""
+        ack = received.message
+        with self._cond:
+            if ack.participant not in self._acked:
+                return "`participant` is not one of the barrier's participants"
+            if ack.tick > min(self._acked.values()) + 1:
+                return "`tick` is past the rig's next tick"
+        return None
 
     def _receive(self, received: Received[LockstepAck]) -> None:
         ack = received.message
         with self._cond:
-            if ack.participant not in self._acked:
-                self.unknown_acks += 1
-                return
             if ack.tick > self._acked[ack.participant]:
                 self._acked[ack.participant] = ack.tick
                 self._cond.notify_all()

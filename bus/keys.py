@@ -58,7 +58,7 @@ WAM_STATE = f"{ROOT}/wam/state"  # foxglove.JointStates out
 WAM_SENT = f"{ROOT}/wam/sent"  # JointCommand actually sent to the arm (after the filter)
 WAM_STATUS = f"{ROOT}/wam/status"  # DriverStatus
 WAM_ESTOP = f"{ROOT}/wam/estop"  # any put here latches an e-stop
-WAM_RESET = f"{ROOT}/wam/reset"  # any put here clears an e-stop or fault (at a standstill)
+WAM_RESET = f"{ROOT}/wam/reset"  # WamReset: clears an e-stop or fault (at a standstill)
 
 # --- controller, learner ---
 CONTROLLER_STATUS = f"{ROOT}/controller/status"

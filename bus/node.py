@@ -229,7 +229,15 @@ class NodeRuntime:
         self.add_counters(
             lambda: {
                 f"{keyexpr}:{name}": sub.total(name)
-                for name in ("delivered", "malformed", "wrong_type", "queue_drops", "seq_gaps")
+                for name in (
+                    "delivered",
+                    "malformed",
+                    "wrong_type",
+                    "no_attachment",
+                    "invalid",
+                    "queue_drops",
+                    "seq_gaps",
+                )
             }
         )
         return sub

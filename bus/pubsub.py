@@ -2,10 +2,23 @@
 
 A :class:`Publisher` encodes one protobuf type on one key, sets the encoding
 ``application/protobuf;<type>`` and the stamp/seq attachment on every put. A
-:class:`Subscriber` decodes the declared type; a payload that is malformed or of another
-type is counted, logged once per key and reason, and dropped: a node never dies of a bad
-message. Per-key counters (received, delivered, malformed, wrong type, sequence gaps,
-queue drops) are exposed for status messages and tests.
+:class:`Subscriber` decodes the declared type and hands on only valid messages; anything
+else is counted, logged once per key and reason, and dropped, so a node never dies of, and
+never acts on, a bad message. In order, a sample is dropped when
+
+- its encoding names another type (``wrong_type``), or its payload does not parse
+  (``malformed``);
+- it carries no birdie attachment (``no_attachment``): every birdie put has one;
+- its sequence number jumps more than :data:`MAX_SEQ_STEP` past the key's last one, or
+  repeats a (stamp, sequence) pair among the key's last :data:`RECENT_SAMPLES`, or its
+  stamp lies more than ``max_future_ns`` ahead of the subscriber's ``clock`` (``invalid``);
+- it fails :func:`birdie.bus.validate.structure` or :func:`~birdie.bus.validate.content`
+  (required fields, sizes, finite numbers, names that match the key), or the subscriber's
+  own ``validate`` (what only the node knows: a participant, a tick in range) (``invalid``).
+
+A publisher that restarts begins again at sequence 0: that is counted as a regression and
+accepted. Per-key counters (received, delivered, each reason above, sequence gaps, queue
+drops) are exposed for status messages and tests.
 
 Receive paths: a callback (runs on Zenoh's thread, lowest latency), or a bounded queue
 polled by the node's own loop (``poll``/``recv``), which drops the *oldest* sample when
@@ -35,7 +48,7 @@ import zenoh.ext
 from google.protobuf.message import DecodeError as ProtobufDecodeError
 from google.protobuf.message import Message
 
-from birdie.bus import codec
+from birdie.bus import codec, validate
 from birdie.bus.errors import BusError, DecodeError
 
 M = TypeVar("M", bound=Message)
@@ -48,6 +61,11 @@ _time_ns = time.time_ns
 #: How often a cached publisher announces its last sequence number, when it changed [s]
 #: (what a subscriber with history recovers a lost last sample from).
 CACHE_HEARTBEAT_S = 0.5
+#: The largest step of a key's sequence number accepted from one sample to the next (a
+#: publisher's drops show as gaps far below this; a random attachment lands far above it).
+MAX_SEQ_STEP = 1 << 20
+#: The (stamp, sequence) pairs kept per key to refuse a sample sent again.
+RECENT_SAMPLES = 256
 
 
 @dataclass
@@ -59,6 +77,7 @@ class KeyCounters:
     malformed: int = 0
     wrong_type: int = 0
     no_attachment: int = 0
+    invalid: int = 0
     seq_gaps: int = 0
     seq_regressions: int = 0
     queue_drops: int = 0
@@ -200,6 +219,13 @@ class Subscriber(Generic[M]):
         on different keys are handled in arrival order; the handler must then be short.
     history: on start, ask every cached publisher (see the module docstring) for up to
         ``history`` of its last samples, and recover lost ones (0: live samples only).
+    check_content: run :func:`birdie.bus.validate.content` (False only where the node
+        checks the same itself and reports each reason in its status, as the WAM driver
+        does for commands; structure, attachment and ``validate`` are always checked).
+    validate: the node's own check of a decoded sample, run before it is delivered: None
+        when valid, else a reason naming what is wrong (see the module docstring).
+    clock, max_future_ns: refuse samples stamped more than ``max_future_ns`` [ns] after
+        ``clock()`` [ns] (the node's clock: wall, or the rig's sim clock); None: no limit.
     """
 
     def __init__(
@@ -213,7 +239,15 @@ class Subscriber(Generic[M]):
         ring: bool = False,
         direct: bool = False,
         history: int = 0,
+        validate: Callable[[Received[M]], str | None] | None = None,
+        check_content: bool = True,
+        clock: Callable[[], int] | None = None,
+        max_future_ns: int | None = None,
     ) -> None:
+        if (clock is None) != (max_future_ns is None):
+            raise BusError("`clock` and `max_future_ns` go together (both or neither)")
+        if max_future_ns is not None and max_future_ns < 0:
+            raise BusError(f"`max_future_ns` must be >= 0 ns, got {max_future_ns}")
         if queue_size < 1:
             raise BusError(f"`queue_size` must be >= 1, got {queue_size}")
         if isinstance(history, bool) or not isinstance(history, int) or history < 0:
@@ -226,7 +260,12 @@ class Subscriber(Generic[M]):
         self._key = keyexpr if not any(c in keyexpr for c in "*$") else ""
         self._callback = callback
         self._counters: dict[str, KeyCounters] = {}
-        self._logged: set[tuple[str, str]] = set()
+        self._logged: set[tuple[str, str, str]] = set()
+        self._recent: dict[str, tuple[set[tuple[int, int]], deque[tuple[int, int]]]] = {}
+        self._validate = validate
+        self._check_content = check_content
+        self._clock = clock
+        self._max_future_ns = max_future_ns
         self._lock = threading.Lock()
         self._queue: deque[zenoh.Sample] = deque()
         self._queue_size = queue_size
@@ -268,18 +307,19 @@ class Subscriber(Generic[M]):
         return counters
 
     def _decode(self, sample: zenoh.Sample, *, counted: bool = True) -> Received[M] | None:
-        """Decode a sample and count it; ``counted``: its ``received`` was counted already
-        (when it was queued), else it is counted here, under the same lock.
+        """Decode and check a sample and count it (see the module docstring); ``counted``:
+        its ``received`` was counted already (when it was queued), else it is counted here,
+        under the same lock.
 
         This runs once per message, often on a cold cache between a loop's cycles, where
         each Python-level call costs microseconds: the common path stays flat (the
         attachment and the sequence check are inlined, not codec/KeyCounters calls)."""
         recv_ns = _time_ns()
         key = self._key or str(sample.key_expr)
-        payload = sample.payload.to_bytes()
         if sample.encoding != self._zenoh_encoding:
             self._reject(key, codec.wrong_type(key, str(sample.encoding), self.encoding), counted)
             return None
+        payload = sample.payload.to_bytes()
         message = self.message_type()
         try:
             message.ParseFromString(payload)
@@ -288,23 +328,52 @@ class Subscriber(Generic[M]):
             return None
         attachment = sample.attachment
         data = attachment.to_bytes() if attachment is not None else None
+        if data is None or len(data) != _ATTACHMENT_SIZE:
+            self._reject(key, DecodeError(key, "no attachment", "no birdie stamp/seq"), counted)
+            return None
+        stamp_ns, seq = _unpack_attachment(data)
+        reason = validate.structure(message, payload)
+        if reason is None and self._check_content:
+            reason = validate.content(key, message)
+        if (
+            reason is None
+            and self._clock is not None
+            and stamp_ns > self._clock() + self._max_future_ns
+        ):
+            reason = "stamp too far in the future"
         with self._lock:
             counters = self._counters.get(key) or self._count(key)
+            last = counters.last_seq
+            if reason is None and last >= 0 and seq > last + MAX_SEQ_STEP:
+                reason = "sequence number out of range"
+            recent = self._recent.get(key)
+            if recent is None:
+                recent = self._recent[key] = (set(), deque())
+            pair = (stamp_ns, seq)
+            if reason is None and pair in recent[0]:
+                reason = "sent again (stamp and sequence of an earlier sample)"
+        received = _new_tuple(Received, (key, message, stamp_ns, seq, recv_ns))
+        if reason is None and self._validate is not None:
+            reason = self._validate(received)
+        if reason is not None:
+            self._reject(key, DecodeError(key, "invalid", reason), counted)
+            return None
+        with self._lock:
             if not counted:
                 counters.received += 1
             counters.delivered += 1
-            if data is None or len(data) != _ATTACHMENT_SIZE:
-                counters.no_attachment += 1
-                return _new_tuple(Received, (key, message, recv_ns, -1, recv_ns))
-            stamp_ns, seq = _unpack_attachment(data)
-            last = counters.last_seq
+            seen, order = recent
+            seen.add(pair)
+            order.append(pair)
+            if len(order) > RECENT_SAMPLES:
+                seen.discard(order.popleft())
             if last >= 0:
                 if seq > last + 1:
                     counters.seq_gaps += seq - last - 1
                 elif seq <= last:
                     counters.seq_regressions += 1
             counters.last_seq = seq
-        return _new_tuple(Received, (key, message, stamp_ns, seq, recv_ns))
+        return received
 
     def _reject(self, key: str, exc: DecodeError, counted: bool) -> None:
         with self._lock:
@@ -313,10 +382,15 @@ class Subscriber(Generic[M]):
                 counters.received += 1
             if exc.reason == "wrong type":
                 counters.wrong_type += 1
+            elif exc.reason == "no attachment":
+                counters.no_attachment += 1
+            elif exc.reason == "invalid":
+                counters.invalid += 1
             else:
                 counters.malformed += 1
-            first = (key, exc.reason) not in self._logged
-            self._logged.add((key, exc.reason))
+            logged = (key, exc.reason, exc.detail if exc.reason == "invalid" else "")
+            first = logged not in self._logged
+            self._logged.add(logged)
         if first:
             log.warning("dropping message (logged once per key and reason): %s", exc)
 

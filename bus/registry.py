@@ -147,8 +147,8 @@ _SECTIONS: tuple[tuple[str, tuple[KeyInfo, ...]], ...] = (
            "20 Hz and on change", "", "driver state (homing, running, fault) and counters"),
         _k(keys.WAM_ESTOP, None, [OPERATOR], [WAM], "on demand", "",
            "any put latches an e-stop"),
-        _k(keys.WAM_RESET, None, [OPERATOR, RALLY], [WAM], "on demand", "",
-           "any put clears an e-stop or fault at a standstill"),
+        _k(keys.WAM_RESET, pb.WamReset, [OPERATOR, RALLY], [WAM], "on demand", "",
+           "a valid WamReset clears an e-stop or fault at a standstill"),
     )),
     ("Controller and learner", (
         _k(keys.CONTROLLER_STATUS, pb.DriverStatus, [CONTROLLER], [RECORDER], "2 Hz", "",

@@ -161,6 +161,9 @@ class ControllerNode(Node):
                     LockstepAck,
                     self._on_upstream,
                     direct=True,
+                    validate=self.participant.upstream_check(
+                        self.clock if isinstance(self.clock, SimClock) else None
+                    ),
                 )
 
     def _on_intercept(self, received: Received[Intercept]) -> None:

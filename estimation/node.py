@@ -129,7 +129,15 @@ class EstimatorNode(Node):
         self.ball_pub = runtime.publisher(keys.ESTIMATOR_BALL, BallEstimate, **fast)
         self.intercept_pub = runtime.publisher(keys.ESTIMATOR_INTERCEPT, Intercept, **fast)
         self.status_pub = runtime.publisher(keys.ESTIMATOR_STATUS, DriverStatus)
-        runtime.subscriber(keys.TRACKER_BALL, BallObservation, self._on_observation, direct=True)
+        # The estimator checks each observation itself (Estimator.observe: counted and
+        # reported in its status), so the bus checks only its structure.
+        runtime.subscriber(
+            keys.TRACKER_BALL,
+            BallObservation,
+            self._on_observation,
+            direct=True,
+            check_content=False,
+        )
         runtime.add_counters(self.counters)
         if self.config.lockstep:
             session = runtime.session
@@ -138,13 +146,14 @@ class EstimatorNode(Node):
                     session, self.config.participant, outputs=[self.ball_pub, self.intercept_pub]
                 )
             )
-            runtime.close_later(SimClock(session, on_tick=self._on_clock, direct=True))
+            clock = runtime.close_later(SimClock(session, on_tick=self._on_clock, direct=True))
             if self.config.upstream:
                 runtime.subscriber(
                     keys.lockstep_ack(self.config.upstream),
                     LockstepAck,
                     self._on_upstream_ack,
                     direct=True,
+                    validate=self.participant.upstream_check(clock),
                 )
 
     def _on_observation(self, received: Received[BallObservation]) -> None:

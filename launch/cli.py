@@ -45,6 +45,9 @@ COMMANDS: tuple[Command, ...] = (
     Command("topic", "live keys: list, echo KEY, hz KEY", "birdie.bus.inspect"),
     Command("nodes", "live nodes: liveliness and heartbeat", "birdie.bus.inspect_nodes"),
     Command(
+        "fuzz", "put garbage on every key seen under birdie/** (robustness)", "birdie.bus.fuzz"
+    ),
+    Command(
         "view",
         "Foxglove WebSocket server on the live bus, with a 3D scene of the rally",
         "birdie.launch.view",

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from birdie.bus import keys
-from birdie.bus.pubsub import Received, Subscriber
+from birdie.bus.pubsub import Publisher, Received, Subscriber
 from birdie.bus.schemas.birdie_pb2 import (
     DriverState,
     DriverStatus,
@@ -43,6 +43,7 @@ from birdie.bus.schemas.birdie_pb2 import (
     JointCommand,
     Outcome,
     ServeOutcome,
+    WamReset,
 )
 from birdie.bus.session import RouterHost
 from birdie.launch.commands import stop_on_signals
@@ -79,7 +80,7 @@ class RallyMonitor:
 
     A driver fault (tracking error, e-stop) latches the arm until someone resets it; in the
     lab an operator does. Here, when a serve ends with the driver in FAULT, the monitor
-    puts on ``birdie/wam/reset`` (``reset``, when given) so the driver re-homes before the
+    puts a ``WamReset`` on ``birdie/wam/reset`` (``reset``, when given) so the driver re-homes before the
     next serve, and reports each fault in rally.json (``driver_faults``); with
     ``reset`` None a fault stays latched.
     """
@@ -416,9 +417,17 @@ def run(args: argparse.Namespace) -> int:
     with RouterHost(args.router) as host:
         session = host.session
 
+        reset_pub = Publisher(session, keys.WAM_RESET, WamReset)
+
         def reset_driver() -> None:
             output.launcher("rally: the driver is in FAULT after a serve; resetting it")
-            session.put(keys.WAM_RESET, b"")
+            reset_pub.put(
+                WamReset(
+                    stamp_ns=time.time_ns(),
+                    requester="rally",
+                    reason="the driver was in FAULT at the end of a serve",
+                )
+            )
 
         monitor = RallyMonitor(args.serves, reset=reset_driver)
         Subscriber(session, keys.SIMRIG_TRUTH_OUTCOME, ServeOutcome, monitor.on_outcome)

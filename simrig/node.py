@@ -76,7 +76,14 @@ class SimRigNode(Node):
         self.name = runtime.name
         self.bus = BusRig(self.config, runtime.publisher, epoch_ns=0)
         self.status_pub = runtime.publisher(keys.SIMRIG_STATUS, DriverStatus)
-        runtime.subscriber(keys.SIMRIG_WAM_COMMAND, JointCommand, self._on_command, direct=True)
+        # The rig checks each command itself (counted, reported in its status).
+        runtime.subscriber(
+            keys.SIMRIG_WAM_COMMAND,
+            JointCommand,
+            self._on_command,
+            direct=True,
+            check_content=False,
+        )
         runtime.add_counters(self.counters)
         if self.config.lockstep:
             self.gate = runtime.close_later(

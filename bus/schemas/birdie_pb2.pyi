@@ -403,3 +403,13 @@ class ServeStart(_message.Message):
     position: Vec3
     velocity: Vec3
     def __init__(self, stamp_ns: _Optional[int] = ..., serve_id: _Optional[int] = ..., position: _Optional[_Union[Vec3, _Mapping]] = ..., velocity: _Optional[_Union[Vec3, _Mapping]] = ...) -> None: ...
+
+class WamReset(_message.Message):
+    __slots__ = ("stamp_ns", "requester", "reason")
+    STAMP_NS_FIELD_NUMBER: _ClassVar[int]
+    REQUESTER_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    stamp_ns: int
+    requester: str
+    reason: str
+    def __init__(self, stamp_ns: _Optional[int] = ..., requester: _Optional[str] = ..., reason: _Optional[str] = ...) -> None: ...

@@ -5,8 +5,10 @@ Keys (:mod:`birdie.bus.keys`):
 - in ``birdie/wam/command`` (birdie.JointCommand: position, velocity, optional acceleration
   (7,), stamp_ns, seq), read from a bounded queue; each cycle takes the newest;
 - in ``birdie/wam/estop``: any put, whatever its payload, latches an e-stop (FAULT);
-- in ``birdie/wam/reset``: any put clears the e-stop or fault once the arm is at a
-  standstill, and the driver homes again (commands stamped before the reset are ignored);
+- in ``birdie/wam/reset``: a valid ``birdie.WamReset`` (requester, reason, a stamp not in
+  the future) clears the e-stop or fault once the arm is at a standstill, and the driver
+  homes again (commands stamped before the reset are ignored); any other put is dropped
+  and counted;
 - out ``birdie/wam/state`` foxglove.JointStates of the backend's reading, every cycle;
 - out ``birdie/wam/sent`` birdie.JointCommand actually sent to the arm, every cycle;
 - out ``birdie/wam/status`` birdie.DriverStatus at ``status_hz`` and on every state change
@@ -62,8 +64,9 @@ from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from birdie.bus import keys
 from birdie.bus.joint_states import to_joint_states
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
+from birdie.bus.pubsub import Received
 from birdie.bus.rate import Rate
-from birdie.bus.schemas.birdie_pb2 import DriverStatus, JointCommand
+from birdie.bus.schemas.birdie_pb2 import DriverStatus, JointCommand, WamReset
 from birdie.drivers.wam.backend import ArmBackend, ArmReading
 from birdie.drivers.wam.barrett_backend import BarrettBackend
 from birdie.drivers.wam.command_intake import CommandIntake, command_target
@@ -82,6 +85,10 @@ from birdie.drivers.wam.states import DriverState as State
 from birdie.drivers.wam.states import DriverStateMachine
 
 log = logging.getLogger("birdie.wam")
+
+
+#: A reset stamped further ahead of this machine's wall clock is refused [ns].
+RESET_MAX_FUTURE_NS = 5_000_000_000
 
 
 class WamNode(Node):
@@ -129,7 +136,11 @@ class WamNode(Node):
         self.sent_pub = runtime.publisher(keys.WAM_SENT, JointCommand, **fast)
         self.status_pub = runtime.publisher(keys.WAM_STATUS, DriverStatus)
         self.intake = CommandIntake(
-            runtime.subscriber(keys.WAM_COMMAND, JointCommand, queue_size=config.queue_size),
+            # The safety filter checks each command itself, each reason counted in the
+            # status, so the bus checks only its structure.
+            runtime.subscriber(
+                keys.WAM_COMMAND, JointCommand, queue_size=config.queue_size, check_content=False
+            ),
             self.counts,
             config.command_timeout_s if config.lockstep and config.wait_for_command else None,
         )
@@ -141,12 +152,18 @@ class WamNode(Node):
             counts["estop_requests"] += 1
             latch.set()
 
-        def on_reset(_sample: zenoh.Sample) -> None:
+        def on_reset(_received: Received[WamReset]) -> None:
             counts["reset_requests"] += 1
             reset.set()
 
         runtime.close_later(runtime.session.declare_subscriber(keys.WAM_ESTOP, on_estop))
-        runtime.close_later(runtime.session.declare_subscriber(keys.WAM_RESET, on_reset))
+        runtime.subscriber(
+            keys.WAM_RESET,
+            WamReset,
+            on_reset,
+            clock=time.time_ns,
+            max_future_ns=RESET_MAX_FUTURE_NS,
+        )
         # Weakly: the runtime outlives the run in its shutdown timer thread, and a node still
         # alive at exit makes nanobind report its Ruckig objects as leaked.
         counters = weakref.WeakMethod(self.report.counters)

@@ -58,7 +58,7 @@ def test_ack_carries_the_published_counts() -> None:
         time.sleep(0.3)
         for tick in range(3):
             for _ in range(tick + 1):
-                data.put(Clock(tick=tick))
+                data.put(Clock(tick=tick, period_ns=2_000_000))
             participant.ack(tick)
         participant.ack(1)  # an older tick is not acknowledged again
         assert done.wait(5.0)

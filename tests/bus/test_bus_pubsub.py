@@ -98,17 +98,16 @@ def test_wrong_type_and_malformed_are_counted_and_dropped(sessions, caplog) -> N
             encoding=zenoh.Encoding(codec.encoding_for(Clock)),
         )
         a.put(KEY, b"\xff\xff\xff\xff", encoding=zenoh.Encoding(codec.encoding_for(JointStates)))
-    a.put(
-        KEY,
-        to_joint_states(1, [0] * 7, [0] * 7).SerializeToString(),
-        encoding=zenoh.Encoding(codec.encoding_for(JointStates)),
-    )
-    assert _wait(lambda: sub.total("received") == 7)
+    valid = to_joint_states(1, [0] * 7, [0] * 7).SerializeToString()
+    encoding = zenoh.Encoding(codec.encoding_for(JointStates))
+    a.put(KEY, valid, encoding=encoding)
+    a.put(KEY, valid, encoding=encoding, attachment=codec.pack_attachment(1, 0))
+    assert _wait(lambda: sub.total("received") == 8)
     counters = sub.counters()[KEY]
     assert (counters.wrong_type, counters.malformed, counters.delivered) == (3, 3, 1)
     assert counters.no_attachment == 1
     assert len(got) == 1
-    assert sum("dropping message" in r.message for r in caplog.records) == 2
+    assert sum("dropping message" in r.message for r in caplog.records) == 3
     sub.close()
 
 
@@ -139,10 +138,12 @@ def test_sequence_gaps_are_counted() -> None:
     assert counters.seq_regressions == 1
 
 
-def test_subscriber_counts_gaps_restarts_and_bad_attachments_like_note_seq(sessions) -> None:
-    """The subscriber's own sequence accounting agrees with KeyCounters.note_seq, and an
-    attachment that is absent or not 16 bytes is delivered with seq -1 and counted."""
-    from birdie.bus.pubsub import KeyCounters
+def test_subscriber_counts_gaps_restarts_and_refuses_bad_attachments(sessions) -> None:
+    """The subscriber's own sequence accounting agrees with KeyCounters.note_seq (a restart
+    at 0 is a regression, accepted); an attachment that is absent or not 16 bytes, a
+    sequence number that jumps past MAX_SEQ_STEP, and a (stamp, sequence) pair sent again
+    are each counted and dropped."""
+    from birdie.bus.pubsub import MAX_SEQ_STEP, KeyCounters
 
     a, b = sessions
     key = "birdie/test/seq"
@@ -150,16 +151,17 @@ def test_subscriber_counts_gaps_restarts_and_bad_attachments_like_note_seq(sessi
     time.sleep(0.3)
     payload = to_joint_states(1, [0.0] * 7, [0.0] * 7).SerializeToString()
     encoding = zenoh.Encoding(codec.encoding_for(JointStates))
-    seqs = (0, 1, 4, 5, 9, 0, 3, 2**64 - 1)
+    seqs = (0, 1, 4, 5, 9, 0, 3, 3 + MAX_SEQ_STEP)
     for i, seq in enumerate(seqs):
         a.put(key, payload, encoding=encoding, attachment=codec.pack_attachment(-i, seq))
+    a.put(key, payload, encoding=encoding, attachment=codec.pack_attachment(-1, 1))  # again
+    a.put(key, payload, encoding=encoding, attachment=codec.pack_attachment(-9, 2**64 - 1))
     a.put(key, payload, encoding=encoding, attachment=b"short")
     a.put(key, payload, encoding=encoding)
-    assert _wait(lambda: sub.total("received") == len(seqs) + 2)
+    assert _wait(lambda: sub.total("received") == len(seqs) + 4)
     got = sub.drain()
-    assert [r.seq for r in got] == [*seqs, -1, -1]
-    assert [r.stamp_ns for r in got[: len(seqs)]] == [-i for i in range(len(seqs))]
-    assert all(r.stamp_ns == r.recv_ns for r in got[len(seqs) :])
+    assert [r.seq for r in got] == list(seqs)
+    assert [r.stamp_ns for r in got] == [-i for i in range(len(seqs))]
     expected = KeyCounters()
     for seq in seqs:
         expected.note_seq(seq)
@@ -169,7 +171,8 @@ def test_subscriber_counts_gaps_restarts_and_bad_attachments_like_note_seq(sessi
         expected.seq_regressions,
         expected.last_seq,
     )
-    assert counters.no_attachment == 2 and counters.delivered == len(seqs) + 2
+    assert counters.no_attachment == 2 and counters.invalid == 2
+    assert counters.delivered == len(seqs)
     sub.close()
 
 
@@ -178,17 +181,25 @@ def test_subscriber_counts_gaps_restarts_and_bad_attachments_like_note_seq(sessi
 )
 @given(payload=st.binary(max_size=256))
 def test_random_bytes_never_break_a_subscriber(sessions, payload: bytes) -> None:
-    """Random bytes on a typed key are either decoded or counted malformed: nothing raises or vanishes."""
+    """Random bytes on a typed key, with a birdie attachment, are delivered only as a valid
+    message, else counted malformed or invalid: nothing raises or vanishes."""
     a, b = sessions
     key = "birdie/test/fuzz"
     sub = Subscriber(b, key, JointStates, queue_size=8)
     try:
         time.sleep(0.05)
-        a.put(key, payload, encoding=zenoh.Encoding(codec.encoding_for(JointStates)))
+        a.put(
+            key,
+            payload,
+            encoding=zenoh.Encoding(codec.encoding_for(JointStates)),
+            attachment=codec.pack_attachment(0, 0),
+        )
         assert _wait(lambda: sub.total("received") == 1, timeout=2.0)
-        sub.drain()
+        delivered = sub.drain()
         c = sub.counters()[key]
-        assert c.delivered + c.malformed == 1
+        assert c.delivered + c.malformed + c.invalid == 1
+        for received in delivered:
+            assert len(received.message.joints) == 7
     finally:
         sub.close()
 
@@ -241,7 +252,7 @@ def test_history_subscriber_gets_a_cached_publishers_last_samples_once_and_in_or
     key = "birdie/test/cached"
     pub = Publisher(a, key, Clock, cache=4)
     for i in range(6):
-        pub.put(Clock(tick=i), stamp_ns=100 + i)
+        pub.put(Clock(tick=i, period_ns=1), stamp_ns=100 + i)
     history: list = []
     live: list = []
     with_history = Subscriber(b, key, Clock, history.append, history=16)
@@ -249,7 +260,7 @@ def test_history_subscriber_gets_a_cached_publishers_last_samples_once_and_in_or
     assert _wait(lambda: len(history) == 4)
     time.sleep(0.3)
     for i in range(6, 9):
-        pub.put(Clock(tick=i), stamp_ns=100 + i)
+        pub.put(Clock(tick=i, period_ns=1), stamp_ns=100 + i)
     assert _wait(lambda: len(history) == 7 and len(live) == 3)
     time.sleep(0.3)
     assert [r.message.tick for r in history] == [2, 3, 4, 5, 6, 7, 8]

@@ -31,7 +31,13 @@ from birdie.bus import keys
 from birdie.bus.clock import LockstepParticipant, SimClock
 from birdie.bus.pubsub import Publisher, Received, Subscriber
 from birdie.bus.rate import Rate
-from birdie.bus.schemas.birdie_pb2 import DriverState, DriverStatus, JointCommand
+from birdie.bus.schemas.birdie_pb2 import (
+    DriverState,
+    DriverStatus,
+    Heartbeat,
+    JointCommand,
+    WamReset,
+)
 from birdie.bus.session import RouterHost, SessionOptions, open_session
 from birdie.drivers.wam.backend import ArmReading
 from birdie.drivers.wam.command_intake import command_target
@@ -227,8 +233,9 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
     non-finite, stale, future, out-of-order, out-of-range, overshooting and keep-out
     commands are each rejected with their reason in the status
     (counter and last reason) while every sent setpoint stays at home at rest; a put on the
-    e-stop key makes a latched FAULT in which a valid command is rejected ('estop'), and a put
-    on the reset key clears it: the driver homes again and is READY."""
+    e-stop key makes a latched FAULT in which a valid command is rejected ('estop'); an empty
+    put and a WamReset without a reason on the reset key are dropped and counted, and a
+    valid WamReset clears it: the driver homes again and is READY."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     with RouterHost(endpoint), open_session(SessionOptions(connect=(endpoint,))) as session:
         watch = Watch(session)
@@ -288,9 +295,18 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
             final = watch.last_status()
             with watch.lock:
                 sent = list(watch.sent)
+            resets = Publisher(session, keys.WAM_RESET, WamReset)
+            beats = Subscriber(session, keys.node_heartbeat("wam"), Heartbeat, queue_size=4)
+            session.put(keys.WAM_RESET, b"")  # not a reset request: dropped and counted
+            resets.put(WamReset(stamp_ns=time.time_ns(), requester="test"))  # no reason
+            time.sleep(1.0)
+            still = watch.last_status()
+            beats.drain()
+            beat = beats.recv(timeout=2.0)
+            beats.close()
             with watch.lock:
                 before_reset = len(watch.status)
-            session.put(keys.WAM_RESET, b"")
+            resets.put(WamReset(stamp_ns=time.time_ns(), requester="test", reason="e-stop test"))
             after_reset = watch.wait_state(DriverState.DRIVER_READY, 15.0, after=before_reset)
         finally:
             kill_group(wam)
@@ -305,6 +321,11 @@ def test_every_rejection_shows_in_the_status_with_the_arm_holding_and_estop_latc
     assert any(f.startswith("estop") for f in fault.faults)
     assert counters(rejected)["estop"] >= 1
     assert final.state == DriverState.DRIVER_FAULT and counters(final)["estop_requests"] == 1
+    assert still.state == DriverState.DRIVER_FAULT and counters(still)["reset_requests"] == 0
+    assert beat is not None, "no heartbeat from the driver"
+    dropped = {c.name: c.value for c in beat.message.counters}
+    assert dropped["birdie/wam/reset:invalid"] == 1, dropped
+    assert dropped["birdie/wam/reset:wrong_type"] == 1, dropped  # the empty put
     assert counters(after_reset)["resets"] == 1 and not after_reset.faults
     hygiene = " ".join([*final.realtime_granted, *final.realtime_denied])
     assert "gc_frozen" in final.realtime_granted
