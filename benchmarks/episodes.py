@@ -24,7 +24,7 @@ import numpy as np
 from birdie.control.default_policy import default_policy, default_stroke
 from birdie.harness.episode import STAGES, EpisodeConfig, EpisodeRunner
 from birdie.harness.rollouts import EVALUATION, RolloutPool, play_one, rollout_seed
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 
 NAME = "episodes"
 GOAL_PER_CORE = 12.0
@@ -52,7 +52,7 @@ def run(*, quick: bool) -> dict:
     for seed, moving in zip(seeds, ticks, strict=True):
         rig.reseed(seed)
         rig.reset(arm_position=rest, clock_s=0.0)
-        hold = JointCommand.hold(rest)
+        hold = ServoCommand.hold(rest)
         count = 0
         while not rig.done:
             rig.step(hold)

@@ -1,7 +1,7 @@
 """Estimator cost: tracker update and hitting-plane prediction, vs a naive 1 ms Euler predictor.
 
 Serves are simulated with the flight model itself (fine RK4), observed with 2 mm noise at
-200 Hz. Timed per observation: `Tracker.observe` on a confirmed track (EKF predict +
+200 Hz. Timed per observation: `TrackManager.observe` on a confirmed track (EKF predict +
 gate + update); per prediction: `InterceptPredictor.predict` from the track's estimate
 (coarse RK4 with the STM, mean and covariance), next to a naive peer that integrates mean
 and covariance with explicit Euler at 1 ms steps (F = I + A dt) to the plane. Both
@@ -20,7 +20,7 @@ from birdie.estimation.ekf import EkfConfig
 from birdie.estimation.flight import STATE_DIM, FlightModel
 from birdie.estimation.intercept import InterceptConfig, InterceptPredictor
 from birdie.estimation.observation import Observation
-from birdie.estimation.track import Tracker, TrackState
+from birdie.estimation.track import TrackManager, TrackState
 from birdie.estimation.track_config import TrackConfig
 
 NAME = "estimation"
@@ -84,7 +84,7 @@ def _measure(kind: str, n_serves: int, naive_every: int, rng: np.random.Generato
     errors: dict[str, list[float]] = {"mm": [], "ms": [], "naive_mm": [], "naive_ms": []}
     for _ in range(n_serves):
         states = _truth(model, rng, kind)
-        tracker = Tracker(model=model, ekf=EkfConfig(), config=TrackConfig())
+        tracker = TrackManager(model=model, ekf=EkfConfig(), config=TrackConfig())
         arrival = len(states) * _PERIOD_S
         for i, state in enumerate(states):
             obs = Observation(

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from birdie.simrig.config import RigConfig
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 
 NAME = "simrig_physics"
 
@@ -71,7 +71,7 @@ def _rig_mujoco(rig: Rig, ticks: int) -> Callable[[], float]:
 
 def _rig_steps(rig: Rig, ticks: int) -> Callable[[], float]:
     """Ticks of Rig.step holding home; serves relaunched (without resetting) as they land."""
-    hold = JointCommand.hold(rig.config.arm.home_position)
+    hold = ServoCommand.hold(rig.config.arm.home_position)
 
     def work() -> float:
         for _ in range(ticks):
@@ -91,9 +91,9 @@ class _ScriptedSwing:
         self.shape = np.array([0.0, 0.25, 0.0, -0.35, 0.0, 0.5, 0.0])
         self.omega = 2 * math.pi * 1.5
 
-    def __call__(self, t: float) -> JointCommand:
+    def __call__(self, t: float) -> ServoCommand:
         phase = self.omega * t
-        return JointCommand(
+        return ServoCommand(
             self.home + self.shape * math.sin(phase), self.shape * self.omega * math.cos(phase)
         )
 

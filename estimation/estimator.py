@@ -21,7 +21,7 @@ from birdie.estimation.flight import FlightModel
 from birdie.estimation.intercept import InterceptConfig, InterceptPredictor
 from birdie.estimation.noise import ProcessNoise
 from birdie.estimation.observation import Observation
-from birdie.estimation.track import Association, Tracker, TrackState
+from birdie.estimation.track import Association, TrackManager, TrackState
 from birdie.estimation.track_config import TrackConfig
 
 _SECTIONS = {
@@ -96,12 +96,12 @@ class EstimatorOutput(NamedTuple):
 
 
 class Estimator:
-    """Tracker + interception predictor on protobuf messages (see the module docstring)."""
+    """Track manager + interception predictor on protobuf messages (see the module docstring)."""
 
     def __init__(self, config: EstimatorConfig) -> None:
         compiled.warm_up()
         self.config = config
-        self.tracker = Tracker(model=config.flight, ekf=config.ekf, config=config.track)
+        self.tracker = TrackManager(model=config.flight, ekf=config.ekf, config=config.track)
         self.predictor = InterceptPredictor(config.flight, config.intercept)
         self.malformed = 0
         self.last_error = ""
@@ -167,7 +167,7 @@ class Estimator:
         return EstimatorOutput(association, estimate, intercept)
 
     def counters(self) -> dict[str, int]:
-        """Tracker counters plus malformed observations."""
+        """Track-manager counters plus malformed observations."""
         values = self.tracker.counters.as_dict()
         values["malformed_observations"] = self.malformed
         return values

@@ -26,7 +26,7 @@ LEAD_TIMES_MS = (400, 300, 200, 100)
 
 
 @dataclass(frozen=True, kw_only=True)
-class PlaneCrossing:
+class TrueCrossing:
     """Where and when a served shuttle truly crossed the hitting plane.
 
     stamp_ns: crossing time [ns]; position: (3,) [m].
@@ -37,7 +37,7 @@ class PlaneCrossing:
 
 
 @dataclass(frozen=True, kw_only=True)
-class InterceptError:
+class InterceptAccuracy:
     """Error of the prediction used at one lead time: position [mm] and time [ms]."""
 
     position_mm: float
@@ -46,9 +46,9 @@ class InterceptError:
 
 def intercept_errors(
     intercepts: Iterable[birdie_pb2.Intercept],
-    crossing: PlaneCrossing,
+    crossing: TrueCrossing,
     lead_times_ms: Sequence[int] = LEAD_TIMES_MS,
-) -> dict[int, InterceptError | None]:
+) -> dict[int, InterceptAccuracy | None]:
     """Per lead time [ms], the error of the latest valid intercept predicted from an
     estimate stamped at or before crossing − lead (None when there was none).
 
@@ -56,7 +56,7 @@ def intercept_errors(
     """
     valid = sorted((m for m in intercepts if m.valid), key=lambda m: m.stamp_ns)
     stamps = np.array([m.stamp_ns for m in valid], dtype=np.int64)
-    out: dict[int, InterceptError | None] = {}
+    out: dict[int, InterceptAccuracy | None] = {}
     for lead in lead_times_ms:
         cutoff = crossing.stamp_ns - lead * 1_000_000
         index = int(np.searchsorted(stamps, cutoff, side="right")) - 1
@@ -65,7 +65,7 @@ def intercept_errors(
             continue
         msg = valid[index]
         predicted = np.array((msg.position.x, msg.position.y, msg.position.z))
-        out[lead] = InterceptError(
+        out[lead] = InterceptAccuracy(
             position_mm=1e3 * float(np.linalg.norm(predicted - crossing.position)),
             time_ms=1e-6 * abs(msg.hit_stamp_ns - crossing.stamp_ns),
         )
@@ -149,7 +149,7 @@ def summary(values: Iterable[float]) -> dict[str, float | int | None]:
 
 
 def intercept_report(
-    per_serve: Sequence[dict[int, InterceptError | None]],
+    per_serve: Sequence[dict[int, InterceptAccuracy | None]],
     lead_times_ms: Sequence[int] = LEAD_TIMES_MS,
 ) -> dict[str, dict[str, dict[str, float | int | None]]]:
     """The JSON fields intercept_position_error_mm and intercept_time_error_ms: lead time

@@ -146,7 +146,7 @@ class TrackerCounters:
         return dict(vars(self))
 
 
-class Tracker:
+class TrackManager:
     """Associates observations with the served shuttle's track and runs its life cycle.
 
     model: flight model of the EKFs; ekf: EKF tuning; config: gating and life-cycle rules.

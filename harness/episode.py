@@ -53,7 +53,7 @@ from birdie.harness.sensing import SimulatedTracker
 from birdie.harness.sensor_model import SensorModel
 from birdie.harness.truth_context import truth_intercept
 from birdie.simrig.config import RigConfig
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 from birdie.simrig.shuttle import Outcome
 
 _NS = 1_000_000_000
@@ -218,7 +218,7 @@ class EpisodeRunner:
         end_ns = launch_ns + round(config.max_serve_s * _NS)
         safety = SafetyFilter(rest, config.safety)
         approach = ApproachTracker()
-        delay = deque([JointCommand.hold(rest)] * config.command_delay_ticks)
+        delay = deque([ServoCommand.hold(rest)] * config.command_delay_ticks)
         lock_ns = config.stroke.lock_s * _NS
         truth = truth_intercept(rig, config.stroke.x_hit) if config.context == "truth" else None
         rejected = seq = ticks = 0
@@ -266,7 +266,7 @@ class EpisodeRunner:
             seq += 1
             rejected += out.rejection is not None
             delay.append(
-                JointCommand(np.asarray(out.setpoint.position), np.asarray(out.setpoint.velocity))
+                ServoCommand(np.asarray(out.setpoint.position), np.asarray(out.setpoint.velocity))
             )
             t0 = clock()
             stages["safety_filter"] += t0 - t1

@@ -48,7 +48,7 @@ from birdie.harness.errors import HarnessError
 from birdie.harness.sensor_model import SensorModel
 from birdie.simrig.node_config import SimRigNodeConfig
 from birdie.simrig.render import renderers_for
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 from birdie.simrig.serve import Serve
 
 #: A candidate this close to the marker centre's projection is the marker [px].
@@ -186,7 +186,7 @@ def _run(serves: int, seed: int) -> _Run:
     pipeline = TrackerPipeline(models, config=TrackerNodeConfig().pipeline)
     rngs = [np.random.default_rng((seed, 7, k)) for k in range(len(renderers))]
     absent = [r.camera.position_world - r.camera.rotation_world_camera[:, 2] for r in renderers]
-    hold = JointCommand.hold(config.rig.arm.home_position)
+    hold = ServoCommand.hold(config.rig.arm.home_position)
     next_frame = [0] * len(renderers)
     records: list[FrameRecord] = []
     tick = landed = rendered = unmatched = 0

@@ -194,7 +194,7 @@ def score(streams: _Streams, *, serves_requested: int) -> dict[str, Any]:
         flights.append((launch_ns, outcome.stamp_ns))
         if outcome.plane_crossing_stamp_ns == 0:
             continue
-        crossing = scoring.PlaneCrossing(
+        crossing = scoring.TrueCrossing(
             stamp_ns=outcome.plane_crossing_stamp_ns,
             position=np.array(
                 (outcome.plane_crossing.x, outcome.plane_crossing.y, outcome.plane_crossing.z)

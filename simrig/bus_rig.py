@@ -58,7 +58,7 @@ from birdie.simrig import scene_update, truth_messages
 from birdie.simrig.errors import RigCommandError
 from birdie.simrig.node_config import SimRigNodeConfig
 from birdie.simrig.render import renderers_for, to_raw_image
-from birdie.simrig.rig import JointCommand, Observation, Rig
+from birdie.simrig.rig import Observation, Rig, ServoCommand
 from birdie.simrig.serve import Serve
 
 PublisherFactory = Callable[..., Publisher[Any]]
@@ -96,7 +96,7 @@ class BusRig:
             r.camera.position_world - r.camera.rotation_world_camera[:, 2] for r in self.renderers
         ]
         self.tick = 0
-        self._command = JointCommand.hold(observation.position)
+        self._command = ServoCommand.hold(observation.position)
         self._mailbox: JointCommandMsg | None = None
         self._lock = threading.Lock()
         self._command_arrived = threading.Condition(self._lock)
@@ -185,7 +185,7 @@ class BusRig:
             message, self._mailbox = self._mailbox, None
         if message is None:
             return self.rig.step(self._command)
-        candidate = JointCommand(
+        candidate = ServoCommand(
             np.array(message.position, dtype=float), np.array(message.velocity, dtype=float)
         )
         try:

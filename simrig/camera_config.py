@@ -31,11 +31,11 @@ _ARC_HALF_ANGLE = math.radians(42.0)
 _HEIGHT = 3.8
 
 
-class CameraError(SimRigError):
+class RigCameraError(SimRigError):
     """Root of the rig cameras' errors (configuration, rendering input)."""
 
 
-class CameraConfigError(CameraError, SimRigConfigError):
+class CameraConfigError(RigCameraError, SimRigConfigError):
     """A camera or camera-set configuration is invalid (the message names the field)."""
 
 

@@ -28,7 +28,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from birdie.bus.frames import camera_frame
 from birdie.simrig.camera_background import cached_background
-from birdie.simrig.camera_config import CameraError, CameraSetConfig
+from birdie.simrig.camera_config import CameraSetConfig, RigCameraError
 from birdie.simrig.cameras import (
     Camera,
     clip_segments_to_front,
@@ -182,11 +182,11 @@ class CameraRenderer:
             the frame is dropped, so a drop never changes later frames).
         """
         if not isinstance(frame_index, int | np.integer) or frame_index < 0:
-            raise CameraError(f"frame_index must be an integer >= 0, got {frame_index!r}")
+            raise RigCameraError(f"frame_index must be an integer >= 0, got {frame_index!r}")
         position = np.asarray(shuttle_position, dtype=float).reshape(3)
         velocity = np.asarray(shuttle_velocity, dtype=float).reshape(3)
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(velocity))):
-            raise CameraError(
+            raise RigCameraError(
                 f"shuttle state must be finite, got position {position}, velocity {velocity}"
             )
         config = self.camera.config
@@ -320,7 +320,7 @@ class CameraRenderer:
         p1 = np.array([o[1] for o in occluders], dtype=float).reshape(-1, 3)
         radii = np.array([o[2] for o in occluders], dtype=float)
         if not (math.isfinite(float(p0.sum() + p1.sum())) and np.all(radii > 0.0)):
-            raise CameraError(
+            raise RigCameraError(
                 "occluders must have finite ends and radius > 0, got "
                 f"p0 {p0.tolist()}, p1 {p1.tolist()}, radius {radii.tolist()}"
             )
@@ -369,10 +369,10 @@ def renderers_for(config: CameraSetConfig) -> tuple[CameraRenderer, ...]:
 def to_raw_image(frame: RenderedFrame, stamp_ns: int | None = None) -> RawImage:
     """Foxglove ``RawImage`` (mono8, step = width) of a frame, stamped ``stamp_ns`` (default: mid-exposure).
 
-    Raises CameraError for a dropped frame, which has no image to publish.
+    Raises RigCameraError for a dropped frame, which has no image to publish.
     """
     if frame.dropped or frame.image is None:
-        raise CameraError(
+        raise RigCameraError(
             f"frame {frame.frame_index} of camera {frame.camera_id!r} was dropped; nothing to publish"
         )
     height, width = frame.image.shape

@@ -35,14 +35,14 @@ from birdie.simrig.shuttle import (
 from birdie.simrig.string_bed import HitEvent
 
 
-class JointCommand(NamedTuple):
+class ServoCommand(NamedTuple):
     """Joint setpoints for one tick: position [rad] (7,) and velocity [rad/s] (7,)."""
 
     position: np.ndarray
     velocity: np.ndarray
 
     @classmethod
-    def hold(cls, position: Sequence[float]) -> JointCommand:
+    def hold(cls, position: Sequence[float]) -> ServoCommand:
         """Hold ``position`` [rad] (7,) with zero velocity."""
         return cls(np.asarray(position, dtype=float), np.zeros(N_JOINTS))
 
@@ -216,7 +216,7 @@ class Rig:
         )
         self._serves += 1
 
-    def step(self, command: JointCommand) -> Observation:
+    def step(self, command: ServoCommand) -> Observation:
         """Hold ``command`` for one control period and return the joint readings after it.
 
         Raises :class:`RigCommandError` (nothing integrated) for a command that is not two
@@ -267,7 +267,7 @@ class Rig:
         flight = self._flight
         return flight is not None and flight.active and flight.near_racket()
 
-    def _servo_setpoint(self, command: JointCommand) -> list[float]:
+    def _servo_setpoint(self, command: ServoCommand) -> list[float]:
         """The position actuators' control q_d + (kd/kp) q̇_d (7,) of a valid command.
 
         Scalar loops: cheaper than numpy's per-call overhead on (7,) arrays; NaN fails every

@@ -20,10 +20,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from birdie.simrig.camera_config import CameraError, DistractorConfig, default_camera_set
+from birdie.simrig.camera_config import DistractorConfig, RigCameraError, default_camera_set
 from birdie.simrig.config import RigConfig
 from birdie.simrig.render import CameraRenderer, renderers_for
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 
 _PANEL_WIDTH = 320
 #: Longest a serve is filmed [s] (a served shuttle lands well within it).
@@ -73,7 +73,7 @@ def film_serves(
     last: list[np.ndarray] = [r.background for r in renderers]
     for serve in range(serves):
         observation = rig.reset()
-        hold = JointCommand.hold(observation.position)
+        hold = ServoCommand.hold(observation.position)
         for k, renderer in enumerate(renderers):
             period = renderer.camera.period_ns * 1e-9
             next_index[k] = max(next_index[k], math.ceil(rig.time / period))
@@ -123,7 +123,7 @@ def write_strip(path: Path, reel: Reel, serves: int, snapshots: int, rate_hz: fl
         panels += [_panel(first[i], f"camera {camera}  t = {i / rate_hz:.3f} s") for i in picks]
         rows.append(np.hstack(panels))
     if not cv2.imwrite(str(path), np.vstack(rows)):
-        raise CameraError(f"could not write PNG {str(path)!r}")
+        raise RigCameraError(f"could not write PNG {str(path)!r}")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -151,11 +151,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Render the serves and write the PNG strip (and the MP4 if asked)."""
     if args.serves < 1 or args.snapshots < 1:
-        raise CameraError(
+        raise RigCameraError(
             f"--serves and --snapshots must be >= 1, got {args.serves}, {args.snapshots}"
         )
     if not args.fps > 0:
-        raise CameraError(f"--fps must be > 0, got {args.fps}")
+        raise RigCameraError(f"--fps must be > 0, got {args.fps}")
     distractor = (
         DistractorConfig(
             centre_px=(args.width * 0.2, args.height * 0.3), amplitude_px=(args.width * 0.05, 0.0)

@@ -14,7 +14,7 @@ from birdie.estimation.ekf import EkfConfig
 from birdie.estimation.flight import FlightModel
 from birdie.estimation.intercept import InterceptConfig, InterceptPredictor
 from birdie.estimation.observation import Observation
-from birdie.estimation.track import Tracker, TrackState
+from birdie.estimation.track import TrackManager, TrackState
 from birdie.estimation.track_config import TrackConfig
 
 simrig = pytest.importorskip("birdie.simrig.rig")
@@ -31,7 +31,7 @@ def _rig_errors(n_serves: int, drag_factor: float, seed: int) -> np.ndarray:
     errors = []
     for _ in range(n_serves):
         rig.reset()
-        tracker = Tracker(model=model, ekf=EkfConfig(), config=TrackConfig())
+        tracker = TrackManager(model=model, ekf=EkfConfig(), config=TrackConfig())
         history = []
         tick = 0
         while rig.serve_result().crossing is None and not rig.done:

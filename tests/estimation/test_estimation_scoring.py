@@ -9,8 +9,8 @@ import pytest
 
 from birdie.bus.schemas import birdie_pb2
 from birdie.estimation.scoring import (
-    InterceptError,
-    PlaneCrossing,
+    InterceptAccuracy,
+    TrueCrossing,
     detection_rate,
     false_tracks,
     intercept_errors,
@@ -31,7 +31,7 @@ def _intercept(stamp_ms: int, hit_ms: float, position, valid: bool = True) -> bi
 def test_intercept_errors_use_the_latest_valid_prediction_before_each_lead_time():
     """At lead 300 ms the prediction stamped exactly 300 ms before counts, a later one does
     not, invalid ones are skipped; with none early enough the lead time has None."""
-    crossing = PlaneCrossing(stamp_ns=1000 * MS, position=np.array([0.7, 0.0, 1.5]))
+    crossing = TrueCrossing(stamp_ns=1000 * MS, position=np.array([0.7, 0.0, 1.5]))
     stream = [
         _intercept(650, 1002.0, (0.7, 0.010, 1.5)),
         _intercept(700, 1001.0, (0.7, 0.0, 1.503)),
@@ -41,7 +41,9 @@ def test_intercept_errors_use_the_latest_valid_prediction_before_each_lead_time(
     ]
     errors = intercept_errors(reversed(stream), crossing)
     assert errors[400] is None
-    assert errors[300] == InterceptError(position_mm=pytest.approx(3.0), time_ms=pytest.approx(1.0))
+    assert errors[300] == InterceptAccuracy(
+        position_mm=pytest.approx(3.0), time_ms=pytest.approx(1.0)
+    )
     assert errors[200].position_mm == pytest.approx(np.hypot(500, 500), rel=1e-6)
     assert errors[100].time_ms == pytest.approx(0.5)
 
@@ -93,8 +95,8 @@ def test_false_tracks_are_confirmed_outside_every_flight():
 def test_report_is_json_numbers_with_missing_counts():
     """The report maps "400".."100" to p50/p95/n/missing numbers and serialises as JSON."""
     per_serve = [
-        {400: None, 300: InterceptError(position_mm=2.0, time_ms=0.5), 200: None, 100: None},
-        {400: None, 300: InterceptError(position_mm=4.0, time_ms=1.5), 200: None, 100: None},
+        {400: None, 300: InterceptAccuracy(position_mm=2.0, time_ms=0.5), 200: None, 100: None},
+        {400: None, 300: InterceptAccuracy(position_mm=4.0, time_ms=1.5), 200: None, 100: None},
     ]
     report = intercept_report(per_serve)
     assert report["intercept_position_error_mm"]["300"] == {

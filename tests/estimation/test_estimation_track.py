@@ -1,4 +1,4 @@
-"""Tracker life cycle and end-to-end intercept accuracy on independently simulated serves."""
+"""Track manager life cycle and end-to-end intercept accuracy on independently simulated serves."""
 
 from __future__ import annotations
 
@@ -12,14 +12,14 @@ from birdie.estimation.errors import ConfigError
 from birdie.estimation.flight import FlightModel
 from birdie.estimation.intercept import InterceptConfig, InterceptPredictor
 from birdie.estimation.observation import Observation
-from birdie.estimation.track import Association, TrackConfig, Tracker, TrackState
+from birdie.estimation.track import Association, TrackConfig, TrackManager, TrackState
 
 NOISE_M = 0.002
 PERIOD_S = 0.005
 
 
-def _tracker(drag_length: float = DRAG_LENGTH) -> Tracker:
-    return Tracker(
+def _tracker(drag_length: float = DRAG_LENGTH) -> TrackManager:
+    return TrackManager(
         model=FlightModel(drag_length=drag_length), ekf=EkfConfig(), config=TrackConfig()
     )
 
@@ -46,7 +46,7 @@ def _intercept_errors(
     errors = {b: [] for b in befores}
     for _ in range(n_serves):
         serve = random_serve(rng, kind)
-        tracker = Tracker(model=model, ekf=EkfConfig(), config=TrackConfig())
+        tracker = TrackManager(model=model, ekf=EkfConfig(), config=TrackConfig())
         arrival = serve.crossing_time_s
         pending = list(befores)
         for t in np.arange(0.0, arrival, PERIOD_S):
@@ -113,7 +113,7 @@ def test_drag_estimation_is_what_absorbs_the_drag_error():
     misses = []
     for _ in range(8):
         serve = random_serve(rng)
-        tracker = Tracker(model=model, ekf=fixed, config=TrackConfig())
+        tracker = TrackManager(model=model, ekf=fixed, config=TrackConfig())
         for t in np.arange(0.0, serve.crossing_time_s - 0.3, PERIOD_S):
             tracker.observe(_noisy(serve, t, rng))
         estimate = tracker.current()
@@ -148,7 +148,7 @@ def test_a_serve_becomes_one_confirmed_track():
     assert estimate.drag_length == pytest.approx(DRAG_LENGTH, rel=0.2)
 
 
-def _confirmed_tracker(rng, serve, until_s: float) -> Tracker:
+def _confirmed_tracker(rng, serve, until_s: float) -> TrackManager:
     tracker = _tracker()
     for t in np.arange(0.0, until_s, PERIOD_S):
         tracker.observe(_noisy(serve, t, rng))

@@ -16,7 +16,7 @@ from birdie.harness.episode import EpisodeConfig, EpisodeRunner
 from birdie.harness.errors import HarnessError
 from birdie.harness.truth_context import truth_intercept
 from birdie.simrig.config import RigConfig, ServeConfig, SystemNoise
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 
 FIXED = RigConfig(serve=ServeConfig(mode="fixed"))
 
@@ -35,7 +35,7 @@ def test_truth_context_is_the_rigs_own_plane_crossing() -> None:
         rig.reset()
         view = truth_intercept(rig, rig.config.x_hit)
         assert view is not None
-        hold = JointCommand.hold(rig.config.arm.home_position)
+        hold = ServoCommand.hold(rig.config.arm.home_position)
         while rig.serve_result().crossing is None:
             rig.step(hold)
         crossing = rig.serve_result().crossing
@@ -105,7 +105,7 @@ def test_the_arm_at_rest_needs_no_integration() -> None:
     rest = np.array(rig.config.arm.home_position)
     rig.reset(arm_position=rest)
     for _ in range(500):
-        observation = rig.step(JointCommand.hold(rest))
+        observation = rig.step(ServoCommand.hold(rest))
     assert np.abs(observation.position - rest).max() < 1e-9
     assert np.abs(observation.velocity).max() < 1e-9
     with pytest.raises(Exception, match="at rest"):

@@ -17,7 +17,7 @@ from birdie.simrig.assets.wam_court import (
     racket_inertial,
 )
 from birdie.simrig.config import RigConfig
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 from birdie.simrig.scene import Scene
 
 
@@ -85,7 +85,7 @@ def test_servo_holds_against_gravity_and_tracks_with_libbarrett_gains():
     rig = Rig()
     pose = np.array([0.3, 0.8, -0.4, 1.2, 0.5, -0.6, 0.2])
     rig.reset(arm_position=pose)
-    hold = JointCommand.hold(pose)
+    hold = ServoCommand.hold(pose)
     for _ in range(250):
         observation = rig.step(hold)
     np.testing.assert_allclose(observation.position, pose, atol=1e-9)
@@ -97,7 +97,7 @@ def test_servo_holds_against_gravity_and_tracks_with_libbarrett_gains():
     target = pose.copy()
     target[3] += 0.02
     for _ in range(500):
-        observation = rig.step(JointCommand.hold(target))
+        observation = rig.step(ServoCommand.hold(target))
     assert observation.position[3] == pytest.approx(target[3], abs=1e-4)
 
 
@@ -159,7 +159,7 @@ def test_euler_arm_matches_rk4_during_a_fast_swing():
         for k in range(300):
             t = (k + 1) * rig.config.control_period
             rig.step(
-                JointCommand(
+                ServoCommand(
                     home + shape * math.sin(omega * t), shape * omega * math.cos(omega * t)
                 )
             )
@@ -179,7 +179,7 @@ def test_servo_torque_is_clamped_before_gravity_compensation():
     pose = np.array(rig.config.arm.home_position)
     rig.reset(arm_position=pose)
     target = pose + np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 1.0])
-    observation = rig.step(JointCommand.hold(target))
+    observation = rig.step(ServoCommand.hold(target))
     model, data = rig.scene.model, mujoco.MjData(rig.scene.model)
     data.qpos[:] = observation.position
     mujoco.mj_forward(model, data)

@@ -34,8 +34,8 @@ from birdie.simrig.bus_rig import BusRig
 from birdie.simrig.config import HOME_POSITION, RigConfig
 from birdie.simrig.errors import SimRigConfigError
 from birdie.simrig.node_config import SimRigNodeConfig
-from birdie.simrig.rig import JointCommand as RigCommand
 from birdie.simrig.rig import Rig
+from birdie.simrig.rig import ServoCommand as RigCommand
 from birdie.simrig.scene_update import dynamic_scene, quaternion, static_scene, z_to_direction
 from birdie.simrig.serve import Serve
 from tests.conftest import free_tcp_port, kill_group

@@ -10,9 +10,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from birdie.simrig.camera_config import (
-    CameraError,
     CameraSetConfig,
     DistractorConfig,
+    RigCameraError,
     default_camera_set,
 )
 from birdie.simrig.cameras import Camera
@@ -200,7 +200,7 @@ def test_dropped_frames_are_flagged_and_do_not_change_other_frames() -> None:
         if a.dropped:
             dropped += 1
             assert a.image is None
-            with pytest.raises(CameraError, match="dropped"):
+            with pytest.raises(RigCameraError, match="dropped"):
                 to_raw_image(a)
         else:
             np.testing.assert_array_equal(a.image, b.image)
@@ -295,14 +295,14 @@ def test_raw_image_message() -> None:
 
 
 def test_bad_render_input_is_rejected() -> None:
-    """A negative frame index, a non-finite shuttle state or a degenerate occluder raises CameraError."""
+    """A negative frame index, a non-finite shuttle state or a degenerate occluder raises RigCameraError."""
     renderer = renderers_for(_camera_set())[0]
     rng = np.random.default_rng(0)
-    with pytest.raises(CameraError, match="frame_index"):
+    with pytest.raises(RigCameraError, match="frame_index"):
         renderer.render(-1, np.array([2.0, 0.0, 1.5]), np.zeros(3), [], rng)
-    with pytest.raises(CameraError, match="finite"):
+    with pytest.raises(RigCameraError, match="finite"):
         renderer.render(0, np.array([np.nan, 0.0, 1.0]), np.zeros(3), [], rng)
-    with pytest.raises(CameraError, match="occluder"):
+    with pytest.raises(RigCameraError, match="occluder"):
         renderer.render(
             0, np.array([2.0, 0.0, 1.5]), np.zeros(3), [(np.zeros(3), np.ones(3), -0.1)], rng
         )

@@ -10,7 +10,7 @@ import pytest
 
 from birdie.simrig.config import ArmConfig, RigConfig, ServeConfig, ShuttleConfig
 from birdie.simrig.errors import RigCommandError, RigStateError, SimRigConfigError
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 from birdie.simrig.scene import bed_inverse_kinematics
 from birdie.simrig.serve import Serve
 from birdie.simrig.shuttle import Outcome
@@ -22,11 +22,11 @@ AWAY = Serve(position=(6.5, 0.0, 1.2), velocity=(5.0, 0.0, 5.0), aim=(0.0, 0.0))
 
 def _swing_command(
     t: float, q_hit: np.ndarray, qd: np.ndarray, t_hit: float, half: float
-) -> JointCommand:
+) -> ServoCommand:
     """Setpoints of a straight joint-space swing through q_hit at t_hit, lasting 2·half [s]."""
     tau = min(max(t - t_hit, -half), half)
     velocity = qd if abs(t - t_hit) <= half else np.zeros_like(qd)
-    return JointCommand(q_hit + qd * tau, velocity)
+    return ServoCommand(q_hit + qd * tau, velocity)
 
 
 def test_scripted_stroke_returns_the_shuttle_over_the_net():
@@ -38,7 +38,7 @@ def test_scripted_stroke_returns_the_shuttle_over_the_net():
     serve = rig.serve_machine.next()
     rig.reset(serve, arm_position=PARKED)
     while rig.truth().shuttle_position[2] > 1.1:
-        rig.step(JointCommand.hold(PARKED))
+        rig.step(ServoCommand.hold(PARKED))
     t_meet, meet = rig.time - rig.serve_result().launch_time, rig.truth().shuttle_position
     face = np.array([math.cos(math.radians(40)), 0.0, math.sin(math.radians(40))])
     scene = rig.scene
@@ -88,7 +88,7 @@ def _record(seed: int) -> list[tuple]:
         rig.reset()
         for k in range(900):
             wave = 0.3 * math.sin(k * 0.01)
-            rig.step(JointCommand(home + np.array([0, wave, 0, -wave, 0, wave, 0]), np.zeros(7)))
+            rig.step(ServoCommand(home + np.array([0, wave, 0, -wave, 0, wave, 0]), np.zeros(7)))
             truth = rig.truth()
             records.append(
                 (
@@ -124,7 +124,7 @@ def test_bad_commands_are_rejected_and_never_integrated():
     rig = Rig()
     rig.reset()
     home = np.array(rig.config.arm.home_position)
-    rig.step(JointCommand.hold(home))
+    rig.step(ServoCommand.hold(home))
     before = (rig.time, rig.observation().position.copy(), rig.truth().shuttle_position.copy())
     nan = home.copy()
     nan[2] = np.nan
@@ -133,13 +133,13 @@ def test_bad_commands_are_rejected_and_never_integrated():
     fast = np.zeros(7)
     fast[6] = 50.0
     cases = [
-        (JointCommand(nan, np.zeros(7)), r"position\[2\] = nan is not finite"),
-        (JointCommand(home, np.full(7, np.inf)), r"velocity\[0\] = inf is not finite"),
-        (JointCommand(far, np.zeros(7)), r"position\[3\] = 3\.5000 rad is outside"),
-        (JointCommand(home, fast), r"velocity\[6\] = 50\.0000 rad/s exceeds"),
-        (JointCommand(home[:6], np.zeros(6)), r"shape \(7,\)"),
+        (ServoCommand(nan, np.zeros(7)), r"position\[2\] = nan is not finite"),
+        (ServoCommand(home, np.full(7, np.inf)), r"velocity\[0\] = inf is not finite"),
+        (ServoCommand(far, np.zeros(7)), r"position\[3\] = 3\.5000 rad is outside"),
+        (ServoCommand(home, fast), r"velocity\[6\] = 50\.0000 rad/s exceeds"),
+        (ServoCommand(home[:6], np.zeros(6)), r"shape \(7,\)"),
         ((home, np.zeros(7), np.zeros(7)), "command must be"),
-        (JointCommand(["a"] * 7, np.zeros(7)), "command must be"),
+        (ServoCommand(["a"] * 7, np.zeros(7)), "command must be"),
     ]
     for command, message in cases:
         with pytest.raises(RigCommandError, match=message):
@@ -153,7 +153,7 @@ def test_bad_commands_are_rejected_and_never_integrated():
 def test_misuse_and_invalid_configuration_fail_with_the_field_named():
     """Stepping before a reset is a RigStateError; bad configuration names its field."""
     with pytest.raises(RigStateError):
-        Rig().step(JointCommand.hold(PARKED))
+        Rig().step(ServoCommand.hold(PARKED))
     bad = [
         (lambda: RigConfig(control_period=-0.002), "control_period"),
         (lambda: RigConfig(control_period=0.0015), "whole multiple"),

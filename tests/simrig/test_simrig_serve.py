@@ -10,7 +10,7 @@ import pytest
 
 from birdie.simrig.config import RigConfig, ServeConfig, SystemNoise
 from birdie.simrig.errors import SimRigConfigError
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 from birdie.simrig.serve import ServeMachine
 
 PARKED = (0.0, -1.5, 0.0, 0.5, 0.0, 0.0, 0.0)
@@ -18,7 +18,7 @@ PARKED = (0.0, -1.5, 0.0, 0.5, 0.0, 0.0, 0.0)
 
 def _crossing(rig: Rig, serve=None):
     rig.reset(serve, arm_position=PARKED)
-    hold = JointCommand.hold(PARKED)
+    hold = ServoCommand.hold(PARKED)
     while rig.serve_result().crossing is None and not rig.done:
         rig.step(hold)
     return rig.serve_result()

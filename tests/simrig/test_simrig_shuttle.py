@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from birdie.simrig.config import RigConfig
-from birdie.simrig.rig import JointCommand, Rig
+from birdie.simrig.rig import Rig, ServoCommand
 from birdie.simrig.serve import Serve
 from birdie.simrig.shuttle import Outcome, ShuttleFlight
 from birdie.simrig.string_bed import string_bed_impulse, sweep_string_bed
@@ -24,7 +24,7 @@ L = 4.96
 def _fly(rig: Rig, serve: Serve, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Times, shuttle positions and velocities at every tick of a flight with the arm parked."""
     rig.reset(serve, arm_position=PARKED)
-    hold = JointCommand.hold(PARKED)
+    hold = ServoCommand.hold(PARKED)
     times, positions, velocities = [], [], []
     start = rig.time
     while rig.time - start < duration - 1e-9:
@@ -192,7 +192,7 @@ def test_fast_shuttles_never_tunnel_through_the_strings(face: float):
         start = bed.position + 0.5 * normal
         serve = Serve(position=tuple(start), velocity=tuple(-speed * normal), aim=(0.0, 0.0))
         rig.reset(serve)
-        hold = JointCommand.hold(rig.config.arm.home_position)
+        hold = ServoCommand.hold(rig.config.arm.home_position)
         for _ in range(100):
             rig.step(hold)
         result = rig.serve_result()
@@ -219,7 +219,7 @@ def test_shuttle_state_between_ticks_interpolates_the_flight():
     rig = Rig()
     serve = Serve(position=(5.0, 0.0, 2.0), velocity=(-12.0, 1.0, 9.0), aim=(0.0, 0.0))
     rig.reset(serve, arm_position=PARKED)
-    hold = JointCommand.hold(PARKED)
+    hold = ServoCommand.hold(PARKED)
     rig.step(hold)
     before = rig.shuttle_state()
     middle = rig.shuttle_state(at=before.time + 0.001)
