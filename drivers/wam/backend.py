@@ -1,7 +1,8 @@
 """The ArmBackend seam: what the WAM driver needs from an arm, simulated or real.
 
 A backend is opened once, read and commanded at the control rate, and closed. ``send``
-returns the setpoint the arm was actually given (a backend may clip or drop fields), so the
+returns the setpoint the arm was actually given, exactly as it reached the arm (a backend
+may clip fields, and drops the acceleration when its arm takes no feed-forward), so the
 driver publishes the truth. Implementations: the rig backend (the simulated arm on the bus),
 :class:`~birdie.drivers.wam.barrett_backend.BarrettBackend` (libbarrett on the real WAM) and
 :class:`~birdie.drivers.wam.fake_backend.FakeBackend` (unit tests).
@@ -34,7 +35,8 @@ class ArmReading(NamedTuple):
 class ArmSetpoint(NamedTuple):
     """A joint-space setpoint for the arm's low-level controller.
 
-    position: [rad], (7,). velocity: [rad/s], (7,). acceleration: feed-forward [rad/s²], (7,).
+    position: [rad], (7,). velocity: [rad/s], (7,). acceleration: feed-forward [rad/s²], (7,);
+    in a setpoint returned by :meth:`ArmBackend.send`, (0,) when the arm was given none.
     """
 
     position: np.ndarray
@@ -61,7 +63,7 @@ class ArmBackend(abc.ABC):
 
     @abc.abstractmethod
     def send(self, setpoint: ArmSetpoint) -> ArmSetpoint:
-        """Command the arm; returns the setpoint actually sent."""
+        """Command the arm; returns the setpoint actually sent, field for field."""
 
     def __enter__(self) -> Self:
         self.open()

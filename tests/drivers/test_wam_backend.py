@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from birdie.drivers.wam.backend import ArmSetpoint
-from birdie.drivers.wam.barrett_backend import MODULE_NAMES, BarrettBackend
+from birdie.drivers.wam.barrett_backend import BarrettBackend
+from birdie.drivers.wam.barrett_binding import MODULE_NAMES
 from birdie.drivers.wam.errors import BackendError, BackendUnavailable
 from birdie.drivers.wam.fake_backend import FakeBackend
 from birdie.drivers.wam.safety import JointTarget, SafetyFilter
@@ -46,8 +47,8 @@ def test_fake_arm_refuses_use_when_closed() -> None:
 
 
 def test_barrett_backend_fails_clearly_without_libbarrett() -> None:
-    """Without libbarrett's Python bindings, open() raises BackendUnavailable naming the
-    modules it tried and what to install; nothing is faked."""
+    """Without the libbarrett shim, open() raises BackendUnavailable naming the modules it
+    tried and what to install; nothing is faked."""
     backend = BarrettBackend()
     with pytest.raises(BackendUnavailable) as raised:
         backend.open()
