@@ -101,7 +101,8 @@ def add_node_arguments(parser: argparse.ArgumentParser, default_name: str) -> No
         metavar="JSON",
         help=f"node parameters as a JSON object (merged over ${PARAMS_ENV})",
     )
-    parser.add_argument("--_default-name", default=default_name, help=argparse.SUPPRESS)
+    # Not a flag: the parser carries the node's default name to node_options_from_args.
+    parser.set_defaults(node_default_name=default_name)
     add_session_arguments(parser)
 
 
@@ -121,7 +122,7 @@ def node_options_from_args(args: argparse.Namespace) -> NodeOptions:
     """NodeOptions from the flags of :func:`add_node_arguments` and the environment."""
     params = _parse_params(os.environ.get(PARAMS_ENV), f"${PARAMS_ENV}")
     params.update(_parse_params(args.params_json, "--params-json"))
-    name = args.name or os.environ.get(NAME_ENV) or args._default_name
+    name = args.name or os.environ.get(NAME_ENV) or args.node_default_name
     switch = os.environ.get(GIL_SWITCH_ENV)
     try:
         gil_switch_s = float(switch) if switch else DEFAULT_GIL_SWITCH_S
