@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from birdie.bus.stats import percentile_summary
 from birdie.control.default_policy import DEFAULT_STROKE_PATH
 from birdie.control.policy import DEFAULT_POLICY_PATH
 from birdie.control.prediction import hit_target
@@ -111,7 +112,9 @@ def make(
     figures = {
         "contexts": len(contexts),
         "theta_rms_residual": float(np.sqrt(np.mean(residual**2))),
-        "centre_error_m_p95": float(np.percentile(np.linalg.norm(centres - points, axis=1), 95)),
+        "centre_error_m_p95": percentile_summary(np.linalg.norm(centres - points, axis=1), (95,))[
+            "p95"
+        ],
         "racket_speed_m_s": (
             float(np.min(speeds)),
             float(np.median(speeds)),

@@ -46,6 +46,7 @@ from birdie.bus.schemas.birdie_pb2 import (
     WamReset,
 )
 from birdie.bus.session import RouterHost
+from birdie.bus.stats import percentile_summary
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.errors import LaunchError
 from birdie.launch.output import OutputMux
@@ -162,8 +163,8 @@ class RallyMonitor:
                 "n": int(speeds.size),
             },
             "latency_ms": {
-                "camera_to_intercept": _percentiles(self.intercept_latencies_ms),
-                "camera_to_command": _percentiles(self.latencies_ms),
+                "camera_to_intercept": percentile_summary(self.intercept_latencies_ms, empty=0.0),
+                "camera_to_command": percentile_summary(self.latencies_ms, empty=0.0),
             },
             "driver_faults": list(self.driver_faults),
             "driver_loop": self.driver_loop(),
@@ -222,15 +223,6 @@ class RallyMonitor:
             "missed_deadlines": loop.get("missed_deadlines", 0),
             "cycles": loop.get("cycles", 0),
         }
-
-
-def _percentiles(values_ms: list[float]) -> dict[str, float | int]:
-    values = np.array(values_ms)
-    return {
-        "p50": float(np.percentile(values, 50)) if values.size else 0.0,
-        "p99": float(np.percentile(values, 99)) if values.size else 0.0,
-        "n": int(values.size),
-    }
 
 
 def normally_scheduled(node: NodeSpec) -> NodeSpec:

@@ -17,9 +17,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("bus", "drivers", "estimation", "control", "learning", "simrig", "harness",
             "launch", "benchmarks")  # fmt: skip
-#: Modules that still call numpy's percentile directly: ``launch/rally.py`` and
-#: ``harness/make_ik_policy.py`` are to move to percentile_summary.
-PERCENTILE_PENDING = {"launch/rally.py", "harness/make_ik_policy.py"}
 
 
 def _modules() -> list[tuple[str, ast.Module]]:
@@ -68,7 +65,7 @@ def _private_mcap_attribute(node: ast.AST) -> bool:
     ("helper", "predicate", "home"),
     [
         ("free_loopback_port", _binds_port_zero, {"bus/session.py"}),
-        ("percentile_summary", _calls_numpy_percentile, {"bus/stats.py", *PERCENTILE_PENDING}),
+        ("percentile_summary", _calls_numpy_percentile, {"bus/stats.py"}),
         ("ChunkedWriter", _private_mcap_attribute, {"bus/mcap_chunks.py"}),
     ],
 )
