@@ -71,6 +71,7 @@ from birdie.drivers.wam.backend import ArmBackend, ArmReading
 from birdie.drivers.wam.barrett_backend import BarrettBackend
 from birdie.drivers.wam.command_intake import CommandIntake, command_target
 from birdie.drivers.wam.errors import BackendError
+from birdie.drivers.wam.kinematic_backend import KinematicBackend
 from birdie.drivers.wam.node_config import (
     BACKENDS,
     CLOCKS,
@@ -127,6 +128,8 @@ class WamNode(Node):
                     config.lockstep_state_timeout_s if config.lockstep else config.state_timeout_s
                 ),
             )
+        elif config.backend == "kinematic":
+            backend = KinematicBackend(config.home_position)
         else:
             backend = BarrettBackend(config.barrett_config or None)
         backend.open()

@@ -22,7 +22,7 @@ from birdie.drivers.wam.limits import JointLimits, LimitsError
 from birdie.drivers.wam.safety import SafetyConfig
 from birdie.drivers.wam.states import DEFAULT_HOME, StateMachineConfig, check_home
 
-BACKENDS = ("rig", "barrett")
+BACKENDS = ("rig", "barrett", "kinematic")
 CLOCKS = ("auto", "sim", "wall")
 
 
@@ -34,13 +34,15 @@ class WamConfigError(WamError):
 class WamNodeConfig:
     """Settings of the WAM driver node.
 
-    backend: "rig" (the sim rig on the bus) or "barrett" (the real WAM through libbarrett).
+    backend: "rig" (the sim rig on the bus), "barrett" (the real WAM through libbarrett) or
+        "kinematic" (no arm: each sent setpoint is the next cycle's measured state, at
+        ``home_position`` before the first; :mod:`birdie.drivers.wam.kinematic_backend`).
     lockstep: one cycle per rig tick on the rig's clock (rig backend only).
     clock: what commands are judged on in real time (their age, the watchdog): "sim" = the
         arm's own clock, the stamp of the newest reading extrapolated by the wall time since
         it was read (the rig's sim clock, which the controller stamps with by default), "wall" = ``time.time_ns()`` (the lab's
-        commanders; required with the Barrett backend), or "auto": "sim" with the rig,
-        "wall" with the Barrett backend. Lockstep always uses the tick.
+        commanders; required with the other backends), or "auto": "sim" with the rig,
+        "wall" with the others. Lockstep always uses the tick.
     participant: lockstep participant name (the rig's ``command_participant``).
     wait_for_command: lockstep: wait each tick for a command stamped for it.
     command_timeout_s: the longest such wait [s], > 0 (then the tick goes on without one).
