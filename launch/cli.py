@@ -72,6 +72,11 @@ COMMANDS: tuple[Command, ...] = (
         "camera tracker driver node: detect, undistort, triangulate",
         "birdie.drivers.camera.node",
     ),
+    Command(
+        "camera",
+        "camera node: a real camera (OpenCV device or file) on the bus",
+        "birdie.drivers.camera.camera_node",
+    ),
     Command("estimator", "shuttle EKF and interception predictor node", "birdie.estimation.node"),
     Command("wam", "WAM joint driver node with the safety filter", "birdie.drivers.wam.node"),
     Command(
@@ -87,6 +92,11 @@ COMMANDS: tuple[Command, ...] = (
         "rally",
         "the main job: serve shuttles to the simulated WAM and return them",
         "birdie.launch.rally",
+    ),
+    Command(
+        "compare",
+        "two policies on the same serves, paired (McNemar), in process or --bus",
+        "birdie.launch.compare",
     ),
     Command(
         "eval",

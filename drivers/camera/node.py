@@ -1,7 +1,8 @@
 """``birdie tracker``: the camera tracker driver node.
 
 Subscribes every camera's ``RawImage`` (``birdie/camera/*/image``), the cameras'
-``CameraCalibration`` and the ``FrameTransforms`` on ``birdie/tf``; runs
+``CameraCalibration`` and the ``FrameTransforms`` on ``birdie/tf`` (or, with the
+``calibration`` parameter, takes both from a calibration file at start); runs
 :class:`~birdie.drivers.camera.pipeline.TrackerPipeline` on each frame and publishes
 ``BallDetections`` per camera frame (``birdie/tracker/{id}/detections``), triangulated
 ``BallObservation`` (``birdie/tracker/ball``) and a ``DriverStatus``
@@ -54,6 +55,7 @@ from birdie.bus.schemas.birdie_pb2 import (
 )
 from birdie.drivers.camera import compiled
 from birdie.drivers.camera.calibration import CameraModel
+from birdie.drivers.camera.calibration_file import check_cameras, load_calibration_file
 from birdie.drivers.camera.errors import CameraError
 from birdie.drivers.camera.node_config import TrackerNodeConfig
 from birdie.drivers.camera.pipeline import FrameOutcome, TrackerPipeline
@@ -148,8 +150,11 @@ class TrackerNode(Node):
             keys.TRACKER_BALL, BallObservation, express=True, priority=zenoh.Priority.REAL_TIME
         )
         self.status_pub = runtime.publisher(keys.TRACKER_STATUS, DriverStatus)
-        runtime.subscriber(keys.CAMERA_CALIBRATIONS, CameraCalibration, self._on_calibration)
-        runtime.subscriber(keys.TF, FrameTransforms, self._on_transforms)
+        if self.config.calibration:
+            self._load_calibration_file()
+        else:
+            runtime.subscriber(keys.CAMERA_CALIBRATIONS, CameraCalibration, self._on_calibration)
+            runtime.subscriber(keys.TF, FrameTransforms, self._on_transforms)
         # Images and the rig's Clock are handled on Zenoh's network thread (direct), so a
         # Clock never overtakes the frames the rig published before it.
         runtime.subscriber(keys.CAMERA_IMAGES, RawImage, self._on_image, direct=True)
@@ -161,6 +166,17 @@ class TrackerNode(Node):
                 LockstepParticipant(session, self.config.participant, outputs=[self.ball_pub])
             )
             runtime.close_later(SimClock(session, on_tick=self._on_tick, direct=True))
+
+    def _load_calibration_file(self) -> None:
+        """Take every camera's calibration from the file; CalibrationError (the node does
+        not start) when it lacks a camera or calibrates another image size."""
+        path, config = self.config.calibration, self.config
+        loaded = load_calibration_file(path)
+        check_cameras(path, loaded, config.cameras, config.image_size or None)
+        with self._lock:
+            for camera_id in config.cameras:
+                self._calibrations[camera_id], self._transforms[camera_id] = loaded[camera_id]
+            self._dirty = True
 
     def _on_calibration(self, received: Received[CameraCalibration]) -> None:
         camera_id = self._frame_ids.get(received.message.frame_id)

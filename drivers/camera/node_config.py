@@ -3,7 +3,9 @@
 Parameters (launch file ``params`` or ``--params-json``): ``cameras`` (ids, default
 ["0", "1"]), ``lockstep``, ``participant``, ``queue_frames``, ``status_hz``,
 ``stale_after_s``, ``fault_hold_s``, ``incomplete_fault_fraction``,
-``lockstep_frame_wait_s``, and pipeline settings
+``lockstep_frame_wait_s``, ``calibration`` (a calibration file, written by ``birdie
+calibrate``, used instead of the bus's calibrations), ``image_size`` ([width, height]
+[px] the file must calibrate at), and pipeline settings
 ``threshold``, ``background_frames``, ``gate_px``, ``gate_chi2``, ``min_sigma_px``
 (pixel σ floor: 0.1 px by default, conservative for a lab; about 0.02-0.03 px makes the
 covariance consistent on the rig's rendered frames), ``marker_radius_m`` (0.03; 0 turns
@@ -51,6 +53,11 @@ class TrackerNodeConfig:
     beyond the sync tolerance, or dropping frames), in (0, 1]. lockstep_frame_wait_s: how
     long a tick waits for a frame the rig's Clock counts for it [s] (> 0); after that the
     frame is taken as lost and the tick is acknowledged late (counted).
+    calibration: path of a calibration file
+    (:mod:`birdie.drivers.camera.calibration_file`) for every camera, checked at start and
+    used instead of the calibrations and transforms on the bus; "" = take them from the bus.
+    image_size: (width, height) [px] of the cameras' images, checked against the file at
+    start; () = checked on the first frame only.
     pipeline: processing settings.
     """
 
@@ -63,6 +70,8 @@ class TrackerNodeConfig:
     fault_hold_s: float = 2.0
     incomplete_fault_fraction: float = 0.5
     lockstep_frame_wait_s: float = 1.0
+    calibration: str = ""
+    image_size: tuple[int, ...] = ()
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
 
     def __post_init__(self) -> None:
@@ -75,6 +84,12 @@ class TrackerNodeConfig:
                 keys.camera_image(camera_id)
             except ValueError as exc:
                 raise CameraConfigError(f"`cameras`: {exc}") from exc
+        if len(self.image_size) not in (0, 2) or not all(
+            isinstance(v, int) and v > 0 for v in self.image_size
+        ):
+            raise CameraConfigError(
+                f"`image_size` must be [width, height] in px (> 0) or empty, got {self.image_size!r}"
+            )
         checks = [
             ("queue_frames", self.queue_frames >= 1, ">= 1"),
             ("status_hz", self.status_hz > 0, "> 0"),
@@ -99,6 +114,8 @@ class TrackerNodeConfig:
         values = {name: params[name] for name in own if name in params}
         if "cameras" in values:
             values["cameras"] = tuple(str(c) for c in values["cameras"])
+        if "image_size" in values:
+            values["image_size"] = tuple(values["image_size"])
         detector = DetectorConfig(
             **{k: params[k] for k in ("threshold", "background_frames") if k in params}
         )
