@@ -8,7 +8,7 @@ result says it was truncated; a file that is not MCAP at all is a clear error.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -58,11 +58,15 @@ def has_summary(path: Path) -> bool:
 
 
 def iter_messages(
-    path: str | Path, contents: McapContents | None = None
+    path: str | Path,
+    contents: McapContents | None = None,
+    select: Callable[[str], bool] | None = None,
 ) -> Iterator[tuple[Schema | None, Channel, Message]]:
     """Every message in file order (log-time order for a complete file).
 
     contents: filled in as the pass goes (truncation, metadata, statistics).
+    select: only the messages of the keys it accepts (None: all); a complete file is then
+    read through its index, so chunks without a selected key are not read.
     """
     file = check_mcap(path)
     info = contents if contents is not None else McapContents()
@@ -76,13 +80,21 @@ def iter_messages(
             }
             for record in reader.iter_metadata():
                 info.metadata[record.name] = dict(record.metadata)
-            yield from reader.iter_messages(log_time_order=True)
+            if select is None:
+                yield from reader.iter_messages(log_time_order=True)
+            else:
+                channels = summary.channels.values() if summary else ()
+                topics = sorted({c.topic for c in channels if select(c.topic)})
+                if topics:
+                    yield from reader.iter_messages(topics=topics, log_time_order=True)
         return
     info.truncated = True
     with file.open("rb") as handle:
         reader = NonSeekingReader(handle)
         try:
-            yield from reader.iter_messages(log_time_order=False)
+            for item in reader.iter_messages(log_time_order=False):
+                if select is None or select(item[1].topic):
+                    yield item
         except TRUNCATION_ERRORS as exc:
             info.error = f"{type(exc).__name__}: {exc}"
     info.metadata.update(_metadata_of_truncated(file))

@@ -99,6 +99,11 @@ COMMANDS: tuple[Command, ...] = (
         "birdie.launch.compare",
     ),
     Command(
+        "hil",
+        "the deployment graph in real time on a recorded rally's camera streams",
+        "birdie.launch.hil",
+    ),
+    Command(
         "eval",
         "evaluations against rig ground truth (eval tracking)",
         "birdie.launch.evaluate_tracking",
