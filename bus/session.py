@@ -12,6 +12,10 @@ Precedence, lowest first:
 
 Whatever the layers say, multicast scouting stays off unless the file turns it on
 explicitly, and an empty listen list is only allowed in client mode.
+
+Secure mode (:mod:`birdie.bus.security`: ``SessionOptions.security``, else what the
+launcher put in the environment) layers TLS with mutual authentication over the defaults;
+a peer becomes a client of the router, and any plain endpoint is refused.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import json5
 import zenoh
 
 from birdie.bus.errors import BusConfigError
+from birdie.bus.security import Security
 
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 ROUTER_ENV = "BIRDIE_ZENOH_ROUTER"
@@ -72,6 +77,7 @@ class SessionOptions:
     connect: endpoints to connect to; None means the single-machine router.
     config_file: a Zenoh JSON5 config file layered over the defaults.
     overrides: extra config keys (dotted paths, JSON values) applied last, for tests.
+    security: secure mode; None takes it from the environment (plain mode when unset).
     """
 
     mode: str = "peer"
@@ -79,6 +85,7 @@ class SessionOptions:
     connect: tuple[str, ...] | None = None
     config_file: str | None = None
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    security: Security | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -100,7 +107,9 @@ class SessionOptions:
 
     def to_dict(self) -> dict[str, Any]:
         """The merged configuration as a plain dict (what :meth:`to_config` loads)."""
-        if self.mode == "router":
+        security = self.security or Security.from_env()
+        mode = "client" if security is not None and self.mode == "peer" else self.mode
+        if mode == "router":
             defaults: dict[str, Any] = {
                 "mode": "router",
                 "listen": {"endpoints": [router_endpoint()]},
@@ -108,15 +117,15 @@ class SessionOptions:
             }
         else:
             defaults = {
-                "mode": self.mode,
-                "listen": {"endpoints": [] if self.mode == "client" else [LOOPBACK_ANY_PORT]},
+                "mode": mode,
+                "listen": {"endpoints": [] if mode == "client" else [LOOPBACK_ANY_PORT]},
                 "connect": {"endpoints": [router_endpoint()]},
             }
         defaults["scouting"] = {
             "multicast": {"enabled": False},
-            "gossip": {"enabled": self.mode != "client"},
+            "gossip": {"enabled": mode != "client"},
         }
-        merged = defaults
+        merged = defaults if security is None else security.apply(defaults, mode)
         path = self.config_file or os.environ.get(CONFIG_ENV)
         if path:
             merged = _deep_merge(merged, load_json5(path))
@@ -130,7 +139,9 @@ class SessionOptions:
             for part in parents:
                 node = node.setdefault(part, {})
             node[leaf] = value
-        mode = merged.get("mode", self.mode)
+        if security is not None:
+            security.check(merged)
+        mode = merged.get("mode", mode)
         if mode not in MODES:
             raise BusConfigError(f"zenoh config `mode` must be one of {MODES}, got {mode!r}")
         if mode != "client" and not merged.get("listen", {}).get("endpoints"):
@@ -205,10 +216,18 @@ class RouterHost:
     connect to it by default.
     """
 
-    def __init__(self, endpoint: str | None = None, *, config_file: str | None = None) -> None:
+    def __init__(
+        self,
+        endpoint: str | None = None,
+        *,
+        config_file: str | None = None,
+        security: Security | None = None,
+    ) -> None:
         listen: Sequence[str] = (endpoint or router_endpoint(),)
         self.endpoint = listen[0]
-        self.options = SessionOptions(mode="router", listen=tuple(listen), config_file=config_file)
+        self.options = SessionOptions(
+            mode="router", listen=tuple(listen), config_file=config_file, security=security
+        )
         self.session: zenoh.Session | None = None
 
     def __enter__(self) -> RouterHost:

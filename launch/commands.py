@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     host = spec.host_router and not args.connect
     output = OutputMux()
     with contextlib.ExitStack() as stack:
-        session = stack.enter_context(_open(args, router, host))
+        session = stack.enter_context(_open(args, spec, router, host))
         supervisor = Supervisor(
             spec,
             session=session,
@@ -109,11 +109,21 @@ def run(args: argparse.Namespace) -> int:
 
 
 @contextlib.contextmanager
-def _open(args: argparse.Namespace, router: str, host: bool) -> Iterator[zenoh.Session]:
+def _open(
+    args: argparse.Namespace, spec: LaunchSpec, router: str, host: bool
+) -> Iterator[zenoh.Session]:
     """The launcher's session: the hosted router's, or a peer of the external router."""
+    if spec.security is not None and not host:
+        raise LaunchError(
+            "secure mode needs the launcher to host the router (host_router = true, no "
+            "--connect): the launcher has no identity of its own to join another router"
+        )
     try:
         if host:
-            with RouterHost(router, config_file=args.zenoh_config) as router_host:
+            security = spec.security.router() if spec.security is not None else None
+            with RouterHost(
+                router, config_file=args.zenoh_config, security=security
+            ) as router_host:
                 assert router_host.session is not None
                 yield router_host.session
             return

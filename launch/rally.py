@@ -7,7 +7,8 @@ progress, stops the graph after the last serve's outcome, and writes
 - ``DIR/rally.json``: ``serves``, ``returned``, ``return_rate``, ``in_target``,
   ``outcomes`` (count per outcome), ``racket_speed_at_hit`` {mean, std} over hits,
   ``latency_ms`` {camera_to_intercept, camera_to_command: {p50, p99, n}}, ``mode``,
-  ``cpu_dma_latency`` (the launch's wake-up latency request) and the run's settings;
+  ``cpu_dma_latency`` (the launch's wake-up latency request), ``router_endpoint``,
+  ``security`` ("none" or "mtls") and the run's settings;
 - ``DIR/rally.mcap``: every key but the camera images (``--record-images`` adds them).
 
 Outcomes come from the rig's truth (``birdie/simrig/truth/outcome``): this command is an
@@ -16,6 +17,11 @@ from a camera frame's arrival at the tracker (``source_stamp_ns``, carried throu
 observation, intercept and command) to the arrival of the first command planned from it
 here, so it is an upper bound on the in-graph latency; ``camera_to_intercept`` the same to
 each intercept's arrival here (the estimator's output, as the controller receives it).
+
+``--secure DIR`` runs the same graph in secure mode with the keys of ``birdie keys init
+DIR`` (:mod:`birdie.launch.security`): the router listens on ``tls/`` at ``--router``'s
+address with mutual authentication and access control, every node joins it as a client
+with its own certificate, and this process, which hosts the router, resets the driver.
 """
 
 from __future__ import annotations
@@ -45,11 +51,13 @@ from birdie.bus.schemas.birdie_pb2 import (
     ServeOutcome,
     WamReset,
 )
+from birdie.bus.security import to_tls
 from birdie.bus.session import RouterHost
 from birdie.bus.stats import percentile_summary
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.errors import LaunchError
 from birdie.launch.output import OutputMux
+from birdie.launch.security import LaunchSecurity
 from birdie.launch.spec import LaunchSpec, NodeSpec, load_launch_file
 from birdie.launch.supervisor import Supervisor
 
@@ -380,6 +388,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     learn.add_argument("--start", default="demo", help="demo, default or a policy file (demo)")
     learn.add_argument("--batch", type=int, default=10, help="episodes per update (10)")
     parser.add_argument("--router", default="tcp/127.0.0.1:7447", help="router endpoint to host")
+    parser.add_argument(
+        "--secure",
+        metavar="DIR",
+        help="secure mode with the keys in DIR (birdie keys init DIR): mTLS and access control",
+    )
     parser.add_argument("--record-images", action="store_true", help="also record camera images")
     parser.add_argument(
         "--timeout", type=float, default=None, help="wall-clock limit [s] (default 60 + 20/serve)"
@@ -403,10 +416,15 @@ def run(args: argparse.Namespace) -> int:
     else:
         policy_params = controller_policy_params(args.policy) if args.policy else None
     spec = rally_spec(load_launch_file(launch), args, out, policy_params=policy_params)
+    router, security = args.router, None
+    if args.secure:
+        router = to_tls(args.router)
+        spec = replace(spec, router=router, security=LaunchSecurity(keys_dir=Path(args.secure)))
+        security = spec.security.router()
     compile_kernels()
     timeout = args.timeout or 60.0 + 20.0 * args.serves * (3.0 if args.lockstep else 1.0)
     output = OutputMux()
-    with RouterHost(args.router) as host:
+    with RouterHost(router, security=security) as host:
         session = host.session
 
         reset_pub = Publisher(session, keys.WAM_RESET, WamReset)
@@ -427,7 +445,7 @@ def run(args: argparse.Namespace) -> int:
         Subscriber(session, keys.WAM_COMMAND, JointCommand, monitor.on_command)
         Subscriber(session, keys.ESTIMATOR_INTERCEPT, Intercept, monitor.on_intercept, direct=True)
         Subscriber(session, keys.EPISODE, Episode, monitor.on_episode)
-        supervisor = Supervisor(spec, session=session, router=args.router, output=output)
+        supervisor = Supervisor(spec, session=session, router=router, output=output)
         watcher = threading.Thread(
             target=_watch, args=(monitor, supervisor, timeout, output), daemon=True
         )
@@ -443,6 +461,8 @@ def run(args: argparse.Namespace) -> int:
         launch_exit_code=result.exit_code,
         stop_reason=result.stop_reason,
         cpu_dma_latency=supervisor.cpu_latency,
+        router_endpoint=router,
+        security="mtls" if security is not None else "none",
     )
     (out / "rally.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(

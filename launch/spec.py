@@ -10,6 +10,8 @@ A launch file is TOML with one ``[launch]`` table and one ``[[node]]`` table per
     stop_signal_timeout_s = 3.0        # default for every node
     cpu_dma_latency_us = 0             # hold a PM QoS CPU wake-up latency request [µs]
                                        # while the launch runs (default: none; needs root)
+    security = "none"                  # "mtls", with `keys` (and `access_control`): see
+                                       # birdie.launch.security
 
     [[node]]
     name = "talker"                    # letters, digits, '_' or '-' (it is a Zenoh key part)
@@ -28,6 +30,7 @@ A launch file is TOML with one ``[launch]`` table and one ``[[node]]`` table per
     stop_signal_timeout_s = 3.0        # SIGINT, then SIGTERM, then SIGKILL, this long each
     realtime_priority = 0              # 1–99: SCHED_FIFO for the whole process (as chrt -f)
     nice = 0                           # -20–19 (as nice -n); below 0 needs privileges
+    identity = "talker"                # secure mode: the certificate it presents (its name)
 
 The three ways to name the program, each followed by ``args``:
 
@@ -63,16 +66,20 @@ from typing import Any
 
 from birdie.bus import keys
 from birdie.bus.node import NAME_ENV, PARAMS_ENV
+from birdie.bus.pki import RECORDER_IDENTITY
+from birdie.bus.security import ACCESS_CONTROL_ENV, IDENTITY_ENV, KEYS_ENV
 from birdie.bus.session import ROUTER_ENV, router_endpoint
 from birdie.launch import order
 from birdie.launch.cpu_latency import check_latency_us
 from birdie.launch.errors import LaunchError, LaunchFileError
 from birdie.launch.fields import TomlTable
 from birdie.launch.process import Scheduling
+from birdie.launch.security import LAUNCH_FIELDS as SECURITY_FIELDS
+from birdie.launch.security import LaunchSecurity, check_launch_security, parse_security
 
 READY_MODES = ("liveliness", "started")
 RESTART_POLICIES = ("never", "on-failure", "always")
-RESERVED_ENV = (NAME_ENV, PARAMS_ENV, ROUTER_ENV)
+RESERVED_ENV = (NAME_ENV, PARAMS_ENV, ROUTER_ENV, KEYS_ENV, IDENTITY_ENV, ACCESS_CONTROL_ENV)
 RECORDER_NODE = "record"
 LAUNCH_FIELDS = (
     "name",
@@ -81,6 +88,7 @@ LAUNCH_FIELDS = (
     "readiness_timeout_s",
     "stop_signal_timeout_s",
     "cpu_dma_latency_us",
+    *SECURITY_FIELDS,
 )
 PROGRAM_FIELDS = ("birdie", "module", "command")
 NODE_FIELDS = (
@@ -100,6 +108,7 @@ NODE_FIELDS = (
     "stop_signal_timeout_s",
     "realtime_priority",
     "nice",
+    "identity",
 )
 _LAUNCH_NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _ENDPOINT = re.compile(r"^[a-z0-9]+/\S+$")
@@ -126,6 +135,7 @@ class NodeSpec:
     realtime_priority: 1–99 starts the process under SCHED_FIFO at that priority, every
         thread it starts included (0: the normal class). nice: −20–19, 0 leaves it.
         Both are asked for where the OS permits; a refusal is reported, not fatal.
+    identity: the certificate identity the node runs as in secure mode ("": its name).
     """
 
     name: str
@@ -144,6 +154,7 @@ class NodeSpec:
     stop_signal_timeout_s: float = 3.0
     realtime_priority: int = 0
     nice: int = 0
+    identity: str = ""
 
     def __post_init__(self) -> None:
         try:
@@ -185,6 +196,11 @@ class NodeSpec:
         except (TypeError, ValueError) as exc:
             raise LaunchError(f"`params` must be JSON-representable: {exc}") from exc
 
+    @property
+    def secure_identity(self) -> str:
+        """The identity the node presents in secure mode."""
+        return self.identity or self.name
+
     def backoff_s(self, restart_number: int) -> float:
         """Delay before restart number ``restart_number`` (1 for the first) [s]."""
         return min(self.backoff_initial_s * 2.0 ** (restart_number - 1), self.backoff_max_s)
@@ -211,6 +227,8 @@ class LaunchSpec:
     nodes: the nodes, in start order.
     cpu_dma_latency_us: the CPU wake-up latency [µs] the launcher asks the kernel for while
         the graph runs (:mod:`birdie.launch.cpu_latency`); None asks for nothing.
+    security: secure mode (:mod:`birdie.launch.security`), checked on construction; None:
+        plain mode.
     """
 
     name: str
@@ -219,6 +237,16 @@ class LaunchSpec:
     host_router: bool = True
     nodes: tuple[NodeSpec, ...] = ()
     cpu_dma_latency_us: int | None = None
+    security: LaunchSecurity | None = None
+
+    def __post_init__(self) -> None:
+        if self.security is not None:
+            check_launch_security(
+                self.security,
+                source=self.source,
+                router=self.router,
+                identities=[(n.name, n.secure_identity) for n in self.nodes],
+            )
 
     def node(self, name: str) -> NodeSpec:
         """The node called ``name``."""
@@ -250,6 +278,7 @@ class LaunchSpec:
             program=" ".join(("birdie record -o", output, *keyexprs)),
             readiness_timeout_s=max((n.readiness_timeout_s for n in self.nodes), default=10.0),
             stop_signal_timeout_s=5.0,
+            identity=RECORDER_IDENTITY,
         )
         others = tuple(replace(node, after=(RECORDER_NODE, *node.after)) for node in self.nodes)
         return replace(self, nodes=(recorder, *others))
@@ -282,7 +311,9 @@ def parse_launch(
     name = launch.string("name", stem)
     if not _LAUNCH_NAME.match(name):
         launch.fail("name", f"must use letters, digits, '_', '-' or '.', got {name!r}")
-    router = launch.substituted("router", launch.string("router", router_endpoint()))
+    security = parse_security(launch, base)
+    default_router = router_endpoint() if security is None else "tls/127.0.0.1:7447"
+    router = launch.substituted("router", launch.string("router", default_router))
     if not _ENDPOINT.match(router):
         launch.fail("router", f"must be an endpoint like tcp/127.0.0.1:7447, got {router!r}")
     defaults = {
@@ -321,6 +352,7 @@ def parse_launch(
         host_router=host_router,
         nodes=ordered,
         cpu_dma_latency_us=latency,
+        security=security,
     )
 
 
@@ -377,6 +409,7 @@ def _parse_node(node: TomlTable, defaults: Mapping[str, float], base: Path) -> N
             ),
             realtime_priority=node.integer("realtime_priority", 0),
             nice=node.integer("nice", 0),
+            identity=node.string("identity", ""),
         )
     except LaunchError as exc:
         raise LaunchFileError(f"{node.source}: {node.label}: {exc}") from exc

@@ -209,6 +209,8 @@ class Supervisor:
             PARAMS_ENV: spec.params_json(),
             "PYTHONUNBUFFERED": "1",
         }
+        if self.spec.security is not None:
+            env.update(self.spec.security.security(spec.secure_identity).env())
         try:
             process = NodeProcess(spec.argv, env, spec.scheduling)
         except OSError as exc:
