@@ -55,6 +55,7 @@ COMMANDS: tuple[Command, ...] = (
     Command(
         "router", "host the embedded Zenoh router for a single-machine graph", "birdie.bus.router"
     ),
+    Command("keys", "secure mode's certificates: keys init DIR, keys check DIR", "birdie.launch.keys"),
     Command("demo-talker", "demo node: publish JointStates at 500 Hz", "birdie.bus.demo_talker"),
     Command(
         "demo-listener", "demo node: subscribe JointStates and report", "birdie.bus.demo_listener"
