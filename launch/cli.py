@@ -78,6 +78,11 @@ COMMANDS: tuple[Command, ...] = (
         "camera node: a real camera (OpenCV device or file) on the bus",
         "birdie.drivers.camera.camera_node",
     ),
+    Command(
+        "calibrate",
+        "camera calibration from target images: intrinsics, registration, report",
+        "birdie.drivers.camera.calibrate_cli",
+    ),
     Command("estimator", "shuttle EKF and interception predictor node", "birdie.estimation.node"),
     Command("wam", "WAM joint driver node with the safety filter", "birdie.drivers.wam.node"),
     Command(

@@ -1,4 +1,5 @@
-"""``birdie simrig-views``: a PNG strip (and an MP4) of what the rig cameras see of a few serves.
+"""``birdie simrig-views``: a PNG strip (and an MP4) of what the rig cameras see of a few serves,
+or (``--target chessboard``) calibration-target views for ``birdie calibrate``.
 
 The serves are the rig's own (:class:`~birdie.simrig.rig.Rig`: serve machine, drag,
 contacts), with the arm holding its home pose; its link and racket capsules are the
@@ -24,6 +25,7 @@ from birdie.simrig.camera_config import DistractorConfig, RigCameraError, defaul
 from birdie.simrig.config import RigConfig
 from birdie.simrig.render import CameraRenderer, renderers_for
 from birdie.simrig.rig import Rig, ServoCommand
+from birdie.simrig.target_views import FLOOR_POSES, write_views
 
 _PANEL_WIDTH = 320
 #: Longest a serve is filmed [s] (a served shuttle lands well within it).
@@ -146,10 +148,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--distractor", action="store_true", help="add a moving distractor blob to camera 0"
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--target",
+        choices=("chessboard",),
+        help="instead: render calibration-target views for `birdie calibrate` into --out",
+    )
+    parser.add_argument(
+        "--views", type=int, default=20, help="hand-held target views per camera (default 20)"
+    )
+    parser.add_argument("--out", default="calibration-views", help="folder for --target views")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Render the serves and write the PNG strip (and the MP4 if asked)."""
+    """Render the serves and write the PNG strip (and the MP4 if asked), or with
+    ``--target`` the calibration views (:mod:`birdie.simrig.target_views`)."""
+    if args.target is not None:
+        config = default_camera_set(count=args.cameras, width=args.width, height=args.height)
+        out = write_views(config, args.views, Path(args.out), seed=args.seed)
+        print(
+            f"wrote {args.views} hand-held and {len(FLOOR_POSES)} floor views per camera to {out}"
+        )
+        return 0
     if args.serves < 1 or args.snapshots < 1:
         raise RigCameraError(
             f"--serves and --snapshots must be >= 1, got {args.serves}, {args.snapshots}"
