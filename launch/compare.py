@@ -6,9 +6,9 @@
 In process (the default) both policies play the mean action on the same serves of the
 evaluation stream of ``seed`` (which no learning run draws from), through
 :mod:`birdie.harness.compare`. With ``--bus`` each plays a lockstep rally,
-``birdie rally --policy P --lockstep --serves N --seed S``, one after the other: the serve
-machine draws serve k of rig seed S whatever the arm does, so serve k is the same serve in
-both rallies, and the rallies' ``per_serve`` outcomes are paired by serve. Writes
+``birdie rally --policy P --lockstep --serves N --seed S`` on a free loopback port, one
+after the other: the serve machine draws serve k of rig seed S whatever the arm does, so
+serve k is the same serve in both rallies, and their ``per_serve`` outcomes pair by serve. Writes
 ``DIR/compare.json`` (and each rally's output under ``DIR/first``, ``DIR/second``) and
 prints it: both return rates, the discordant pairs and the p-value.
 """
@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from birdie.bus.session import free_loopback_port
 from birdie.harness.compare import mcnemar, returned
 from birdie.harness.episode import EpisodeConfig
 from birdie.harness.errors import HarnessError
@@ -30,12 +31,19 @@ from birdie.harness.rollouts import EVALUATION, rollout_seed
 from birdie.harness.start_policy import make_start
 from birdie.launch.errors import LaunchError
 
-#: The policies a name stands for, besides a file.
-NAMED = ("default",)
+#: The policies a name stands for, besides a file: the shipped IK baseline, and (in
+#: process) the demonstrations' start, its mean hit for every serve.
+NAMED = ("default", "demo")
+#: Default time a --bus rally may take: lockstep runs at 0.06–0.37× real time here
+#: (loaded or quiet), a serve every 4 s of rig time.
+BUS_SECONDS_PER_SERVE = 120.0
+BUS_SETUP_S = 300.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("policy", help="a policy file, or default (the shipped IK baseline)")
+    parser.add_argument(
+        "policy", help="a policy file, default (the shipped IK baseline) or demo (in process)"
+    )
     parser.add_argument("--against", default="default", help="the other policy (default)")
     parser.add_argument("--serves", type=int, default=200, help="serves per policy (200)")
     parser.add_argument("--seed", type=int, default=21, help="evaluation (or rig) seed (21)")
@@ -43,7 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--noise", action="store_true", help="in process: system noise on")
     parser.add_argument("--jobs", type=int, default=1, help="in process: worker processes")
     parser.add_argument("--out", type=Path, default=Path("out/compare"))
-    parser.add_argument("--timeout", type=float, default=None, help="--bus: per rally [s]")
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help=f"--bus: per rally [s] (default {BUS_SECONDS_PER_SERVE:g} s a serve + {BUS_SETUP_S:g} s)",
+    )
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -53,6 +66,8 @@ def _check(args: argparse.Namespace) -> None:
         raise LaunchError(f"`--jobs` must be ≥ 1, got {args.jobs}")
     if args.bus and args.noise:
         raise LaunchError("`--noise` is for in-process comparisons; the rally's rig sets its own")
+    if args.bus and "demo" in (args.policy, args.against):
+        raise LaunchError("`demo` is for in-process comparisons; --bus takes policy files")
     for policy in (args.policy, args.against):
         if policy not in NAMED:
             try:
@@ -76,10 +91,13 @@ def _rally(policy: str, out: Path, args: argparse.Namespace) -> list[bool]:
     """Serve-ordered return flags of one lockstep rally of ``policy``."""
     command = [sys.executable, "-m", "birdie.launch.cli", "rally", "--lockstep"]
     command += ["--serves", str(args.serves), "--seed", str(args.seed), "--out", str(out)]
+    command += ["--router", f"tcp/127.0.0.1:{free_loopback_port()}"]
     if policy not in NAMED:
         command += ["--policy", policy]
-    if args.timeout is not None:
-        command += ["--timeout", str(args.timeout)]
+    timeout = args.timeout
+    if timeout is None:
+        timeout = BUS_SETUP_S + BUS_SECONDS_PER_SERVE * args.serves
+    command += ["--timeout", str(timeout)]
     finished = subprocess.run(command, check=False)
     report = out / "rally.json"
     if not report.exists():

@@ -28,6 +28,7 @@ def _compare(*args: str, timeout: float = 600.0) -> subprocess.CompletedProcess[
         (["default", "--against", "nowhere.json"], "nowhere.json does not exist"),
         (["default", "--serves", "0"], "`--serves` must be ≥ 1"),
         (["default", "--bus", "--noise"], "`--noise` is for in-process"),
+        (["demo", "--bus"], "`demo` is for in-process"),
     ],
 )
 def test_bad_input_stops_before_any_serve(args: list[str], message: str, tmp_path: Path) -> None:
