@@ -29,7 +29,6 @@ apply to it: that process is the enforcer.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from collections.abc import Iterable, Mapping
@@ -41,6 +40,7 @@ import zenoh
 
 from birdie.bus import keys, pki, registry
 from birdie.bus.errors import BusConfigError
+from birdie.bus.generated import write_or_check
 
 #: The registry's process names and the certificate identity each runs as. Processes not
 #: listed (the launcher and the rally, inside the router's process; the demo nodes, replay
@@ -206,24 +206,8 @@ def load_block(path: str | Path, identities: Iterable[str]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Write or check the policy file; return the exit code."""
-    parser = argparse.ArgumentParser(prog="python -m birdie.bus.access_control")
-    group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--write", metavar="PATH", help="write the policy file to PATH")
-    group.add_argument("--check", metavar="PATH", help="exit 1 when PATH is not current")
-    args = parser.parse_args(argv)
-    text = render()
-    if args.write:
-        Path(args.write).write_text(text, encoding="utf-8")
-        return 0
-    path = Path(args.check)
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
-        print(
-            f"{path} is stale: run python -m birdie.bus.access_control --write {path}",
-            file=sys.stderr,
-        )
-        return 1
-    return 0
+    """Write or check the generated policy file; return the exit code."""
+    return write_or_check("birdie.bus.access_control", render, argv, what="policy file")
 
 
 if __name__ == "__main__":

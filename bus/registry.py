@@ -22,11 +22,9 @@ against the wall clock, a publisher cache for late subscribers.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
-from pathlib import Path
 
 import zenoh
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
@@ -38,6 +36,7 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.message import Message
 
 from birdie.bus import keys
+from birdie.bus.generated import write_or_check
 from birdie.bus.schemas import birdie_pb2 as pb
 
 # --- the processes (default node names) ---
@@ -288,20 +287,7 @@ def render() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Write or check the generated document; return the exit code."""
-    parser = argparse.ArgumentParser(prog="python -m birdie.bus.registry", description=__doc__)
-    group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--write", metavar="PATH", help="write the document to PATH")
-    group.add_argument("--check", metavar="PATH", help="exit 1 when PATH is not current")
-    args = parser.parse_args(argv)
-    text = render()
-    if args.write:
-        Path(args.write).write_text(text, encoding="utf-8")
-        return 0
-    path = Path(args.check)
-    if not path.exists() or path.read_text(encoding="utf-8") != text:
-        print(f"{path} is stale: run python -m birdie.bus.registry --write {path}", file=sys.stderr)
-        return 1
-    return 0
+    return write_or_check("birdie.bus.registry", render, argv, what="document")
 
 
 if __name__ == "__main__":
