@@ -59,6 +59,7 @@ WAM_SENT = f"{ROOT}/wam/sent"  # JointCommand actually sent to the arm (after th
 WAM_STATUS = f"{ROOT}/wam/status"  # DriverStatus
 WAM_ESTOP = f"{ROOT}/wam/estop"  # any put here latches an e-stop
 WAM_RESET = f"{ROOT}/wam/reset"  # WamReset: clears an e-stop or fault (at a standstill)
+WAM_LIMITS = f"{ROOT}/wam/limits"  # WamLimits: what the driver enforces (at start, 1 Hz)
 
 # --- controller, learner ---
 CONTROLLER_STATUS = f"{ROOT}/controller/status"

@@ -148,6 +148,8 @@ _SECTIONS: tuple[tuple[str, tuple[KeyInfo, ...]], ...] = (
            "any put latches an e-stop"),
         _k(keys.WAM_RESET, pb.WamReset, [OPERATOR, RALLY], [WAM], "on demand", "",
            "a valid WamReset clears an e-stop or fault at a standstill"),
+        _k(keys.WAM_LIMITS, pb.WamLimits, [WAM], [RECORDER], "at start, 1 Hz (latched)", "",
+           "the joint limits, watchdog and keep-out zones the driver enforces (for the audit)"),
     )),
     ("Controller and learner", (
         _k(keys.CONTROLLER_STATUS, pb.DriverStatus, [CONTROLLER], [RECORDER], "2 Hz", "",

@@ -48,6 +48,7 @@ from birdie.bus.schemas.birdie_pb2 import (
     ServeOutcome,
     ServeStart,
     ShuttleTruth,
+    WamLimits,
     WamReset,
 )
 
@@ -130,6 +131,20 @@ def _joint_command(key: str, m: JointCommand) -> str | None:
         _sized(m.velocity, WAM_DOF, "velocity"),
         _sized(m.acceleration, WAM_DOF, "acceleration", optional=True),
     )
+
+
+def _wam_limits(key: str, m: WamLimits) -> str | None:
+    if not (math.isfinite(m.rate_hz) and m.rate_hz > 0):
+        return "`rate_hz` must be > 0"
+    if not (math.isfinite(m.watchdog_timeout_s) and m.watchdog_timeout_s > 0):
+        return "`watchdog_timeout_s` must be > 0"
+    return _first(
+        _stamp(m.stamp_ns),
+        *(_sized(getattr(m, f), WAM_DOF, f) for f in _LIMIT_FIELDS),
+    )
+
+
+_LIMIT_FIELDS = ("position_min", "position_max", "velocity", "acceleration", "jerk")
 
 
 def _joint_states(key: str, m: JointStates) -> str | None:
@@ -309,4 +324,5 @@ CHECKS: dict[type[Message], Check] = {
     ServeStart: _serve_start,
     ServeOutcome: _outcome,
     WamReset: _reset,
+    WamLimits: _wam_limits,
 }

@@ -413,3 +413,29 @@ class WamReset(_message.Message):
     requester: str
     reason: str
     def __init__(self, stamp_ns: _Optional[int] = ..., requester: _Optional[str] = ..., reason: _Optional[str] = ...) -> None: ...
+
+class WamLimits(_message.Message):
+    __slots__ = ("stamp_ns", "rate_hz", "position_min", "position_max", "velocity", "acceleration", "jerk", "watchdog_timeout_s", "max_command_age_s", "keepout_json", "driver")
+    STAMP_NS_FIELD_NUMBER: _ClassVar[int]
+    RATE_HZ_FIELD_NUMBER: _ClassVar[int]
+    POSITION_MIN_FIELD_NUMBER: _ClassVar[int]
+    POSITION_MAX_FIELD_NUMBER: _ClassVar[int]
+    VELOCITY_FIELD_NUMBER: _ClassVar[int]
+    ACCELERATION_FIELD_NUMBER: _ClassVar[int]
+    JERK_FIELD_NUMBER: _ClassVar[int]
+    WATCHDOG_TIMEOUT_S_FIELD_NUMBER: _ClassVar[int]
+    MAX_COMMAND_AGE_S_FIELD_NUMBER: _ClassVar[int]
+    KEEPOUT_JSON_FIELD_NUMBER: _ClassVar[int]
+    DRIVER_FIELD_NUMBER: _ClassVar[int]
+    stamp_ns: int
+    rate_hz: float
+    position_min: _containers.RepeatedScalarFieldContainer[float]
+    position_max: _containers.RepeatedScalarFieldContainer[float]
+    velocity: _containers.RepeatedScalarFieldContainer[float]
+    acceleration: _containers.RepeatedScalarFieldContainer[float]
+    jerk: _containers.RepeatedScalarFieldContainer[float]
+    watchdog_timeout_s: float
+    max_command_age_s: float
+    keepout_json: str
+    driver: str
+    def __init__(self, stamp_ns: _Optional[int] = ..., rate_hz: _Optional[float] = ..., position_min: _Optional[_Iterable[float]] = ..., position_max: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., acceleration: _Optional[_Iterable[float]] = ..., jerk: _Optional[_Iterable[float]] = ..., watchdog_timeout_s: _Optional[float] = ..., max_command_age_s: _Optional[float] = ..., keepout_json: _Optional[str] = ..., driver: _Optional[str] = ...) -> None: ...

@@ -11,6 +11,8 @@ Keys (:mod:`birdie.bus.keys`):
   and counted;
 - out ``birdie/wam/state`` foxglove.JointStates of the backend's reading, every cycle;
 - out ``birdie/wam/sent`` birdie.JointCommand actually sent to the arm, every cycle;
+- out ``birdie/wam/limits`` birdie.WamLimits, the limits, watchdog and keep-out zones it
+  enforces, at start and once a second (:mod:`birdie.drivers.wam.limits_message`);
 - out ``birdie/wam/status`` birdie.DriverStatus at ``status_hz`` and on every state change
   (:mod:`birdie.drivers.wam.node_status`): state, faults, counters (every rejection reason,
   watchdog stops, ignored commands, filter calculation time p50/p99/max, time from the
@@ -66,12 +68,13 @@ from birdie.bus.joint_states import to_joint_states
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.pubsub import Received
 from birdie.bus.rate import Rate
-from birdie.bus.schemas.birdie_pb2 import DriverStatus, JointCommand, WamReset
+from birdie.bus.schemas.birdie_pb2 import DriverStatus, JointCommand, WamLimits, WamReset
 from birdie.drivers.wam.backend import ArmBackend, ArmReading
 from birdie.drivers.wam.barrett_backend import BarrettBackend
 from birdie.drivers.wam.command_intake import CommandIntake, command_target
 from birdie.drivers.wam.errors import BackendError
 from birdie.drivers.wam.kinematic_backend import KinematicBackend
+from birdie.drivers.wam.limits_message import limits_message
 from birdie.drivers.wam.node_config import (
     BACKENDS,
     CLOCKS,
@@ -88,6 +91,8 @@ from birdie.drivers.wam.states import DriverStateMachine
 log = logging.getLogger("birdie.wam")
 
 
+#: How often the driver re-publishes its limits for late recorders [s].
+LIMITS_PERIOD_S = 1.0
 #: A reset stamped further ahead of this machine's wall clock is refused [ns].
 RESET_MAX_FUTURE_NS = 5_000_000_000
 
@@ -107,6 +112,8 @@ class WamNode(Node):
         self._estop = threading.Event()
         self._reset = threading.Event()
         self._last_status = -math.inf
+        self._last_limits = -math.inf
+        self._limits = WamLimits()
         self._last_state: State | None = None
         self._last_gc = time.monotonic()
         self._source_stamp_ns = 0
@@ -138,6 +145,8 @@ class WamNode(Node):
         self.state_pub = runtime.publisher(keys.WAM_STATE, JointStates, **fast)
         self.sent_pub = runtime.publisher(keys.WAM_SENT, JointCommand, **fast)
         self.status_pub = runtime.publisher(keys.WAM_STATUS, DriverStatus)
+        self.limits_pub = runtime.publisher(keys.WAM_LIMITS, WamLimits)
+        self._limits = limits_message(config, self.name, 0)
         self.intake = CommandIntake(
             # The safety filter checks each command itself, each reason counted in the
             # status, so the bus checks only its structure.
@@ -316,6 +325,10 @@ class WamNode(Node):
 
     def _publish_status(self, force: bool = False) -> None:
         now = time.monotonic()
+        if now - self._last_limits >= LIMITS_PERIOD_S:
+            self._last_limits = now
+            self._limits.stamp_ns = time.time_ns()
+            self.limits_pub.put(self._limits)
         if force or now - self._last_status >= 1.0 / self.config.status_hz:
             self._last_status = now
             self.status_pub.put(self.report.status_message(self.name))
