@@ -42,6 +42,11 @@ COMMANDS: tuple[Command, ...] = (
         "summarise an MCAP file: channels, counts, rates, gaps, provenance",
         "birdie.bus.info",
     ),
+    Command(
+        "audit",
+        "safety audit of a log's sent setpoints: limits, keep-out, watchdog, pacing",
+        "birdie.drivers.wam.audit.report",
+    ),
     Command("topic", "live keys: list, echo KEY, hz KEY", "birdie.bus.inspect"),
     Command("nodes", "live nodes: liveliness and heartbeat", "birdie.bus.inspect_nodes"),
     Command(
