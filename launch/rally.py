@@ -8,7 +8,8 @@ progress, stops the graph after the last serve's outcome, and writes
   ``outcomes`` (count per outcome), ``racket_speed_at_hit`` {mean, std} over hits,
   ``latency_ms`` {camera_to_intercept, camera_to_command: {p50, p99, n}}, ``mode``,
   ``cpu_dma_latency`` (the launch's wake-up latency request), ``router_endpoint``,
-  ``security`` ("none" or "mtls") and the run's settings;
+  ``security`` ("none" or "mtls"), ``audit`` (``birdie audit``'s verdict on the log) and
+  the run's settings;
 - ``DIR/rally.mcap``: every key but the camera images (``--record-images`` adds them).
 
 Outcomes come from the rig's truth (``birdie/simrig/truth/outcome``): this command is an
@@ -54,6 +55,8 @@ from birdie.bus.schemas.birdie_pb2 import (
 from birdie.bus.security import to_tls
 from birdie.bus.session import RouterHost
 from birdie.bus.stats import percentile_summary
+from birdie.drivers.wam.audit.fk import AuditError
+from birdie.drivers.wam.audit.report import audit
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.errors import LaunchError
 from birdie.launch.output import OutputMux
@@ -464,14 +467,26 @@ def run(args: argparse.Namespace) -> int:
         router_endpoint=router,
         security="mtls" if security is not None else "none",
     )
+    summary["audit"] = audit_verdict(out / "rally.mcap")
     (out / "rally.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
         json.dumps({k: summary[k] for k in ("serves", "returned", "return_rate", "in_target")}),
         flush=True,
     )
     print(f"rally: wrote {out / 'rally.json'} and {out / 'rally.mcap'}", file=sys.stderr)
+    print(f"rally: audit {json.dumps(summary['audit'])}", file=sys.stderr)
     complete = summary["serves"] == args.serves
     return 0 if complete and result.exit_code == 0 else 1
+
+
+def audit_verdict(log: Path) -> dict[str, Any]:
+    """``birdie audit``'s verdict on the rally's log, for rally.json."""
+    try:
+        report = audit(log)
+    except AuditError as exc:
+        return {"verdict": "error", "error": str(exc)}
+    failed = [c.name for c in report.checks if c.passed is False]
+    return {"verdict": report.verdict, "failed": failed, "setpoints": report.setpoints}
 
 
 def _watch(

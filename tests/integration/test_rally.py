@@ -94,6 +94,8 @@ def test_short_lockstep_rally_returns_fixed_serves(rallies: tuple[Path, str, Pat
         "birdie/simrig/truth/outcome",
     } <= keys
     assert not summary.truncated
+    audit = result["audit"]  # birdie audit on rally.mcap, against the driver's recorded limits
+    assert audit["verdict"] == "pass" and audit["setpoints"] > 1000, audit
 
 
 @pytest.mark.integration
