@@ -35,7 +35,7 @@ from birdie.control.reward import REWARD_KINDS, RefereeConfig, reward_hash
 from birdie.harness.episode import EpisodeConfig, EpisodeResult
 from birdie.harness.errors import HarnessError
 from birdie.harness.policy_file import save_policy_file
-from birdie.harness.rollouts import RolloutPool, rollout_seed
+from birdie.harness.rollouts import EVALUATION, RolloutPool, rollout_seed
 from birdie.harness.start_policy import StartPolicy, make_start
 from birdie.learning.algorithms import LEARNERS, Learner, make_learner
 from birdie.learning.errors import LearningError
@@ -67,6 +67,9 @@ class LearnSettings:
     reward: "paper" or "tradeoff". serve_mode: "random" or "fixed". noise: the rig's
     unobservable system noise (:meth:`SystemNoise.unobservable`) on or off.
     n_features: random Fourier features of the demo start. jobs: worker processes, ≥ 1.
+    eval_every: every this many iterations (and after the last), play the policy's mean
+        action on ``eval_serves`` serves of the evaluation stream of ``seed``, which no
+        rollout draws from; 0: never.
     """
 
     algorithm: str = "ppo"
@@ -81,6 +84,8 @@ class LearnSettings:
     n_features: int = 50
     jobs: int = 1
     options: dict[str, float] = field(default_factory=dict)
+    eval_every: int = 0
+    eval_serves: int = 50
 
     def __post_init__(self) -> None:
         if self.algorithm not in LEARNERS:
@@ -89,7 +94,10 @@ class LearnSettings:
             )
         if not (math.isfinite(self.gamma) and abs(self.gamma) <= MAX_GAMMA):
             raise HarnessError(f"|gamma| must be at most {MAX_GAMMA:g}, got {self.gamma!r}")
-        for name, low in (("rollouts_per_iteration", 2), ("iterations", 1), ("jobs", 1)):
+        for name, low in (
+            ("rollouts_per_iteration", 2), ("iterations", 1), ("jobs", 1),
+            ("eval_every", 0), ("eval_serves", 1),
+        ):  # fmt: skip
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise HarnessError(f"`{name}` must be an integer ≥ {low}, got {value!r}")
@@ -268,8 +276,25 @@ class LearningRun:
             "kl": float(kl),
             "wall_s": time.perf_counter() - began,
         }
-        state.history.append(entry)
         state.iteration += 1
+        every = settings.eval_every
+        if every and (state.iteration % every == 0 or state.iteration == settings.iterations):
+            entry["evaluation"] = self._evaluate(state, pool)
+        state.history.append(entry)
+
+    @staticmethod
+    def _evaluate(state: _State, pool: RolloutPool) -> dict[str, float | int]:
+        """The updated policy's mean action on the evaluation stream's first serves."""
+        settings = state.settings
+        seeds = [rollout_seed(settings.seed, EVALUATION, j) for j in range(settings.eval_serves)]
+        results = pool.play(state.learner.distribution, seeds, mean_action=True)
+        returned = sum(r.returned for r in results)
+        return {
+            "serves": len(results),
+            "returned": returned,
+            "return_rate": returned / len(results),
+            "mean_return": float(np.mean([r.reward for r in results])),
+        }
 
     # --- outputs ---
     def _write(self, state: _State) -> dict[str, Any]:
@@ -344,7 +369,16 @@ def plot_learning(report: dict[str, Any], path: Path) -> None:
     history = report["iterations"]
     rollouts = [h["rollouts"] for h in history]
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
-    top.plot(rollouts, [h["return_rate"] for h in history])
+    top.plot(rollouts, [h["return_rate"] for h in history], label="exploring batch")
+    evaluated = [h for h in history if "evaluation" in h]
+    if evaluated:
+        top.plot(
+            [h["rollouts"] for h in evaluated],
+            [h["evaluation"]["return_rate"] for h in evaluated],
+            "o-",
+            label=f"mean action, {evaluated[0]['evaluation']['serves']} evaluation serves",
+        )
+        top.legend(loc="lower right", fontsize="small")
     top.set_ylabel("return rate")
     top.set_ylim(-0.02, 1.02)
     bottom.plot(rollouts, [h["mean_return"] for h in history])

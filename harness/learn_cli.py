@@ -52,6 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NAME=VALUE",
         help="an option of the algorithm's class, e.g. kl_bound=0.5 (repeatable)",
     )
+    parser.add_argument(
+        "--eval-every",
+        type=int,
+        default=0,
+        help="every K iterations and after the last, the mean action on evaluation serves (0: off)",
+    )
+    parser.add_argument("--eval-serves", type=int, default=50, help="serves per evaluation (50)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--from", dest="log", type=Path, default=None, help="learn from a log")
     parser.add_argument("--batch", type=int, default=35, help="--from: episodes per update")
@@ -76,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
         n_features=args.features,
         jobs=args.jobs,
         options=parse_options(args.option),
+        eval_every=args.eval_every,
+        eval_serves=args.eval_serves,
     )
     if settings.start not in ("demo", "default"):
         from birdie.harness.policy_file import check_policy_file
@@ -83,10 +92,16 @@ def run(args: argparse.Namespace) -> int:
         check_policy_file(settings.start)
     report = LearningRun(settings, args.out, resume=args.resume).run(progress=not args.no_progress)
     last = report["iterations"][-1]
+    evaluated = (
+        f", mean action {last['evaluation']['return_rate']:.1%} of"
+        f" {last['evaluation']['serves']} evaluation serves"
+        if "evaluation" in last
+        else ""
+    )
     print(
         f"learn: {report['algorithm']} γ={report['gamma']:g} from {report['start']}, "
         f"{last['rollouts']} rollouts: last batch returned {last['return_rate']:.1%}, "
-        f"mean R {last['mean_return']:.3f}; wrote {args.out / 'learn.json'}, "
+        f"mean R {last['mean_return']:.3f}{evaluated}; wrote {args.out / 'learn.json'}, "
         f"{args.out / 'policy.json'}, {args.out / 'learn.png'}"
     )
     return 0

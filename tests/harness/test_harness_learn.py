@@ -51,9 +51,10 @@ def _without_wall_time(path: Path) -> dict:
 
 def test_learn_json_contract_and_outputs(tmp_path) -> None:
     """learn.json has the contract's keys and numbers (one entry per iteration, cumulative
-    rollouts), policy.json loads as the hitting policy with its stroke and provenance, and
-    learn.png is drawn."""
-    assert main(["learn", *TINY, "--out", str(tmp_path)]) == 0
+    rollouts; the mean-action evaluation after the last), policy.json loads as the hitting
+    policy with its stroke and provenance, and learn.png is drawn."""
+    evaluate = ("--eval-every", "2", "--eval-serves", "2")
+    assert main(["learn", *TINY, *evaluate, "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "learn.json").read_text())
     for key, kind in (
         ("algorithm", str), ("gamma", float), ("start", str), ("seed", int),
@@ -68,6 +69,11 @@ def test_learn_json_contract_and_outputs(tmp_path) -> None:
             assert isinstance(entry[key], float), key
         assert isinstance(entry["hits"], int) and isinstance(entry["racket_speed_at_hit"], float)
         assert entry["landing_depth_m"] is None or isinstance(entry["landing_depth_m"], float)
+    assert "evaluation" not in data["iterations"][0]
+    evaluation = data["iterations"][1]["evaluation"]
+    assert evaluation["serves"] == 2 and 0 <= evaluation["returned"] <= 2
+    assert evaluation["return_rate"] == evaluation["returned"] / 2
+    assert isinstance(evaluation["mean_return"], float)
     loaded = load_policy_file(tmp_path / "policy.json")
     assert loaded.promp is not None and loaded.stroke_timing == (1.4, 0.5)
     for key in ("algorithm", "gamma", "rollouts", "seed", "reward_hash"):
