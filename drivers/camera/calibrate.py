@@ -3,8 +3,9 @@
 Per camera, as a lab does it:
 
 1. **Intrinsics and distortion** (plumb_bob k1, k2, p1, p2, k3) from views of a hand-held
-   chessboard: corners by ``cv2.findChessboardCornersSB`` (sub-pixel). Images without the whole board are listed and skipped; fewer
-   than :data:`MIN_VIEWS` good views is an error naming the count.
+   chessboard: corners found by ``cv2.findChessboardCornersSB`` and refined by
+   ``cv2.cornerSubPix`` (see :func:`find_corners`). Images without the whole board are
+   listed and skipped; fewer than :data:`MIN_VIEWS` good views is an error naming the count.
 2. **Registration** into the world frame from views of a floor mat at surveyed poses on
    the floor, seen by every camera at once: the corners' world coordinates are known and
    lie on z = 0, so all of them together are one more planar view for
@@ -32,6 +33,7 @@ from birdie.drivers.camera.errors import CalibrationError
 MIN_VIEWS = 6
 
 _SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-4)
 
 
 @dataclass(frozen=True)
@@ -59,10 +61,31 @@ class Board:
 
 def find_corners(image: np.ndarray, board: Board) -> np.ndarray | None:
     """The board's inner corners in ``image`` (mono8) as (cols·rows, 2) [px], ordered so the
-    square between corners 0, 1, cols and cols+1 is the black one; None if not found."""
+    square between corners 0, 1, cols and cols+1 is the black one; None if not found.
+
+    ``findChessboardCornersSB`` finds the board; its corners are then refined by
+    ``cornerSubPix`` in a window a quarter of the shortest corner spacing wide on each
+    side (so it stays inside the corner's four squares on a foreshortened board). On
+    rendered views with the rig's truth, SB's own positions place the outer corners up to
+    0.2 px outwards and make every focal length 0.25-0.5 % long; the refined ones do not
+    (``docs/decisions/calibration-corner-refinement.md``).
+    """
     found, corners = cv2.findChessboardCornersSB(image, (board.cols, board.rows), flags=_SB_FLAGS)
     if not found:
         return None
+    grid = corners.reshape(board.rows, board.cols, 2)
+    spacing = min(
+        float(np.linalg.norm(np.diff(grid, axis=0), axis=2).min()),
+        float(np.linalg.norm(np.diff(grid, axis=1), axis=2).min()),
+    )
+    half = max(2, int(spacing / 4))
+    corners = cv2.cornerSubPix(
+        image,
+        corners.reshape(-1, 1, 2).astype(np.float32),
+        (half, half),
+        (-1, -1),
+        _SUBPIX_CRITERIA,
+    )
     corners = corners.reshape(-1, 2).astype(np.float64)
     if _square_shade(image, corners, board, 0) > _square_shade(image, corners, board, 1):
         corners = corners[::-1].copy()

@@ -21,13 +21,11 @@ from birdie.simrig.camera_config import default_camera_set
 from birdie.simrig.target_views import write_views
 
 #: Tolerances against the rig's truth: the measured errors with a margin (README, "Known
-#: limits"). Two runs (15 views, seed 0; 12 views, seed 4) gave RMS 0.08-0.11 px, centres
-#: 19-31 mm, rotations 0.12-0.27°, fx/fy 1.2-2.5 px long, cx/cy within 1.5 px, and the
-#: extrinsics between the cameras 32-39 mm and 0.2-0.37° off. The centre is the weak figure:
-#: every camera's focal length comes out 0.25-0.5 % long, which moves a camera 8 m from
-#: the floor mat by 2-3 cm. These bounds guard against regressions, not the 5 mm goal.
-RMS_PX, CENTRE_MM, ROTATION_DEG, FOCAL_PX = 0.3, 40.0, 0.4, 3.5
-RELATIVE_MM, RELATIVE_DEG = 55.0, 0.5
+#: limits"). Two runs (15 views, seed 0; 12 views, seed 4) gave RMS 0.10 px (floor views
+#: 0.15 px), centres 1.3-12 mm, rotations 0.05-0.21°, fx/fy within 0.61 px (0.12 %), cx/cy
+#: within 1.9 px, and the extrinsics between the cameras 14-19 mm and 0.02-0.26° off.
+RMS_PX, CENTRE_MM, ROTATION_DEG, FOCAL_PX, PRINCIPAL_PX = 0.2, 15.0, 0.3, 1.0, 2.5
+RELATIVE_MM, RELATIVE_DEG = 25.0, 0.35
 VIEWS = 12
 
 
@@ -51,9 +49,9 @@ def _run(views: Path, out: Path) -> dict:
 
 @pytest.mark.slow
 def test_calibration_recovers_the_rigs_cameras(views: Path, tmp_path: Path) -> None:
-    """Every camera: reprojection RMS <= 0.3 px, optical centre within 40 mm of the rig's,
-    rotation within 0.4°, focal lengths and principal point within 3.5 px; the extrinsics
-    between the cameras within 55 mm and 0.5°; the blank view is listed as skipped; the
+    """Every camera: reprojection RMS <= 0.2 px, optical centre within 15 mm of the rig's,
+    rotation within 0.3°, focal lengths within 1 px and principal point within 2.5 px; the
+    extrinsics between the cameras within 25 mm and 0.35°; the blank view is listed as skipped; the
     file loads as the tracker's models, and the residual plot is written."""
     report = _run(views, tmp_path)
     errors = report["errors_vs_truth"]
@@ -65,8 +63,10 @@ def test_calibration_recovers_the_rigs_cameras(views: Path, tmp_path: Path) -> N
         error = errors[camera_id]
         assert error["centre_mm"] <= CENTRE_MM, error
         assert error["rotation_deg"] <= ROTATION_DEG, error
-        for key in ("fx_px", "fy_px", "cx_px", "cy_px"):
+        for key in ("fx_px", "fy_px"):
             assert abs(error[key]) <= FOCAL_PX, error
+        for key in ("cx_px", "cy_px"):
+            assert abs(error[key]) <= PRINCIPAL_PX, error
     assert f"intrinsics_{VIEWS:03d}.png" in report["cameras"]["0"]["skipped"]
     assert errors["0->1"]["translation_mm"] <= RELATIVE_MM
     assert errors["0->1"]["rotation_deg"] <= RELATIVE_DEG
