@@ -105,7 +105,17 @@ class CameraConfig:
     exposure_s: exposure time [s], in [0, 1/rate) (motion blur over this interval);
     noise_sigma: Gaussian pixel noise [grey levels]; drop_probability: chance that a frame
     is lost, in [0, 1); distractor: an optional non-shuttle bright blob;
-    background_seed: seed of the procedural static background and the noise tiles.
+    background_seed: seed of the procedural static background, the noise tiles and the
+    defects below (their draws never touch the frame generator's, so turning a defect on
+    changes no other frame content);
+    gain_range: each frame's gain is drawn uniformly in [1 - gain_range, 1 + gain_range],
+        in [0, 0.9] (0: unity gain, the frame untouched); brightness: grey levels added to
+        every pixel after the gain, in [-100, 100];
+    clutter_blobs: static bright blobs that look like markers, in [0, 64], at seeded
+        positions; clutter_radius_px: their radius [px] (0.1, 200];
+    stamp_jitter_s: each frame's stamp is early by a uniform draw in [0, stamp_jitter_s]
+        [s], in [0, 1/rate) (never late, so no frame is stamped after the rig tick that
+        publishes it).
     """
 
     camera_id: str
@@ -126,6 +136,11 @@ class CameraConfig:
     drop_probability: float = 0.0
     distractor: DistractorConfig | None = None
     background_seed: int = 0
+    gain_range: float = 0.0
+    brightness: float = 0.0
+    clutter_blobs: int = 0
+    clutter_radius_px: float = 2.5
+    stamp_jitter_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.camera_id, str) or not _CAMERA_ID.match(self.camera_id):
@@ -171,6 +186,17 @@ class CameraConfig:
         if not isinstance(self.background_seed, int) or self.background_seed < 0:
             raise CameraConfigError(
                 f"`background_seed` must be an integer >= 0, got {self.background_seed!r}"
+            )
+        _in_range("gain_range", self.gain_range, 0.0, 0.9)
+        _in_range("brightness", self.brightness, -100.0, 100.0)
+        if not isinstance(self.clutter_blobs, int) or not 0 <= self.clutter_blobs <= 64:
+            raise CameraConfigError(
+                f"`clutter_blobs` must be an integer in [0, 64], got {self.clutter_blobs!r}"
+            )
+        _in_range("clutter_radius_px", self.clutter_radius_px, 0.1, 200.0)
+        if not (math.isfinite(self.stamp_jitter_s) and 0.0 <= self.stamp_jitter_s < period):
+            raise CameraConfigError(
+                f"`stamp_jitter_s` must be in [0, 1/rate_hz = {period}), got {self.stamp_jitter_s!r}"
             )
         self._check_distortion_monotonic()
 

@@ -25,11 +25,20 @@ from birdie.simrig.camera_config import (
     DistractorConfig,
     default_camera_set,
 )
+from birdie.simrig.camera_defects import apply_profile
 from birdie.simrig.config import SERVE_MODES, RigConfig
 from birdie.simrig.errors import SimRigConfigError
 
 #: Camera-set keyword arguments accepted in the ``camera`` parameter table.
-CAMERA_SET_PARAMS = ("count", "width", "height", "exposure_s", "noise_sigma", "drop_probability")
+CAMERA_SET_PARAMS = (
+    "count",
+    "width",
+    "height",
+    "exposure_s",
+    "noise_sigma",
+    "drop_probability",
+    "profile",
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -171,7 +180,9 @@ def participant_names(value: str | Sequence[str]) -> tuple[str, ...]:
 def camera_set(
     rate_hz: float, options: Mapping[str, Any], overrides: Sequence[Mapping[str, Any]]
 ) -> CameraSetConfig:
-    """The default camera set at ``rate_hz`` [Hz] with ``options`` and per-camera ``overrides``.
+    """The default camera set at ``rate_hz`` [Hz] with ``options`` (``profile``: "ideal",
+    the default, or "realistic", see :mod:`birdie.simrig.camera_defects`) and per-camera
+    ``overrides`` (applied after the profile).
 
     Raises :class:`SimRigConfigError` (a CameraConfigError) naming the field, including a
     camera that does not see the watch volume between the hitting plane and the net.
@@ -181,7 +192,9 @@ def camera_set(
         raise SimRigConfigError(
             f"unknown `camera` parameter(s) {unknown}; known: {list(CAMERA_SET_PARAMS)}"
         )
-    base = default_camera_set(rate_hz=float(rate_hz), **options)
+    options = dict(options)
+    profile = options.pop("profile", "ideal")
+    base = apply_profile(default_camera_set(rate_hz=float(rate_hz), **options), profile)
     if not overrides:
         return base
     if not isinstance(overrides, Sequence) or len(overrides) > len(base.cameras):

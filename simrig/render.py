@@ -1,7 +1,8 @@
 """Marker rendering: what a rig camera sees of the shuttle, frame by frame.
 
 Each frame starts from the camera's static background (the hall, court lines and net;
-:mod:`birdie.simrig.camera_background`), draws the optional distractor blob, then the
+:mod:`birdie.simrig.camera_background`), draws the optional distractor and clutter blobs
+(:mod:`birdie.simrig.camera_defects`, as is the gain applied before the noise), then the
 shuttle as a bright sphere at its apparent size, smeared along its image motion during the exposure, with
 the arm and racket capsules drawn dark where they lie in its region (in front of the
 shuttle they hide it: a per-pixel depth test of the viewing ray against each capsule).
@@ -29,6 +30,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from birdie.bus.frames import camera_frame
 from birdie.simrig.camera_background import cached_background
 from birdie.simrig.camera_config import CameraSetConfig, RigCameraError
+from birdie.simrig.camera_defects import FrameDefects, apply_gain, clutter, draw_blob
 from birdie.simrig.cameras import (
     Camera,
     clip_segments_to_front,
@@ -77,7 +79,8 @@ class RenderedFrame:
     """One camera frame.
 
     camera_id: the camera; frame_index: frame counter of the camera;
-    stamp_ns: mid-exposure time on the rig clock [ns];
+    stamp_ns: the frame's stamp on the rig clock [ns]: mid-exposure, early by the camera's
+        stamp jitter when it has one (``stamp_ns - stamp_error_ns`` is mid-exposure);
     dropped: the frame was lost (the rig must not publish it); image is then None;
     image: (height, width) uint8 mono8, or None when dropped;
     marker: ground truth of the shuttle in this frame.
@@ -89,6 +92,7 @@ class RenderedFrame:
     dropped: bool
     image: np.ndarray | None
     marker: MarkerTruth
+    stamp_error_ns: int = 0
 
 
 class _NoiseTiles:
@@ -162,6 +166,8 @@ class CameraRenderer:
             if config.noise_sigma > 0.0
             else None
         )
+        self._clutter = clutter(config)
+        self._defects = FrameDefects(config)
         self._focal = 0.5 * (camera.K[0, 0] + camera.K[1, 1])
         self._cone_margin = 1.1 * math.sqrt(2.0) * camera.undistortion_stretch
 
@@ -193,19 +199,24 @@ class CameraRenderer:
         dropped = bool(rng.random() < config.drop_probability)
         offset = rng.integers(0, _NOISE_MARGIN + 1, size=2)
         stamp_ns = self.camera.mid_exposure_ns(frame_index)
+        gain, stamp_error_ns = self._defects.draw()
         canvas = self.background.copy()
         if config.distractor is not None:
             self._draw_distractor(canvas, stamp_ns * 1e-9)
+        for blob in self._clutter:
+            draw_blob(canvas, blob.centre_at(stamp_ns * 1e-9), blob.radius_px, blob.intensity)
         marker = self._draw_marker(canvas, position, velocity, occluders)
+        apply_gain(canvas, gain, config.brightness)
         if self._noise is not None:
             self._noise.apply(canvas, offset)
         return RenderedFrame(
             camera_id=self.camera.camera_id,
             frame_index=frame_index,
-            stamp_ns=stamp_ns,
+            stamp_ns=stamp_ns + stamp_error_ns,
             dropped=dropped,
             image=None if dropped else canvas,
             marker=marker,
+            stamp_error_ns=stamp_error_ns,
         )
 
     def _draw_distractor(self, canvas: np.ndarray, time_s: float) -> None:
