@@ -11,7 +11,9 @@ Precedence, lowest first:
 3. ``--listen ENDPOINT`` / ``--connect ENDPOINT`` on the command line (repeatable).
 
 Whatever the layers say, multicast scouting stays off unless the file turns it on
-explicitly, and an empty listen list is only allowed in client mode.
+explicitly, and an empty listen list is only allowed in client mode. A peer gives up
+opening when none of its connect endpoints answers within :data:`CONNECT_TIMEOUT_S`
+(a node started without its router says so instead of waiting silently).
 
 Secure mode (:mod:`birdie.bus.security`: ``SessionOptions.security``, else what the
 launcher put in the environment) layers TLS with mutual authentication over the defaults;
@@ -24,6 +26,7 @@ import argparse
 import copy
 import json
 import os
+import re
 import socket
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -41,6 +44,11 @@ ROUTER_ENV = "BIRDIE_ZENOH_ROUTER"
 CONFIG_ENV = "ZENOH_CONFIG"
 LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 MODES = ("peer", "client", "router")
+#: How long a peer's session waits for one of its connect endpoints to answer before
+#: opening fails [s] (Zenoh's own peer default waits for ever, silently).
+CONNECT_TIMEOUT_S = 5.0
+#: Where Zenoh's errors name their Rust source line (nothing a user can act on).
+_RUST_LOCATION = re.compile(r"\s*at /\S+\.rs:\d+\.?")
 
 
 def router_endpoint() -> str:
@@ -121,6 +129,9 @@ class SessionOptions:
                 "listen": {"endpoints": [] if mode == "client" else [LOOPBACK_ANY_PORT]},
                 "connect": {"endpoints": [router_endpoint()]},
             }
+            if mode == "peer":
+                defaults["connect"]["timeout_ms"] = int(CONNECT_TIMEOUT_S * 1000)
+                defaults["connect"]["exit_on_failure"] = True
         defaults["scouting"] = {
             "multicast": {"enabled": False},
             "gossip": {"enabled": mode != "client"},
@@ -153,11 +164,15 @@ class SessionOptions:
 
     def to_config(self) -> zenoh.Config:
         """A ``zenoh.Config`` built from the layers."""
-        text = json.dumps(self.to_dict())
-        try:
-            return zenoh.Config.from_json5(text)
-        except zenoh.ZError as exc:
-            raise BusConfigError(f"zenoh rejected the configuration {text}: {exc}") from exc
+        return _zenoh_config(self.to_dict())
+
+
+def _zenoh_config(merged: Mapping[str, Any]) -> zenoh.Config:
+    text = json.dumps(merged)
+    try:
+        return zenoh.Config.from_json5(text)
+    except zenoh.ZError as exc:
+        raise BusConfigError(f"zenoh rejected the configuration {text}: {exc}") from exc
 
 
 def load_json5(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -201,12 +216,38 @@ def add_session_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def open_session(options: SessionOptions | None = None) -> zenoh.Session:
-    """Open a Zenoh session from layered options (use it in a ``with`` block)."""
-    config = (options or SessionOptions()).to_config()
+    """Open a Zenoh session from layered options (use it in a ``with`` block).
+
+    A listen endpoint already in use, or connect endpoints of which none answers within
+    the connect timeout (a peer's: :data:`CONNECT_TIMEOUT_S`), raise a one-line
+    BusConfigError naming the endpoints."""
+    merged = (options or SessionOptions()).to_dict()
+    config = _zenoh_config(merged)
     try:
         return zenoh.open(config)
     except zenoh.ZError as exc:
-        raise BusConfigError(f"cannot open zenoh session: {exc}") from exc
+        raise BusConfigError(_open_failure(merged, exc)) from exc
+
+
+def _open_failure(config: Mapping[str, Any], exc: zenoh.ZError) -> str:
+    """What went wrong opening a session with ``config``, in one line."""
+    reason = " ".join(_RUST_LOCATION.sub("", str(exc)).split())
+    listen = ", ".join(config.get("listen", {}).get("endpoints", []))
+    connect = config.get("connect", {})
+    if "Address already in use" in reason:
+        reason = (
+            f"cannot listen on {listen}: the address is already in use (another router or "
+            "launch holds it; choose a free port)"
+        )
+    elif "Unable to connect" in reason:
+        timeout = connect.get("timeout_ms")
+        waited = f" within {timeout / 1000:g} s" if isinstance(timeout, int | float) else ""
+        reason = (
+            f"no router accepted a connection at {', '.join(connect.get('endpoints', []))}"
+            f"{waited} (is it running? start one with `birdie router` or `birdie launch`, "
+            "or pass --connect ENDPOINT)"
+        )
+    return f"cannot open zenoh session: {reason}"
 
 
 class RouterHost:

@@ -136,9 +136,8 @@ def _open(
         with open_session(options) as session:
             yield session
     except BusConfigError as exc:
-        raise LaunchError(
-            f"{exc} (is another launch using {router}? pass --router tcp/127.0.0.1:PORT)"
-        ) from exc
+        hint = " (to host the router elsewhere, pass --router tcp/127.0.0.1:PORT)" if host else ""
+        raise LaunchError(f"{exc}{hint}") from exc
 
 
 @contextlib.contextmanager
