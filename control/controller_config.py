@@ -16,23 +16,17 @@ planner's fields (:class:`~birdie.control.stroke.StrokeConfig`:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from birdie.bus import keys
+from birdie.bus.params import build_config, flattened
 from birdie.control.errors import ControlError
 from birdie.control.policy import MODES
 from birdie.control.reward import REWARD_KINDS
 from birdie.control.stroke import StrokeConfig
-
-_NODE_PARAMS = (
-    "mode", "policy", "stroke", "seed", "referee", "clock", "lockstep", "participant",
-    "upstream", "rate_hz", "status_hz", "target_bonus", "reward", "eval_every", "learn_batch",
-    "policy_wait_s",
-)  # fmt: skip
 
 
 class ControllerConfigError(ControlError):
@@ -96,16 +90,13 @@ class ControllerConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> ControllerConfig:
-        """Node settings and stroke-planner fields from one parameter table."""
-        own = {k: params[k] for k in _NODE_PARAMS if k in params}
-        planner_fields = {f.name for f in dataclasses.fields(StrokeConfig)}
-        rest = {k: v for k, v in params.items() if k not in _NODE_PARAMS}
-        unknown = sorted(set(rest) - planner_fields)
-        if unknown:
-            raise ControllerConfigError(
-                f"unknown controller parameters {unknown}; allowed: {sorted(_NODE_PARAMS)}"
-                f" and the stroke planner's {sorted(planner_fields)}"
-            )
-        if "rest_position" in rest and rest["rest_position"] is not None:
-            rest["rest_position"] = tuple(rest["rest_position"])
-        return cls(planner=StrokeConfig(**rest), **own)
+        """Node settings and, beside them, the stroke planner's fields from one parameter
+        table; unknown names are refused, naming the allowed ones."""
+        return build_config(
+            cls,
+            params,
+            error=ControllerConfigError,
+            what="controller",
+            flat=flattened("planner", StrokeConfig),
+            exclude=("planner",),
+        )

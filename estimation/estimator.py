@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+from birdie.bus.params import build_config
 from birdie.bus.schemas import birdie_pb2
 from birdie.estimation import compiled
 from birdie.estimation.ekf import EkfConfig
@@ -24,13 +25,8 @@ from birdie.estimation.observation import Observation
 from birdie.estimation.track import Association, TrackManager, TrackState
 from birdie.estimation.track_config import TrackConfig
 
-_SECTIONS = {
-    "flight": FlightModel,
-    "noise": ProcessNoise,
-    "ekf": EkfConfig,
-    "track": TrackConfig,
-    "intercept": InterceptConfig,
-}
+#: Fields the estimator fills in itself (from its `noise`): not parameters.
+FILLED_IN = ("ekf.process_noise", "intercept.process_noise")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,27 +60,22 @@ class EstimatorConfig:
     def from_params(cls, params: Mapping[str, Any]) -> EstimatorConfig:
         """From nested parameters {"flight": {...}, "noise": {...}, "ekf": {...}, "track":
         {...}, "intercept": {...}, "observation_std_m": x}; unknown names raise ConfigError."""
-        values: dict[str, Any] = {}
-        for name, value in params.items():
-            if name == "observation_std_m":
-                values[name] = None if value is None else float(value)
-                continue
-            section = _SECTIONS.get(name)
-            if section is None:
-                raise ConfigError(
-                    f"unknown estimator parameter {name!r}; known: {[*_SECTIONS, 'observation_std_m']}"
-                )
-            if not isinstance(value, Mapping):
-                raise ConfigError(f"estimator parameter {name!r} must be a table of settings")
-            known = {f.name for f in dataclasses.fields(section)} - {"process_noise"}
-            unknown = sorted(set(value) - known)
-            if unknown:
-                raise ConfigError(f"unknown {name} setting(s) {unknown}; known: {sorted(known)}")
-            try:
-                values[name] = section(**value)
-            except TypeError as error:
-                raise ConfigError(f"{name}: {error}") from error
-        return cls(**values)
+        return build_config(
+            cls,
+            params,
+            error=ConfigError,
+            what="estimator",
+            exclude=FILLED_IN,
+            convert=PARAM_CONVERSIONS,
+        )
+
+
+def _optional_float(value: Any) -> float | None:
+    return None if value is None else float(value)
+
+
+#: How the estimator's parameters are read before they reach their fields.
+PARAM_CONVERSIONS = {"observation_std_m": _optional_float}
 
 
 class EstimatorOutput(NamedTuple):

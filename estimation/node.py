@@ -43,6 +43,7 @@ import zenoh
 from birdie.bus import keys
 from birdie.bus.clock import LockstepParticipant, SeqWatermark, SimClock
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
+from birdie.bus.params import build_config, flattened
 from birdie.bus.pubsub import Received
 from birdie.bus.schemas.birdie_pb2 import (
     BallEstimate,
@@ -55,11 +56,16 @@ from birdie.bus.schemas.birdie_pb2 import (
     LockstepAck,
 )
 from birdie.estimation.errors import ConfigError
-from birdie.estimation.estimator import Estimator, EstimatorConfig, EstimatorOutput
+from birdie.estimation.estimator import (
+    FILLED_IN,
+    PARAM_CONVERSIONS,
+    Estimator,
+    EstimatorConfig,
+    EstimatorOutput,
+)
 
 #: A malformed observation stays in the status this long [s].
 _FAULT_HOLD_S = 2.0
-_NODE_PARAMS = ("lockstep", "participant", "upstream", "status_hz", "queue_observations")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,10 +99,16 @@ class EstimatorNodeConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> EstimatorNodeConfig:
-        """Node settings and estimator sections from one parameter table."""
-        own = {k: params[k] for k in _NODE_PARAMS if k in params}
-        rest = {k: v for k, v in params.items() if k not in _NODE_PARAMS}
-        return cls(estimator=EstimatorConfig.from_params(rest), **own)
+        """Node settings and, beside them, the estimator's sections from one parameter table."""
+        return build_config(
+            cls,
+            params,
+            error=ConfigError,
+            what="estimator",
+            flat=flattened("estimator", EstimatorConfig),
+            exclude=("estimator", *(f"estimator.{path}" for path in FILLED_IN)),
+            convert=PARAM_CONVERSIONS,
+        )
 
 
 class EstimatorNode(Node):

@@ -11,12 +11,12 @@ the controller's cache on start), ``status_hz``. What they do is described in
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from birdie.bus.params import build_config
 from birdie.learning.algorithms import LEARNERS
 from birdie.learning.errors import LearningError
 
@@ -71,10 +71,4 @@ class LearnerConfig:
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> LearnerConfig:
         """Settings from one parameter table; unknown names are refused, naming the known."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise LearnerConfigError(
-                f"unknown learner parameters {unknown}; allowed: {sorted(known)}"
-            )
-        return cls(**params)
+        return build_config(cls, params, error=LearnerConfigError, what="learner")

@@ -14,12 +14,14 @@ court fails at start, before any process waits on the rig.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from birdie.bus import keys
+from birdie.bus.params import build_config, merged_params
 from birdie.simrig.camera_config import (
     CameraSetConfig,
     DistractorConfig,
@@ -39,6 +41,9 @@ CAMERA_SET_PARAMS = (
     "drop_probability",
     "profile",
 )
+
+#: Parameters that make the camera set (the ``cameras`` field) rather than set a field.
+CAMERA_PARAMS = ("camera_rate_hz", "cameras_enabled", "camera", "camera_overrides")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -141,34 +146,29 @@ class SimRigNodeConfig:
         Tables: ``rig``, ``camera``, ``camera_overrides`` (see the module docstring).
         Unknown names raise :class:`SimRigConfigError` listing the known ones.
         """
-        merged = {**params, **{k: v for k, v in (overrides or {}).items() if v is not None}}
-        own = {f.name for f in dataclasses.fields(cls)} - {"rig", "cameras"}
-        extra = {"seed", "serve_mode", "camera_rate_hz", "cameras_enabled", "camera"}
-        extra |= {"camera_overrides", "rig"}
-        unknown = sorted(set(merged) - own - extra)
-        if unknown:
-            raise SimRigConfigError(
-                f"unknown simrig parameter(s) {unknown}; known: {sorted(own | extra)}"
-            )
-        values = {name: merged[name] for name in own if name in merged}
-        if "participants" in values:
-            values["participants"] = participant_names(values["participants"])
-        rig_params = dict(merged.get("rig", {}))
-        if "seed" in merged:
-            rig_params["seed"] = merged["seed"]
-        if "serve_mode" in merged:
-            mode = merged["serve_mode"]
-            if mode not in SERVE_MODES:
-                raise SimRigConfigError(f"`serve_mode` must be one of {SERVE_MODES}, got {mode!r}")
-            rig_params["serve"] = {**dict(rig_params.get("serve", {})), "mode": mode}
-        rig = build_dataclass(RigConfig, rig_params, "rig")
+        merged = merged_params(params, overrides)
         rate = merged.get("camera_rate_hz", 200.0)
         _check("camera_rate_hz", rate, "> 0", lambda v: v > 0)
-        values.setdefault("truth_hz", float(rate))
-        cameras = None
-        if merged.get("cameras_enabled", True):
-            cameras = camera_set(rate, merged.get("camera", {}), merged.get("camera_overrides", ()))
-        return cls(rig=rig, cameras=cameras, **values)
+        config = build_config(
+            cls,
+            {"truth_hz": float(rate), **merged},
+            error=SimRigConfigError,
+            what="simrig",
+            flat={"seed": "rig.seed", "serve_mode": "rig.serve.mode"},
+            exclude=("cameras",),
+            convert={"participants": participant_names, "serve_mode": _serve_mode},
+            others=CAMERA_PARAMS,
+        )
+        if not merged.get("cameras_enabled", True):
+            return config
+        cameras = camera_set(rate, merged.get("camera", {}), merged.get("camera_overrides", ()))
+        return dataclasses.replace(config, cameras=cameras)
+
+
+def _serve_mode(mode: Any) -> str:
+    if mode not in SERVE_MODES:
+        raise SimRigConfigError(f"`serve_mode` must be one of {SERVE_MODES}, got {mode!r}")
+    return mode
 
 
 def participant_names(value: str | Sequence[str]) -> tuple[str, ...]:
@@ -203,43 +203,23 @@ def camera_set(
         )
     cameras = list(base.cameras)
     for index, table in enumerate(overrides):
-        names = {f.name for f in dataclasses.fields(cameras[index])}
-        bad = sorted(set(table) - names)
-        if bad:
-            raise SimRigConfigError(
-                f"unknown `camera_overrides[{index}]` field(s) {bad}; known: {sorted(names)}"
-            )
-        changes = {k: _tupled(v) for k, v in table.items()}
-        if isinstance(table.get("distractor"), Mapping):
-            changes["distractor"] = DistractorConfig(**changes["distractor"])
-        cameras[index] = dataclasses.replace(cameras[index], **changes)
+        where = f"camera_overrides[{index}]"
+        cameras[index] = build_config(
+            type(cameras[index]),
+            table,
+            error=SimRigConfigError,
+            what=where,
+            convert={"distractor": functools.partial(_distractor, where=f"{where}.distractor")},
+            base=cameras[index],
+        )
     return dataclasses.replace(base, cameras=tuple(cameras))
 
 
-def build_dataclass(cls: type, values: Mapping[str, Any], path: str) -> Any:
-    """An instance of the all-defaults dataclass ``cls`` with ``values`` (nested tables for
-    nested dataclass fields, lists as tuples); unknown names raise naming ``path``."""
-    if not isinstance(values, Mapping):
-        raise SimRigConfigError(f"`{path}` must be a table, got {type(values).__name__}")
-    default = cls()
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise SimRigConfigError(f"unknown `{path}` field(s) {unknown}; known: {sorted(names)}")
-    kwargs = {}
-    for name, value in values.items():
-        current = getattr(default, name)
-        if dataclasses.is_dataclass(current):
-            kwargs[name] = build_dataclass(type(current), value, f"{path}.{name}")
-        else:
-            kwargs[name] = _tupled(value)
-    return cls(**kwargs)
-
-
-def _tupled(value: Any) -> Any:
-    if isinstance(value, list | tuple):
-        return tuple(_tupled(v) for v in value)
-    return value
+def _distractor(value: Any, where: str) -> Any:
+    """A distractor table built from DistractorConfig's defaults (None stays None)."""
+    if not isinstance(value, Mapping):
+        return value
+    return build_config(DistractorConfig, value, error=SimRigConfigError, what=where)
 
 
 def _check(name: str, value: Any, allowed: str, ok: Any) -> None:

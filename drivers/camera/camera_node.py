@@ -12,7 +12,6 @@ Parameters (launch ``params`` or ``--params-json``): :class:`CameraNodeConfig`.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -23,6 +22,7 @@ from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from birdie.bus import keys
 from birdie.bus.frames import camera_frame
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
+from birdie.bus.params import build_config
 from birdie.drivers.camera.errors import CameraConfigError
 from birdie.drivers.camera.source import Frame, VideoCaptureSource
 
@@ -60,13 +60,7 @@ class CameraNodeConfig:
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> CameraNodeConfig:
         """Settings from node parameters; unknown names raise CameraConfigError listing the known ones."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise CameraConfigError(
-                f"unknown camera parameter(s) {unknown}; known: {sorted(known)}"
-            )
-        return cls(**params)
+        return build_config(cls, params, error=CameraConfigError, what="camera")
 
 
 def raw_image(frame: Frame, stamp_ns: int) -> RawImage:

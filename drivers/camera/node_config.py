@@ -15,28 +15,27 @@ the size check off), ``search_window_px``, ``sync_tolerance_ms``, ``association`
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from birdie.bus import keys
-from birdie.drivers.camera.detect import DetectorConfig
+from birdie.bus.params import build_config
 from birdie.drivers.camera.errors import CameraConfigError
 from birdie.drivers.camera.pipeline import PipelineConfig
-from birdie.drivers.camera.triangulate import TriangulationConfig
 
-_PIPELINE_PARAMS = (
-    "threshold",
-    "background_frames",
-    "gate_px",
-    "gate_chi2",
-    "min_sigma_px",
-    "marker_radius_m",
-    "search_window_px",
-    "sync_tolerance_ms",
-    "association",
-)
+#: The pipeline settings a tracker's parameters offer flat, and the field each sets.
+_PIPELINE_PARAMS = {
+    "threshold": "pipeline.detector.threshold",
+    "background_frames": "pipeline.detector.background_frames",
+    "gate_px": "pipeline.triangulation.gate_px",
+    "gate_chi2": "pipeline.triangulation.gate_chi2",
+    "min_sigma_px": "pipeline.triangulation.min_sigma_px",
+    "marker_radius_m": "pipeline.triangulation.marker_radius_m",
+    "search_window_px": "pipeline.search_window_px",
+    "sync_tolerance_ms": "pipeline.sync_tolerance_ns",
+    "association": "pipeline.association",
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -105,31 +104,20 @@ class TrackerNodeConfig:
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> TrackerNodeConfig:
         """Settings from node parameters; unknown names raise CameraConfigError listing the known ones."""
-        own = {f.name for f in dataclasses.fields(cls)} - {"pipeline"}
-        unknown = sorted(set(params) - own - set(_PIPELINE_PARAMS))
-        if unknown:
-            raise CameraConfigError(
-                f"unknown tracker parameter(s) {unknown}; known: {sorted(own | set(_PIPELINE_PARAMS))}"
-            )
-        values = {name: params[name] for name in own if name in params}
-        if "cameras" in values:
-            values["cameras"] = tuple(str(c) for c in values["cameras"])
-        if "image_size" in values:
-            values["image_size"] = tuple(values["image_size"])
-        detector = DetectorConfig(
-            **{k: params[k] for k in ("threshold", "background_frames") if k in params}
+        return build_config(
+            cls,
+            params,
+            error=CameraConfigError,
+            what="tracker",
+            flat=_PIPELINE_PARAMS,
+            exclude=("pipeline",),
+            convert={"cameras": _camera_ids, "sync_tolerance_ms": _ms_to_ns},
         )
-        triangulation = TriangulationConfig(
-            **{
-                k: params[k]
-                for k in ("gate_px", "gate_chi2", "min_sigma_px", "marker_radius_m")
-                if k in params
-            }
-        )
-        pipeline: dict[str, Any] = {"detector": detector, "triangulation": triangulation}
-        for name in ("search_window_px", "association"):
-            if name in params:
-                pipeline[name] = params[name]
-        if "sync_tolerance_ms" in params:
-            pipeline["sync_tolerance_ns"] = round(float(params["sync_tolerance_ms"]) * 1e6)
-        return cls(**values, pipeline=PipelineConfig(**pipeline))
+
+
+def _camera_ids(ids: Any) -> tuple[str, ...]:
+    return tuple(str(camera_id) for camera_id in ids)
+
+
+def _ms_to_ns(milliseconds: Any) -> int:
+    return round(float(milliseconds) * 1e6)

@@ -9,13 +9,13 @@ field and the allowed range); it builds the safety filter's
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from birdie.bus import keys
+from birdie.bus.params import build_config, merged_params
 from birdie.drivers.wam.errors import WamError
 from birdie.drivers.wam.keepout import KeepOutConfig
 from birdie.drivers.wam.limits import JointLimits, LimitsError
@@ -152,12 +152,8 @@ class WamNodeConfig:
     ) -> WamNodeConfig:
         """Settings from node parameters, then ``overrides`` (the flags; None = not given).
         Unknown names raise :class:`WamConfigError` listing the known ones."""
-        merged = {**params, **{k: v for k, v in (overrides or {}).items() if v is not None}}
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(merged) - known)
-        if unknown:
-            raise WamConfigError(f"unknown wam parameter(s) {unknown}; known: {sorted(known)}")
-        return cls(**merged)
+        merged = merged_params(params, overrides)
+        return build_config(cls, merged, error=WamConfigError, what="wam")
 
     def safety(self) -> SafetyConfig:
         """The safety filter's configuration."""

@@ -42,9 +42,9 @@ def test_params_build_every_section_and_share_the_noise():
 @pytest.mark.parametrize(
     ("params", "needle"),
     [
-        ({"flihgt": {}}, "unknown estimator parameter 'flihgt'"),
-        ({"track": {"gate": 3}}, "unknown track setting"),
-        ({"ekf": {"process_noise": {}}}, "unknown ekf setting"),
+        ({"flihgt": {}}, r"unknown estimator parameter\(s\) \['flihgt'\]; allowed: \['ekf'"),
+        ({"track": {"gate": 3}}, r"unknown `track` setting\(s\) \['gate'\]; allowed: \["),
+        ({"ekf": {"process_noise": {}}}, r"unknown `ekf` setting\(s\) \['process_noise'\]"),
         ({"intercept": {"step_fraction": 2.0}}, "step_fraction"),
         ({"flight": 3}, "must be a table"),
     ],

@@ -32,7 +32,7 @@ def test_bad_parameters_are_refused_naming_the_allowed() -> None:
         ({"batch": 0}, "`batch` must be an integer >= 1"),
         ({"gamma": float("nan")}, "`gamma` must be a finite number"),
         ({"options": 3}, "`options` must be a table"),
-        ({"batches": 3}, r"unknown learner parameters \['batches'\]; allowed"),
+        ({"batches": 3}, r"unknown learner parameter\(s\) \['batches'\]; allowed: \['algorithm'"),
     ):
         with pytest.raises(LearnerConfigError, match=message):
             LearnerConfig.from_params({"start": "p.json", **params})
