@@ -43,12 +43,14 @@ def build_config(
             table (the caller's package error).
         what: what the table configures, for messages ("unknown wam parameter(s) ...").
         flat: flat parameter name → dotted path of the field it sets inside a section,
-            e.g. ``"threshold"`` → ``"pipeline.detector.threshold"`` (see :func:`flattened`).
+            e.g. ``"threshold"`` → ``"pipeline.detector.threshold"`` (see :func:`flattened`);
+            it wins over the same field given in the section's table.
         exclude: dotted field paths that are not parameters: a section reached only
             through ``flat`` names, or a field the config fills in itself.
         convert: parameter name → function applied to its value first (units, parsing).
         others: names the caller reads itself: allowed, and left out of the config.
-        base: the instance whose fields the parameters replace (default: ``cls``'s defaults).
+        base: the instance whose fields the parameters replace (default: ``cls``'s
+            defaults); a section given as a table starts from its own class's defaults.
 
     Returns:
         The config, checked by its own constructor.
