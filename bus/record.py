@@ -11,6 +11,12 @@ back rather than samples being lost. Per-key sequence gaps (drops upstream, e.g.
 once a second, so a SIGKILLed recorder leaves a file readable up to its last chunk.
 The MCAP writing runs on its own thread (:mod:`birdie.bus.record_thread`), overlapped
 with receiving.
+
+A write that fails (a full disk, a file-size limit: the recorder ignores ``SIGXFSZ`` so that
+``ulimit -f`` is a write error, not a kill mid-chunk) stops the recording: the file is cut
+back to its last complete chunk and ended there, readable by any MCAP reader, and the
+recorder exits 1 with one line saying what the file holds and how many received messages
+it lost.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -28,7 +35,7 @@ from mcap.writer import CompressionType
 
 from birdie.bus import codec, keys
 from birdie.bus.errors import RecordError
-from birdie.bus.mcap_chunks import STORED_TYPES, ChunkedWriter
+from birdie.bus.mcap_chunks import STORED_TYPES, ChunkedWriter, Salvaged
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.provenance import provenance
 from birdie.bus.pubsub import KeyCounters
@@ -102,6 +109,28 @@ class RecordConfig:
         return self.split_size > 0 or self.split_duration_s > 0
 
 
+def file_path(config: RecordConfig, index: int) -> Path:
+    """The path of the recording's file number ``index`` (the output itself unless split)."""
+    out = config.output
+    if not config.splitting:
+        return out
+    return out.with_name(f"{out.stem}_{index:03d}{out.suffix or '.mcap'}")
+
+
+def check_writable(path: Path) -> None:
+    """Check that ``path`` can be written (creating its directory if need be; a file that
+    was not there is not left behind); RecordError saying why it cannot be."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        existed = path.exists()
+        with path.open("ab"):
+            pass
+        if not existed:
+            path.unlink()
+    except OSError as exc:
+        raise RecordError(f"cannot write {path}: {exc.strerror}") from exc
+
+
 class McapSink:
     """Writes raw samples to MCAP files, registering schemas and channels on first sight."""
 
@@ -113,33 +142,18 @@ class McapSink:
         self.chunks = {"compressed": 0, "stored": 0}
         self.unknown_types: dict[str, str] = {}
         self._writer: ChunkedWriter | None = None
+        self._kept_in_finished_files = 0
         self._opened_at = 0.0
         self._last_flush = 0.0
         self._channels: dict[tuple[str, str], int] = {}
         self._schemas: dict[str, int] = {}
-        self._check_writable(self._path(0))
+        check_writable(file_path(config, 0))
         self._open()
 
-    def _path(self, index: int) -> Path:
-        out = self.config.output
-        return (
-            out.with_name(f"{out.stem}_{index:03d}{out.suffix or '.mcap'}")
-            if self.config.splitting
-            else out
-        )
-
-    @staticmethod
-    def _check_writable(path: Path) -> None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with path.open("ab"):
-                pass
-        except OSError as exc:
-            raise RecordError(f"cannot write {path}: {exc.strerror}") from exc
-
     def _open(self) -> None:
-        path = self._path(len(self.files))
-        self._check_writable(path)
+        self._writer = None
+        path = file_path(self.config, len(self.files))
+        check_writable(path)
         self._writer = ChunkedWriter(
             path,
             chunk_size=self.config.chunk_size,
@@ -216,8 +230,26 @@ class McapSink:
 
     def _finish(self) -> None:
         self._writer.finish()
+        self._kept_in_finished_files += self._writer.messages_kept
         self.chunks["compressed"] += self._writer.compressed_chunks
         self.chunks["stored"] += self._writer.stored_chunks
+
+    def salvage(self, summary: dict[str, str]) -> Salvaged | None:
+        """After a failed write: end the current file at its last complete chunk (with
+        ``summary`` in it, see :meth:`ChunkedWriter.salvage`); None when no file was open.
+        :attr:`kept` then counts the messages the files hold."""
+        if self._writer is None:
+            return None
+        salvaged = self._writer.salvage(summary)
+        self._kept_in_finished_files += salvaged.messages
+        self._writer = None
+        return salvaged
+
+    @property
+    def kept(self) -> int:
+        """Messages in complete chunks, over every file."""
+        current = self._writer.messages_kept if self._writer is not None else 0
+        return self._kept_in_finished_files + current
 
 
 class Recorder(Node):
@@ -229,6 +261,7 @@ class Recorder(Node):
         self.per_key: dict[str, KeyCounters] = {}
 
     def configure(self, runtime: NodeRuntime) -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         self.sink = McapSink(self.config)
         self.writer = WriterThread(self.sink)
         session = runtime.session
@@ -269,13 +302,38 @@ class Recorder(Node):
         return len(batch)
 
     def run(self, runtime: NodeRuntime) -> None:
-        while not runtime.stopping.is_set():
-            got = sum(self._drain(sub, 10_000) for sub in self._handlers)
-            if not got:
-                time.sleep(0.0005)
-        # What arrived before the stop request is still written.
-        while sum(self._drain(sub, 10_000) for sub in self._handlers):
-            pass
+        try:
+            while not runtime.stopping.is_set() and self.writer.error is None:
+                got = sum(self._drain(sub, 10_000) for sub in self._handlers)
+                if not got:
+                    time.sleep(0.0005)
+            # What arrived before the stop request is still written.
+            while self.writer.error is None and sum(
+                self._drain(sub, 10_000) for sub in self._handlers
+            ):
+                pass
+        except RecordError:
+            if self.writer.error is None:
+                raise
+            # The writer failed: shutdown ends the file and reports.
+
+    def _stop_on_write_error(self, error: BaseException) -> None:
+        """End the file at its last complete chunk and raise the one line that says so."""
+        kept = self.sink.kept
+        lost = self.received - kept
+        summary = self.summary() | {"kept": str(kept), "stopped_by": str(error)}
+        salvaged = self.sink.salvage(summary)
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else error
+        if salvaged is None:
+            held = "no file was open"
+        elif salvaged.ended:
+            held = f"{salvaged.size} bytes, ended after its last complete chunk"
+        else:
+            held = f"{salvaged.size} bytes up to its last complete chunk, no room for a footer"
+        raise RecordError(
+            f"recording stopped: cannot write {self.sink.files[-1]}: {reason}; kept {kept} "
+            f"messages ({held}), lost {lost} received after that"
+        ) from error
 
     def summary(self) -> dict[str, str]:
         """Counts for the file's metadata and the exit report."""
@@ -289,9 +347,12 @@ class Recorder(Node):
         }
 
     def shutdown(self, runtime: NodeRuntime) -> None:
-        self.writer.close()
-        summary = self.summary()
-        self.sink.close(summary)
+        try:
+            self.writer.close()
+            summary = self.summary()
+            self.sink.close(summary)
+        except (RecordError, OSError) as exc:
+            self._stop_on_write_error(self.writer.error or exc)
         files = ", ".join(str(p) for p in self.sink.files)
         chunks = self.sink.chunks
         print(
@@ -366,4 +427,6 @@ def config_from_args(args: argparse.Namespace) -> RecordConfig:
 
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
+    # Before the session opens: an unwritable output is refused whether or not the bus is up.
+    check_writable(file_path(config, 0))
     return run_node(Recorder(config), node_options_from_args(args))

@@ -74,6 +74,11 @@ class WriterThread:
         self._thread.join()
         self._raise_if_failed()
 
+    @property
+    def error(self) -> BaseException | None:
+        """What stopped the thread's writing (None while it writes)."""
+        return self._error
+
     def _raise_if_failed(self) -> None:
         if self._error is not None:
             raise RecordError(f"the recorder's writer failed: {self._error}") from self._error

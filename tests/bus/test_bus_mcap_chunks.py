@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import errno
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
-from mcap.records import Chunk
+from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType
 
-from birdie.bus import codec
+from birdie.bus import codec, mcap_chunks
 from birdie.bus.errors import RecordError
 from birdie.bus.joint_states import to_joint_states
 from birdie.bus.mcap_chunks import ChunkedWriter
@@ -94,3 +97,86 @@ def test_an_mcap_without_the_private_compression_attribute_fails_loudly(
     monkeypatch.setattr(mcap_chunks, "_COMPRESSION_ATTRIBUTE", "_Writer__gone")
     with pytest.raises(RecordError, match="keeps its chunk compression elsewhere"):
         ChunkedWriter(tmp_path / "x.mcap", chunk_size=1024, compression=CompressionType.LZ4)
+
+
+class _FullDisk:
+    """``os`` as the writer sees it, on a disk with ``budget`` bytes left: writes take what
+    fits (a short write), then fail with ENOSPC; ``pwrite`` fails too unless
+    ``room_for_ending``. Everything else is the real ``os``."""
+
+    def __init__(self, budget: int, *, room_for_ending: bool) -> None:
+        self.left = budget
+        self.room_for_ending = room_for_ending
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(os, name)
+
+    def write(self, fd: int, data: memoryview) -> int:
+        if self.left <= 0:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        taken = min(len(data), self.left)
+        self.left -= taken
+        return os.write(fd, data[:taken])
+
+    def pwrite(self, fd: int, data: bytes, offset: int) -> int:
+        if not self.room_for_ending:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return os.pwrite(fd, data, offset)
+
+
+def _write_until_full(path: Path, n_chunks: int) -> ChunkedWriter:
+    """Chunks of 10 messages of 300 bytes each until a write fails; returns the writer."""
+    writer = ChunkedWriter(path, chunk_size=10 * 300, compression=CompressionType.NONE)
+    writer.start()
+    schema = writer.register_schema(
+        "foxglove.JointStates", "protobuf", codec.file_descriptor_set(JointStates)
+    )
+    channel = writer.register_channel("birdie/test/joints", "protobuf", schema)
+    payload = b"\x00" * (300 - 31)
+    with pytest.raises(OSError, match="No space left"):
+        for i in range(10 * n_chunks):
+            writer.add_message(channel, i, payload, i, i)
+    return writer
+
+
+def test_a_full_disk_leaves_a_file_ending_after_its_last_complete_chunk(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A write that fails part-way through a chunk: salvage cuts the file back to the chunk
+    before and ends it with the summary metadata and a footer; the official reader reads
+    exactly the messages of the complete chunks, in order, and the metadata."""
+    path = tmp_path / "full.mcap"
+    monkeypatch.setattr(mcap_chunks, "os", _FullDisk(3 * 3300 + 1500, room_for_ending=True))
+    writer = _write_until_full(path, n_chunks=10)
+    assert writer.messages_added % 10 == 0 and writer.messages_added < 100
+    assert writer.messages_kept == writer.messages_added - 10
+    salvaged = writer.salvage({"stopped_by": "disk full"})
+    assert salvaged.ended and salvaged.messages == writer.messages_kept
+    assert path.stat().st_size == salvaged.size
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        sequences = [m.sequence for _, _, m in reader.iter_messages()]
+    with path.open("rb") as stream:
+        metadata = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
+    assert sequences == list(range(salvaged.messages)) and salvaged.messages >= 20
+    assert metadata["birdie.record_summary"] == {"stopped_by": "disk full"}
+
+
+def test_with_no_room_for_the_footer_the_file_stops_after_its_last_complete_chunk(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """When even the ending does not fit, the file is cut at its last complete chunk:
+    the official streaming reader reads every message of it, then reports the end of the
+    file, and nothing of the chunk that failed."""
+    path = tmp_path / "full.mcap"
+    monkeypatch.setattr(mcap_chunks, "os", _FullDisk(2 * 3300 + 100, room_for_ending=False))
+    writer = _write_until_full(path, n_chunks=10)
+    salvaged = writer.salvage({"stopped_by": "disk full"})
+    assert not salvaged.ended and salvaged.messages == writer.messages_added - 10 >= 10
+    assert path.stat().st_size == salvaged.size
+    sequences = []
+    with path.open("rb") as stream, pytest.raises(EndOfFile):
+        for record in StreamReader(stream).records:
+            if isinstance(record, Message):
+                sequences.append(record.sequence)
+    assert sequences == list(range(salvaged.messages))
