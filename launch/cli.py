@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import threading
 from typing import NamedTuple
 
 from birdie import BirdieError, __version__
@@ -60,7 +63,9 @@ COMMANDS: tuple[Command, ...] = (
     Command(
         "router", "host the embedded Zenoh router for a single-machine graph", "birdie.bus.router"
     ),
-    Command("keys", "secure mode's certificates: keys init DIR, keys check DIR", "birdie.launch.keys"),
+    Command(
+        "keys", "secure mode's certificates: keys init DIR, keys check DIR", "birdie.launch.keys"
+    ),
     Command("demo-talker", "demo node: publish JointStates at 500 Hz", "birdie.bus.demo_talker"),
     Command(
         "demo-listener", "demo node: subscribe JointStates and report", "birdie.bus.demo_listener"
@@ -148,8 +153,28 @@ def _top_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_quietly(signum: int, _frame: object) -> None:
+    os._exit(128 + signum)
+
+
+def _quiet_sigint_while_loading() -> object | None:
+    """Until the command is imported and parsed, SIGINT exits at once with 130 and no
+    traceback (nothing is open yet). The launcher starts children with SIGINT blocked
+    (:mod:`birdie.launch.process`): a stop that came during start-up fires here. Returns
+    the handler to restore, or None when left alone (not the main thread; SIGINT ignored,
+    as for a background job)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, _exit_quietly)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    return None if previous is signal.SIG_IGN else previous
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``birdie COMMAND ...`` and return the process exit code."""
+    previous_sigint = _quiet_sigint_while_loading()
     argv = list(sys.argv[1:] if argv is None else argv)
     by_name = {c.name: c for c in COMMANDS}
     if not argv or argv[0].startswith("-"):
@@ -169,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog=f"birdie {name}", description=command.help)
     module.add_arguments(parser)
     args = parser.parse_args(rest)
+    if previous_sigint is not None:
+        signal.signal(signal.SIGINT, previous_sigint)
     try:
         return int(module.run(args) or 0)
     except BirdieError as exc:

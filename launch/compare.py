@@ -30,6 +30,7 @@ from birdie.harness.policy_file import check_policy_file
 from birdie.harness.rollouts import EVALUATION, rollout_seed
 from birdie.harness.start_policy import make_start
 from birdie.launch.errors import LaunchError
+from birdie.launch.outdir import prepare_output_dir
 
 #: The policies a name stands for, besides a file: the shipped IK baseline, and (in
 #: process) the demonstrations' start, its mean hit for every serve.
@@ -122,7 +123,7 @@ def on_the_bus(args: argparse.Namespace) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     try:
         _check(args)
-        args.out.mkdir(parents=True, exist_ok=True)
+        prepare_output_dir(args.out)
         result = on_the_bus(args) if args.bus else in_process(args)
     except (LaunchError, HarnessError, OSError) as error:
         print(f"birdie compare: {error}", file=sys.stderr)

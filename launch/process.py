@@ -14,6 +14,12 @@ by SIGKILL, the kernel kills the child. Two Linux facts shape the code:
 
 On other systems the death signal is skipped (process groups still apply).
 
+A ``birdie`` subcommand starts with SIGINT blocked (``hold_sigint``): a stop requested
+while Python is still starting or importing stays pending until :func:`birdie.launch.cli.main`
+has a handler in place that exits quietly, instead of raising KeyboardInterrupt in whatever
+module is loading (a traceback in the launch output, or a C extension's "initialization
+failed").
+
 A child may also start with a scheduling class (:class:`Scheduling`: ``SCHED_FIFO`` at a
 priority, or a nice value), set in the same place between fork and exec as ``chrt`` and
 ``nice`` would: every thread the program starts inherits it — Zenoh's network threads
@@ -57,7 +63,9 @@ class Scheduling(NamedTuple):
 NORMAL = Scheduling()
 
 
-def _prepare_child(parent_pid: int, scheduling: Scheduling, fifo: object) -> None:
+def _prepare_child(
+    parent_pid: int, scheduling: Scheduling, fifo: object, hold_sigint: bool
+) -> None:
     """Runs in the child between fork and exec (so: no locks, no allocation-heavy work).
 
     A refused scheduling request is ignored here (an exception would abort the start); the
@@ -73,6 +81,8 @@ def _prepare_child(parent_pid: int, scheduling: Scheduling, fifo: object) -> Non
     if fifo is not None:
         with contextlib.suppress(OSError):
             os.sched_setscheduler(0, os.SCHED_FIFO, fifo)
+    if hold_sigint:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
 
 
 def set_scheduling(pid: int, scheduling: Scheduling) -> tuple[str, str]:
@@ -112,7 +122,8 @@ class NodeProcess:
     """A running child: started in its own process group, signalled as a group.
 
     argv: the command line; env: its complete environment; scheduling: its scheduling
-    class (see :class:`Scheduling`).
+    class (see :class:`Scheduling`); hold_sigint: start it with SIGINT blocked (only for
+    programs that unblock it, as ``birdie`` subcommands do; see the module docstring).
     Output (stdout and stderr together) is readable from :attr:`output`.
     """
 
@@ -121,6 +132,8 @@ class NodeProcess:
         argv: Sequence[str],
         env: Mapping[str, str],
         scheduling: Scheduling = NORMAL,
+        *,
+        hold_sigint: bool = False,
     ) -> None:
         self.started_at = time.time()
         self.started_monotonic = time.monotonic()
@@ -134,7 +147,9 @@ class NodeProcess:
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=functools.partial(_prepare_child, os.getpid(), scheduling, fifo),
+            preexec_fn=functools.partial(
+                _prepare_child, os.getpid(), scheduling, fifo, hold_sigint
+            ),
         )
         assert self.popen.stdout is not None
         self.output = self.popen.stdout

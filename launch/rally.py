@@ -59,6 +59,7 @@ from birdie.drivers.wam.audit.fk import AuditError
 from birdie.drivers.wam.audit.report import audit
 from birdie.launch.commands import stop_on_signals
 from birdie.launch.errors import LaunchError
+from birdie.launch.outdir import prepare_output_dir
 from birdie.launch.output import OutputMux
 from birdie.launch.security import LaunchSecurity
 from birdie.launch.spec import LaunchSpec, NodeSpec, load_launch_file
@@ -407,8 +408,7 @@ def run(args: argparse.Namespace) -> int:
         raise RallyError(f"--serves must be >= 1, got {args.serves}")
     if args.learn and args.batch < 1:
         raise RallyError(f"--batch must be >= 1, got {args.batch}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_dir(Path(args.out))
     launch = args.launch or str(LEARN_LAUNCH if args.learn else DEFAULT_LAUNCH)
     if args.learn:
         policy_params = controller_policy_params(

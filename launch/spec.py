@@ -81,6 +81,7 @@ READY_MODES = ("liveliness", "started")
 RESTART_POLICIES = ("never", "on-failure", "always")
 RESERVED_ENV = (NAME_ENV, PARAMS_ENV, ROUTER_ENV, KEYS_ENV, IDENTITY_ENV, ACCESS_CONTROL_ENV)
 RECORDER_NODE = "record"
+CLI_MODULE = "birdie.launch.cli"
 LAUNCH_FIELDS = (
     "name",
     "router",
@@ -204,6 +205,12 @@ class NodeSpec:
     def backoff_s(self, restart_number: int) -> float:
         """Delay before restart number ``restart_number`` (1 for the first) [s]."""
         return min(self.backoff_initial_s * 2.0 ** (restart_number - 1), self.backoff_max_s)
+
+    @property
+    def runs_birdie_cli(self) -> bool:
+        """True when the program is a ``birdie`` subcommand (``-m birdie.launch.cli``),
+        which the launcher starts with SIGINT held (:mod:`birdie.launch.process`)."""
+        return self.argv[1:3] == ("-m", CLI_MODULE)
 
     @property
     def scheduling(self) -> Scheduling:

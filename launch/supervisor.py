@@ -212,7 +212,7 @@ class Supervisor:
         if self.spec.security is not None:
             env.update(self.spec.security.security(spec.secure_identity).env())
         try:
-            process = NodeProcess(spec.argv, env, spec.scheduling)
+            process = NodeProcess(spec.argv, env, spec.scheduling, hold_sigint=spec.runs_birdie_cli)
         except OSError as exc:
             self.output.launcher(f"{spec.name}: cannot start {spec.argv[0]}: {exc}")
             self._after_exit(node, failed=True, reason=f"cannot start: {exc.strerror}", now=now)
