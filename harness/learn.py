@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from birdie.bus.outdir import output_dir_problem
 from birdie.bus.provenance import git_revision
 from birdie.control.reward import REWARD_KINDS, RefereeConfig, reward_hash
 from birdie.harness.episode import EpisodeConfig, EpisodeResult
@@ -175,7 +176,7 @@ class LearningRun:
         self.settings = settings
         self.out = Path(out)
         self.resume = resume
-        _check_writable(self.out)
+        check_writable(self.out)
 
     def run(self, *, progress: bool = True) -> dict[str, Any]:
         """Learn to the last iteration, write the outputs, return learn.json's content."""
@@ -393,14 +394,11 @@ def plot_learning(report: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def _check_writable(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".birdie-write-check"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        raise HarnessError(f"cannot write to the output directory {out}: {error}") from error
+def check_writable(out: Path) -> None:
+    """Create ``out`` if need be; HarnessError when a file cannot be written in it."""
+    problem = output_dir_problem(out)
+    if problem is not None:
+        raise HarnessError(problem)
 
 
 def _progress(total: int, done: int, enabled: bool):

@@ -122,7 +122,7 @@ def parse_options(items: list[str]) -> dict[str, float]:
 
 
 def _from_log(args: argparse.Namespace) -> int:
-    from birdie.harness.learn import ALGORITHM_OPTIONS
+    from birdie.harness.learn import ALGORITHM_OPTIONS, check_writable
     from birdie.harness.policy_file import load_policy_file
     from birdie.learning.episode_learner import policies_from_log
     from birdie.learning.policy import ContextualGaussianPolicy
@@ -136,6 +136,7 @@ def _from_log(args: argparse.Namespace) -> int:
             f"unknown algorithm {args.algorithm!r}; choose one of {sorted(ALGORITHM_OPTIONS)}"
         )
     start = load_policy_file(args.start).policy
+    check_writable(args.out)
     policies = policies_from_log(
         args.log,
         start,

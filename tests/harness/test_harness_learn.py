@@ -163,6 +163,12 @@ def test_a_mismatched_start_file_and_an_unwritable_output_are_refused(tmp_path, 
     assert main(["learn", *TINY, "--out", str(blocked / "out")]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "cannot write" in err, err
+    # --from checks its output before it reads the log (here a file that is no log).
+    start = str(Path(__file__).resolve().parents[2] / "control" / "demos" / "default_policy.json")
+    replay = ["--from", str(blocked), "--start", start, "--out", str(blocked / "out")]
+    assert main(["learn", *replay, "--algorithm", "npg"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot write" in err, err
 
 
 def test_policy_file_refuses_a_changed_stroke(tmp_path) -> None:
