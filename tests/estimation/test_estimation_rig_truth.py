@@ -27,7 +27,7 @@ def _rig_errors(n_serves: int, drag_factor: float, seed: int) -> np.ndarray:
     model = FlightModel(gravity=cfg.gravity, drag_length=cfg.shuttle.aero_length * drag_factor)
     predictor = InterceptPredictor(model, InterceptConfig(x_hit=cfg.x_hit))
     rng = np.random.default_rng(seed)
-    hold = simrig.JointCommand.hold(cfg.arm.home_position)
+    hold = simrig.ServoCommand.hold(cfg.arm.home_position)
     errors = []
     for _ in range(n_serves):
         rig.reset()
