@@ -144,7 +144,10 @@ class ControllerNode(Node):
         self.status_pub = runtime.publisher(keys.CONTROLLER_STATUS, DriverStatus)
         runtime.subscriber(keys.ESTIMATOR_INTERCEPT, Intercept, self._on_intercept, direct=True)
         runtime.subscriber(keys.WAM_STATE, JointStates, self._on_state, direct=True)
-        runtime.subscriber(keys.POLICY, Policy, self._on_policy, history=1)
+        # The policy's own checks (HitPolicy: dimensions, finiteness, positive definite
+        # covariance) refuse a bad version and say why in the status, so the generic content
+        # check, which would drop it unnamed, is off here.
+        runtime.subscriber(keys.POLICY, Policy, self._on_policy, history=1, check_content=False)
         referee_config = RefereeConfig(
             kind=self.config.reward, target_bonus=self.config.target_bonus
         )
