@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
-from birdie.bus.frames import camera_frame
+from birdie.bus.images import mono8_image
 from birdie.simrig.camera_background import cached_background
 from birdie.simrig.camera_config import CameraSetConfig, RigCameraError
 from birdie.simrig.camera_defects import FrameDefects, apply_gain, clutter, draw_blob
@@ -386,14 +386,5 @@ def to_raw_image(frame: RenderedFrame, stamp_ns: int | None = None) -> RawImage:
         raise RigCameraError(
             f"frame {frame.frame_index} of camera {frame.camera_id!r} was dropped; nothing to publish"
         )
-    height, width = frame.image.shape
-    msg = RawImage(
-        frame_id=camera_frame(frame.camera_id),
-        width=width,
-        height=height,
-        encoding="mono8",
-        step=width,
-        data=np.ascontiguousarray(frame.image).tobytes(),
-    )
-    msg.timestamp.FromNanoseconds(int(frame.stamp_ns if stamp_ns is None else stamp_ns))
-    return msg
+    stamp = frame.stamp_ns if stamp_ns is None else stamp_ns
+    return mono8_image(frame.camera_id, frame.image, stamp)

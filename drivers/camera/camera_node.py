@@ -16,11 +16,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 
 from birdie.bus import keys
-from birdie.bus.frames import camera_frame
+from birdie.bus.images import mono8_image
 from birdie.bus.node import Node, NodeRuntime, add_node_arguments, node_options_from_args, run_node
 from birdie.bus.params import build_config
 from birdie.drivers.camera.errors import CameraConfigError
@@ -65,17 +64,7 @@ class CameraNodeConfig:
 
 def raw_image(frame: Frame, stamp_ns: int) -> RawImage:
     """The mono8 ``foxglove.RawImage`` of ``frame``, stamped ``stamp_ns`` [ns]."""
-    height, width = frame.image.shape
-    message = RawImage(
-        frame_id=camera_frame(frame.camera_id),
-        width=width,
-        height=height,
-        encoding="mono8",
-        step=width,
-        data=np.ascontiguousarray(frame.image).tobytes(),
-    )
-    message.timestamp.FromNanoseconds(stamp_ns)
-    return message
+    return mono8_image(frame.camera_id, frame.image, stamp_ns)
 
 
 class CameraNode(Node):
