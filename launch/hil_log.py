@@ -59,8 +59,10 @@ def _topics(path: Path) -> tuple[set[str], bool]:
     for _, channel, _ in iter_messages(path):
         topics.add(channel.topic)
         images = {c for t in topics if (c := _camera_of(t, "/image"))}
-        if len(images) >= 2 and keys.TF in topics and all(
-            keys.camera_calibration(c) in topics for c in images
+        if (
+            len(images) >= 2
+            and keys.TF in topics
+            and all(keys.camera_calibration(c) in topics for c in images)
         ):
             break
     return topics, True
