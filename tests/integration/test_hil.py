@@ -6,32 +6,19 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import free_tcp_port, kill_group
+from tests.conftest import free_tcp_port, run_birdie
 
 #: A 2-serve rally with images is ≈ 1.4 GB (two 640×480 cameras at 200 Hz, 11 s of sim).
 NEEDED_BYTES = 4 << 30
 
 
-def _birdie(*argv: str, timeout: float) -> str:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "birdie.launch.cli", *argv],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        log, _ = proc.communicate(timeout=timeout)
-    finally:
-        kill_group(proc)
-    assert proc.returncode == 0, log[-3000:]
-    return log
+def _birdie(*argv: str, timeout: float) -> None:
+    done = run_birdie(*argv, timeout=timeout)
+    assert done.returncode == 0, done.stderr[-3000:]
 
 
 @pytest.mark.integration
